@@ -1,0 +1,139 @@
+"""Provides the continuous-time recurrent neural network (seed 002, section 3.3.1; Beer 1995).
+
+Input neurons only scale a sensor value to [-1, 1] and pass it on. Hidden and output neurons
+integrate ``tau_i dy_i/dt = -y_i + sum_j w_ji tanh(y_j + theta_j) + sum_k v_ki I_k`` with one
+explicit Euler step per frame (dt = 1 frame). Every input feeds every hidden and output neuron;
+hidden neurons are fully recurrent (self-connections included) and feed the outputs; outputs feed
+the hidden neurons; outputs are not connected among themselves (nor to themselves).
+
+Output biases are not in the genome: they are derived so that with ``y = 0`` and zero input each
+output equals its servo's initial position (SPEC 3, the tanh form of the seed's bias rule).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .genome import GenomeTemplate
+
+# Keep derived output biases finite when a servo starts at (or very near) a range end.
+_OUTPUT_CLIP = 1.0 - 1e-6
+
+
+@dataclass(frozen=True)
+class CTRNNShape:
+    """Sizes and locus ranges of a CTRNN (Table 3.1); maps genomes to networks.
+
+    Genome order: tau of every hidden then output neuron; bias of every hidden neuron; input
+    weights (one row of ``n_in`` per hidden/output neuron); hidden-row recurrent weights (one row
+    of ``n_hidden + n_out`` per hidden neuron); output-row weights (one row of ``n_hidden`` per
+    output neuron).
+    """
+
+    n_in: int
+    n_hidden: int
+    n_out: int
+    tau: tuple[float, float] = (1.0, 100.0)
+    bias: tuple[float, float] = (-1.0, 1.0)
+    weight: tuple[float, float] = (-5.0, 5.0)
+
+    @property
+    def n_neurons(self) -> int:
+        return self.n_hidden + self.n_out
+
+    def _counts(self) -> tuple[int, int, int, int, int]:
+        n, h, o = self.n_neurons, self.n_hidden, self.n_out
+        return n, h, n * self.n_in, h * n, o * h
+
+    @property
+    def n_loci(self) -> int:
+        return sum(self._counts())
+
+    def template(self, layout: str) -> GenomeTemplate:
+        """Returns the loci bounds (all mutable) for this shape."""
+        n_tau, n_bias, n_v, n_wh, n_wo = self._counts()
+        parts = [(n_tau, self.tau), (n_bias, self.bias), (n_v + n_wh + n_wo, self.weight)]
+        lo = np.concatenate([np.full(k, r[0], dtype=np.float64) for k, r in parts])
+        hi = np.concatenate([np.full(k, r[1], dtype=np.float64) for k, r in parts])
+        return GenomeTemplate(lo, hi, np.ones(len(lo), dtype=bool), layout)
+
+    def decode(self, values: np.ndarray, p_init: np.ndarray) -> CTRNN:
+        """Builds the network of a genome's values.
+
+        Args:
+            values: the genome's values (``n_loci`` floats).
+            p_init: each output's initial value relative to its range, in [0, 1].
+        """
+        values = np.asarray(values, dtype=np.float64)
+        if values.shape != (self.n_loci,):
+            raise ValueError(f"expected {self.n_loci} loci, got {values.shape}")
+        p_init = np.asarray(p_init, dtype=np.float64)
+        if p_init.shape != (self.n_out,):
+            raise ValueError(f"expected {self.n_out} initial positions, got {p_init.shape}")
+        n, h, o, i = self.n_neurons, self.n_hidden, self.n_out, self.n_in
+        n_tau, n_bias, n_v, n_wh, n_wo = self._counts()
+        at = 0
+
+        def take(k: int) -> np.ndarray:
+            nonlocal at
+            part = values[at : at + k]
+            at += k
+            return part
+
+        tau = take(n_tau)
+        theta = np.empty(n)
+        theta[:h] = take(n_bias)
+        theta[h:] = output_bias(p_init)
+        v = take(n_v).reshape(n, i)
+        w = np.zeros((n, n))
+        w[:h, :] = take(n_wh).reshape(h, n)
+        w[h:, :h] = take(n_wo).reshape(o, h)
+        return CTRNN(tau=tau, theta=theta, w=w, v=v, n_out=o)
+
+
+def output_bias(p_init: np.ndarray) -> np.ndarray:
+    """Bias that makes ``tanh(0 + theta)`` map to ``p_init`` (relative position in [0, 1])."""
+    return np.arctanh(np.clip(2.0 * np.asarray(p_init, dtype=np.float64) - 1.0, -_OUTPUT_CLIP, _OUTPUT_CLIP))
+
+
+class CTRNN:
+    """A decoded network with its state; `step` advances it one frame.
+
+    Args:
+        tau: time constants of the hidden then output neurons.
+        theta: biases of the hidden then output neurons.
+        w: ``w[i, j]`` is the weight from neuron j to neuron i (hidden then output order).
+        v: ``v[i, k]`` is the weight from input k to neuron i.
+        n_out: the number of output neurons (the last ``n_out`` of the state).
+    """
+
+    def __init__(self, tau: np.ndarray, theta: np.ndarray, w: np.ndarray, v: np.ndarray, n_out: int):
+        self.rate = 1.0 / np.asarray(tau, dtype=np.float64)  # dt / tau with dt = 1 frame
+        self.theta = np.asarray(theta, dtype=np.float64)
+        self.w = np.asarray(w, dtype=np.float64)
+        self.v = np.asarray(v, dtype=np.float64)
+        self.n_out = n_out
+        n = len(self.theta)
+        self.y = np.zeros(n)
+        # One matrix [w | v] times one vector [tanh(y + theta), inputs]: one product per frame.
+        self._wv = np.hstack([self.w, self.v])
+        self._zi = np.zeros(n + self.v.shape[1])
+
+    def reset(self) -> None:
+        self.y[:] = 0.0
+
+    def outputs(self) -> np.ndarray:
+        """Output activations ``tanh(y_i + theta_i)`` in [-1, 1] for the current state."""
+        return np.tanh(self.y[-self.n_out :] + self.theta[-self.n_out :])
+
+    def step(self, inputs: np.ndarray) -> np.ndarray:
+        """Advances one Euler step with the given (already scaled) inputs; returns the outputs."""
+        n = len(self.y)
+        zi = self._zi
+        np.add(self.y, self.theta, out=zi[:n])
+        np.tanh(zi[:n], out=zi[:n])
+        zi[n:] = inputs
+        self.y += self.rate * (self._wv @ zi - self.y)
+        return self.outputs()

@@ -1,0 +1,429 @@
+"""Provides experiments: TOML files with preset inheritance, typed sections and validation.
+
+An experiment names the robot, the controller, the fitness, the evolution strategy, the
+simulation settings and the stop condition (SPEC 2). A file may start from a shipped preset
+(``preset = "darwin-e16"`` at the top) and override only what differs, key by key within each
+section. Every field has a default (the defaults are experiment E16 of seed 002, Table 4.1);
+an unknown key, a wrong type or an out-of-range value raises `ConfigError` naming the field,
+the value and what is allowed.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import tomllib
+from dataclasses import asdict, dataclass, field, fields
+from importlib import resources
+from pathlib import Path
+from typing import Any, Callable, Mapping
+
+from .ctrnn import CTRNNShape
+from .errors import ConfigError
+from .genome import GenomeTemplate, layout_id
+from .robot_info import CPG, RobotInfo
+
+FITNESS_VERSIONS = ("F1", "F2", "F3", "F4", "F5")
+# h_min and circle-of-death speed per fitness version (seed 002, 3.2.3 and 5.2.2).
+DEFAULT_H_MIN = {"F1": 0.17, "F2": 0.17, "F3": 0.17, "F4": 0.27, "F5": 0.27}
+DEFAULT_COD_SPEED = {"F1": 0.0, "F2": 0.0, "F3": 0.05, "F4": 0.05, "F5": 0.05}
+
+# Network inputs and outputs of Table 4.2, with the DARwIn-OP's servo names.
+LEG_SERVOS = ("PelvYR", "PelvYL", "LegUpperR", "LegUpperL", "LegLowerR", "LegLowerL", "AnkleR", "AnkleL")
+ARM_SERVOS = ("ShoulderR", "ShoulderL")
+IMU = ("accel_x", "accel_y", "accel_z", "gyro_x", "gyro_y", "gyro_z")
+INPUTS = {16: (*ARM_SERVOS, *LEG_SERVOS, *IMU), 14: (*LEG_SERVOS, *IMU), 7: (*IMU, CPG)}
+OUTPUTS = {10: (*ARM_SERVOS, *LEG_SERVOS), 8: LEG_SERVOS, 9: (*LEG_SERVOS, CPG)}
+
+
+class _Bad(Exception):
+    """Raised by a check with the text of what is allowed."""
+
+
+Check = Callable[[Any], Any]
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def choice(*options: str) -> Check:
+    def check(v: Any) -> str:
+        if v not in options:
+            raise _Bad("one of " + ", ".join(repr(o) for o in options))
+        return v
+    return check
+
+
+def text() -> Check:
+    def check(v: Any) -> str:
+        if not isinstance(v, str):
+            raise _Bad("a string")
+        return v
+    return check
+
+
+def integer(lo: int, hi: int | None = None) -> Check:
+    allowed = f"an integer from {lo} to {hi}" if hi is not None else f"an integer >= {lo}"
+
+    def check(v: Any) -> int:
+        if not isinstance(v, int) or isinstance(v, bool) or v < lo or (hi is not None and v > hi):
+            raise _Bad(allowed)
+        return v
+    return check
+
+
+def number(lo: float, hi: float | None = None, lo_open: bool = False) -> Check:
+    low = f"> {lo}" if lo_open else f">= {lo}"
+    allowed = f"a number {low} and <= {hi}" if hi is not None else f"a number {low}"
+
+    def check(v: Any) -> float:
+        if not _is_number(v) or not math.isfinite(v):
+            raise _Bad(allowed)
+        if (v <= lo if lo_open else v < lo) or (hi is not None and v > hi):
+            raise _Bad(allowed)
+        return float(v)
+    return check
+
+
+def optional(inner: Check) -> Check:
+    def check(v: Any) -> Any:
+        return None if v is None else inner(v)
+    return check
+
+
+def names() -> Check:
+    def check(v: Any) -> tuple[str, ...]:
+        if not isinstance(v, (list, tuple)) or not v or not all(isinstance(x, str) for x in v):
+            raise _Bad("a non-empty list of names")
+        if len(set(v)) != len(v):
+            raise _Bad("a list of names without repetitions")
+        return tuple(v)
+    return check
+
+
+def numbers(lo: float, hi: float) -> Check:
+    def check(v: Any) -> tuple[float, ...]:
+        if not isinstance(v, (list, tuple)) or not v:
+            raise _Bad(f"a non-empty list of numbers from {lo} to {hi}")
+        one = number(lo, hi)
+        try:
+            return tuple(one(x) for x in v)
+        except _Bad:
+            raise _Bad(f"a non-empty list of numbers from {lo} to {hi}") from None
+    return check
+
+
+def interval() -> Check:
+    def check(v: Any) -> tuple[float, float]:
+        if (
+            not isinstance(v, (list, tuple))
+            or len(v) != 2
+            or not all(_is_number(x) and math.isfinite(x) for x in v)
+            or not v[0] < v[1]
+        ):
+            raise _Bad("a list [min, max] of two finite numbers with min < max")
+        return (float(v[0]), float(v[1]))
+    return check
+
+
+def spec(default: Any, check: Check, doc: str) -> Any:
+    """A section field: its default, its check and one line of documentation."""
+    return field(default=default, metadata={"check": check, "doc": doc})
+
+
+@dataclass(frozen=True)
+class RobotSection:
+    name: str = spec("darwin-op", text(), "robot model (see robots/)")
+    arms: str = spec("straight", text(), "initial arm pose: 'straight' or 'bent' (Table 4.1)")
+    legs: str = spec("walk-ready", text(), "initial leg pose")
+
+
+@dataclass(frozen=True)
+class ControllerSection:
+    kind: str = spec("ctrnn", choice("ctrnn"), "controller type")
+    inputs: tuple[str, ...] = spec(INPUTS[16], names(), "input neurons: sensor names (Table 4.2)")
+    hidden: int = spec(5, integer(0, 64), "number of hidden neurons")
+    outputs: tuple[str, ...] = spec(OUTPUTS[10], names(), "output neurons: servo names or 'cpg'")
+    tau: tuple[float, float] = spec((1.0, 100.0), interval(), "time-constant range (Table 3.1)")
+    bias: tuple[float, float] = spec((-1.0, 1.0), interval(), "hidden-bias range (Table 3.1)")
+    weight: tuple[float, float] = spec((-5.0, 5.0), interval(), "weight range (Table 3.1)")
+
+
+@dataclass(frozen=True)
+class FitnessSection:
+    version: str = spec("F4", choice(*FITNESS_VERSIONS), "fitness function (SPEC 4)")
+    h_min: float | None = spec(None, optional(number(0.0, 1.0)),
+                               "end when the torso origin is below this (m); default by version; 0 = never")
+    cod_speed: float | None = spec(None, optional(number(0.0, 1.0)),
+                                   "circle-of-death growth (m/s); default by version; 0 = off")
+    cod_start_s: float = spec(1.0, number(0.0, 60.0), "circle-of-death checked from this time on (s)")
+    slopes_deg: tuple[float, ...] = spec((0.0,), numbers(-30.0, 30.0), "one evaluation per ground slope (deg)")
+    slope_aggregate: str = spec("mean", choice("mean", "min"), "how slope fitnesses combine")
+
+    def __post_init__(self) -> None:
+        # Resolve version-dependent defaults once, so the stored experiment is explicit.
+        if self.h_min is None:
+            object.__setattr__(self, "h_min", DEFAULT_H_MIN.get(self.version, 0.17))
+        if self.cod_speed is None:
+            object.__setattr__(self, "cod_speed", DEFAULT_COD_SPEED.get(self.version, 0.0))
+
+
+@dataclass(frozen=True)
+class EvolutionSection:
+    strategy: str = spec("grid-tournament", choice("grid-tournament"), "selection strategy")
+    rows: int = spec(7, integer(2, 1000), "population grid rows")
+    cols: int = spec(8, integer(2, 1000), "population grid columns")
+    seed: int | None = spec(None, optional(integer(0, 2**63 - 1)), "RNG seed; drawn and stored if unset")
+    mutation_rate: float = spec(0.2, number(0.0, 1.0), "probability that a mutable locus mutates")
+    p_small: float = spec(0.6, number(0.0, 1.0), "probability of the +-small uniform case")
+    p_medium: float = spec(0.2, number(0.0, 1.0), "probability of the +-medium uniform case")
+    small: float = spec(0.01, number(0.0, 1.0), "small uniform step, fraction of the range")
+    medium: float = spec(0.04, number(0.0, 1.0), "medium uniform step, fraction of the range")
+    sigma: float = spec(0.10, number(0.0, 10.0), "Gaussian sigma, fraction of the range")
+    max_attempts: int = spec(3, integer(1, 100), "evaluation attempts before an individual is marked failed")
+
+
+@dataclass(frozen=True)
+class SimulationSection:
+    frame_s: float = spec(0.032, number(0.001, 1.0), "controller period (s)")
+    frames: int = spec(640, integer(1, 1_000_000), "frames per evaluation")
+    substeps: int = spec(2, integer(1, 100), "physics steps per frame")
+    solver_iterations: int = spec(20, integer(1, 1000), "constraint-solver iterations per step")
+    friction: float = spec(1.0, number(0.0, 10.0), "foot-ground friction coefficient")
+
+
+@dataclass(frozen=True)
+class StopSection:
+    tournaments: int | None = spec(None, optional(integer(1)), "stop after this many tournaments")
+    evaluations: int | None = spec(None, optional(integer(1)), "stop after this many evaluations")
+    wall_time_s: float | None = spec(None, optional(number(0.0, lo_open=True)), "stop after this wall time (s)")
+    fitness: float | None = spec(None, optional(number(-1e300)), "stop when the best fitness reaches this")
+
+
+SECTIONS: dict[str, type] = {
+    "robot": RobotSection,
+    "controller": ControllerSection,
+    "fitness": FitnessSection,
+    "evolution": EvolutionSection,
+    "simulation": SimulationSection,
+    "stop": StopSection,
+}
+TOP_LEVEL = ("preset", "description", *SECTIONS)
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """A validated experiment; sections are frozen dataclasses."""
+
+    description: str
+    robot: RobotSection
+    controller: ControllerSection
+    fitness: FitnessSection
+    evolution: EvolutionSection
+    simulation: SimulationSection
+    stop: StopSection
+    source: str = field(default="", compare=False)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain data of every section (what the hash covers and the run directory stores)."""
+        out: dict[str, Any] = {"description": self.description}
+        for name in SECTIONS:
+            out[name] = _plain(asdict(getattr(self, name)))
+        return out
+
+    @property
+    def hash(self) -> str:
+        text = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+    @property
+    def layout(self) -> str:
+        """Identity of the genome layout: a hash of the controller section."""
+        return layout_id(_plain(asdict(self.controller)))
+
+    @property
+    def shape(self) -> CTRNNShape:
+        c = self.controller
+        return CTRNNShape(len(c.inputs), c.hidden, len(c.outputs), c.tau, c.bias, c.weight)
+
+    def template(self) -> GenomeTemplate:
+        return self.shape.template(self.layout)
+
+    def summary(self) -> str:
+        """One line in the columns of Table 4.1."""
+        c, f = self.controller, self.fitness
+        used = " (used)" if any(s in c.outputs for s in ARM_SERVOS) else ""
+        h_min = f"{f.h_min * 100:.0f}cm" if f.h_min else "none"
+        cod = f"{f.cod_speed:g}m/s" if f.cod_speed else "off"
+        slopes = "flat" if f.slopes_deg == (0.0,) else "/".join(f"{s:+g}" for s in f.slopes_deg) + "deg"
+        return (
+            f"{len(c.inputs)}/{c.hidden}/{len(c.outputs)}  arms {self.robot.arms}{used}  "
+            f"CPG {'yes' if CPG in c.inputs else 'no'}  h_min {h_min}  COD {cod}  slope {slopes}  "
+            f"{f.version}"
+        )
+
+    def to_toml(self) -> str:
+        """The experiment as a TOML file that loads back to an equal experiment."""
+        lines = [f"description = {_toml_value(self.description)}"]
+        for name, section in self.to_dict().items():
+            if name == "description":
+                continue
+            lines.append(f"\n[{name}]")
+            lines += [f"{k} = {_toml_value(v)}" for k, v in section.items() if v is not None]
+        return "\n".join(lines) + "\n"
+
+
+def _plain(data: dict[str, Any]) -> dict[str, Any]:
+    return {k: list(v) if isinstance(v, tuple) else v for k, v in data.items()}
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(v)
+    if isinstance(v, str):
+        return json.dumps(v)  # a JSON string is a valid TOML basic string
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise TypeError(f"cannot write {v!r} as TOML")
+
+
+# ------------------------------------------------------------------------------------------
+# Presets and loading
+
+
+def preset_names() -> list[str]:
+    """Names of the shipped presets, in Table 4.1 order (files starting with '_' are hidden)."""
+    files = resources.files(__package__).joinpath("presets")
+    found = [p.name[:-5] for p in files.iterdir() if p.name.endswith(".toml") and not p.name.startswith("_")]
+
+    def order(name: str) -> tuple[str, int, str]:
+        head, _, rest = name.partition("-e")
+        digits = rest[: len(rest) - len(rest.lstrip("0123456789"))]
+        return (head, int(digits) if digits else -1, rest)
+
+    return sorted(found, key=order)
+
+
+def _preset_text(name: str) -> str | None:
+    path = resources.files(__package__).joinpath("presets", f"{name}.toml")
+    return path.read_text() if path.is_file() else None
+
+
+def _parse_toml(text: str, source: str) -> dict[str, Any]:
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError("toml", source, f"valid TOML ({err})") from None
+
+
+def _read_raw(spec_: str, seen: tuple[str, ...] = ()) -> tuple[dict[str, Any], str]:
+    """Reads an experiment (preset name or TOML path) with its preset chain merged in."""
+    path = Path(spec_)
+    if spec_.endswith(".toml") or path.is_file():
+        if not path.is_file():
+            raise ConfigError("experiment", spec_, "an existing TOML file or a preset name (see `evofarm presets`)")
+        try:
+            text_ = path.read_text()
+        except (OSError, UnicodeDecodeError) as err:
+            raise ConfigError("experiment", spec_, f"a readable UTF-8 TOML file ({err})") from None
+        source = str(path)
+    else:
+        text_ = _preset_text(spec_)
+        if text_ is None:
+            raise ConfigError(
+                "experiment", spec_, "a preset name (" + ", ".join(preset_names()) + ") or a TOML file path"
+            )
+        source = spec_
+    raw = _parse_toml(text_, source)
+    base = raw.pop("preset", None)
+    if base is None:
+        return raw, source
+    if not isinstance(base, str):
+        raise ConfigError("preset", base, "a preset name (a string)", source)
+    if base in seen or base == spec_:
+        raise ConfigError("preset", base, "a preset that does not inherit from itself", source)
+    if _preset_text(base) is None:
+        raise ConfigError("preset", base, "one of " + ", ".join(preset_names()), source)
+    parent, _ = _read_raw(base, (*seen, spec_))
+    return merge(parent, raw, source), source
+
+
+def merge(base: dict[str, Any], over: dict[str, Any], source: str = "") -> dict[str, Any]:
+    """Overrides ``base`` with ``over``, key by key within each section."""
+    out = {k: dict(v) if isinstance(v, dict) else v for k, v in base.items()}
+    for key, value in over.items():
+        if key in SECTIONS:
+            if not isinstance(value, dict):
+                raise ConfigError(key, value, "a [section] table", source)
+            out.setdefault(key, {})
+            out[key] = {**out[key], **value}
+        else:
+            out[key] = value
+    return out
+
+
+def load_experiment(spec_: str, catalog: Mapping[str, RobotInfo]) -> Experiment:
+    """Loads a preset name or TOML path, resolves its presets and validates it.
+
+    Raises:
+        ConfigError: the file is missing or not TOML; an unknown section or key; a wrong type
+            or out-of-range value; a name the robot does not have.
+    """
+    raw, source = _read_raw(spec_)
+    return experiment_from_dict(raw, catalog, source)
+
+
+def experiment_from_dict(raw: Mapping[str, Any], catalog: Mapping[str, RobotInfo], source: str = "") -> Experiment:
+    """Validates plain data (a parsed TOML file without its ``preset`` key)."""
+    for key in raw:
+        if key not in TOP_LEVEL:
+            raise ConfigError(key, raw[key], "a known key: " + ", ".join(TOP_LEVEL), source)
+    description = raw.get("description", "")
+    if not isinstance(description, str):
+        raise ConfigError("description", description, "a string", source)
+    built: dict[str, Any] = {}
+    for name, cls in SECTIONS.items():
+        table = raw.get(name, {})
+        if not isinstance(table, dict):
+            raise ConfigError(name, table, "a [section] table", source)
+        built[name] = _build_section(name, cls, table, source)
+    exp = Experiment(description=description, source=source, **built)
+    _check_consistency(exp, catalog, source)
+    return exp
+
+
+def _build_section(name: str, cls: type, table: Mapping[str, Any], source: str) -> Any:
+    known = {f.name: f for f in fields(cls)}
+    values = {}
+    for key, value in table.items():
+        if key not in known:
+            raise ConfigError(f"{name}.{key}", value, "a known key: " + ", ".join(known), source)
+        try:
+            values[key] = known[key].metadata["check"](value)
+        except _Bad as bad:
+            raise ConfigError(f"{name}.{key}", value, str(bad), source) from None
+    return cls(**values)
+
+
+def _check_consistency(exp: Experiment, catalog: Mapping[str, RobotInfo], source: str) -> None:
+    robot = catalog.get(exp.robot.name)
+    if robot is None:
+        raise ConfigError("robot.name", exp.robot.name, "one of " + ", ".join(map(repr, catalog)), source)
+    if exp.robot.arms not in robot.arm_poses:
+        raise ConfigError("robot.arms", exp.robot.arms, "one of " + ", ".join(map(repr, robot.arm_poses)), source)
+    if exp.robot.legs not in robot.leg_poses:
+        raise ConfigError("robot.legs", exp.robot.legs, "one of " + ", ".join(map(repr, robot.leg_poses)), source)
+    c = exp.controller
+    for key, given, allowed in (("inputs", c.inputs, robot.input_names), ("outputs", c.outputs, robot.output_names)):
+        for n in given:
+            if n not in allowed:
+                raise ConfigError(f"controller.{key}", n, f"a {robot.name} name: " + ", ".join(allowed), source)
+    if CPG in c.outputs and CPG not in c.inputs:
+        raise ConfigError("controller.outputs", "cpg", "'cpg' only with a 'cpg' input (it sets its phase)", source)
+    e = exp.evolution
+    if e.p_small + e.p_medium > 1.0:
+        raise ConfigError("evolution.p_medium", e.p_medium, f"at most {1.0 - e.p_small:g} (p_small + p_medium <= 1)", source)

@@ -1,0 +1,128 @@
+"""Provides the genome: a flat string of loci (seed 002, section 3.2.2).
+
+Each locus has a value, a minimum, a maximum and a mutable flag, stored as four numpy arrays.
+A genome knows nothing of what it encodes; a controller layout interprets it. Serialised
+genomes carry their values and the identity of their layout (a hash of the controller
+description), never Python objects: the bounds and flags come from the layout on the other side.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .errors import ValidationError
+
+
+def layout_id(description: dict[str, Any]) -> str:
+    """Returns a short, stable hash of a controller description (plain data)."""
+    text = json.dumps(description, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+@dataclass(frozen=True, eq=False)
+class Genome:
+    """A string of loci with bounds and mutable flags.
+
+    Attributes:
+        values: float64 array of locus values.
+        lo: float64 array of minima.
+        hi: float64 array of maxima.
+        mutable: bool array; immutable loci are never changed by a mutator.
+        layout: identity of the layout that gave the bounds (see `layout_id`).
+    """
+
+    values: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    mutable: np.ndarray
+    layout: str
+
+    def __post_init__(self) -> None:
+        n = len(self.values)
+        for name in ("lo", "hi", "mutable"):
+            if len(getattr(self, name)) != n:
+                raise ValueError(f"genome {name} has {len(getattr(self, name))} loci, values {n}")
+
+    def __len__(self) -> int:
+        return len(self.values)
+
+    def with_values(self, values: np.ndarray) -> Genome:
+        """Returns a genome of the same layout with other values."""
+        return Genome(np.asarray(values, dtype=np.float64), self.lo, self.hi, self.mutable, self.layout)
+
+    def to_wire(self) -> dict[str, Any]:
+        """Returns plain, msgpack-able data: the layout id and the values as a list of floats."""
+        return {"layout": self.layout, "values": [float(v) for v in self.values]}
+
+    def __eq__(self, other: object) -> bool:
+        return (
+            isinstance(other, Genome)
+            and self.layout == other.layout
+            and np.array_equal(self.values, other.values)
+            and np.array_equal(self.lo, other.lo)
+            and np.array_equal(self.hi, other.hi)
+            and np.array_equal(self.mutable, other.mutable)
+        )
+
+    __hash__ = None  # mutable numpy content: not hashable
+
+
+@dataclass(frozen=True)
+class GenomeTemplate:
+    """The loci bounds and flags of one layout; makes, checks and decodes genomes' values."""
+
+    lo: np.ndarray
+    hi: np.ndarray
+    mutable: np.ndarray
+    layout: str
+
+    def __len__(self) -> int:
+        return len(self.lo)
+
+    def random(self, rng: np.random.Generator) -> Genome:
+        """Returns a genome whose mutable loci are uniform in their range.
+
+        Immutable loci start at the middle of their range (their value is the layout's).
+        """
+        values = (self.lo + self.hi) / 2.0
+        draw = rng.uniform(self.lo, self.hi)
+        values = np.where(self.mutable, draw, values)
+        return self.make(values)
+
+    def make(self, values: np.ndarray) -> Genome:
+        return Genome(np.asarray(values, dtype=np.float64).copy(), self.lo, self.hi, self.mutable, self.layout)
+
+    def from_wire(self, data: Any) -> Genome:
+        """Checks received genome data against this layout and returns the genome.
+
+        Raises:
+            ValidationError: not a map with ``layout`` and ``values``; another layout; wrong
+                number of loci; a value that is not a finite number; a value out of bounds.
+        """
+        if not isinstance(data, dict) or "layout" not in data or "values" not in data:
+            raise ValidationError("genome must be a map with 'layout' and 'values'")
+        if data["layout"] != self.layout:
+            raise ValidationError(f"genome layout {data['layout']!r} is not this experiment's {self.layout!r}")
+        raw = data["values"]
+        if not isinstance(raw, (list, tuple)):
+            raise ValidationError("genome values must be a list of numbers")
+        if len(raw) != len(self):
+            raise ValidationError(f"genome has {len(raw)} loci, the layout has {len(self)}")
+        if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in raw):
+            raise ValidationError("genome values must all be numbers")
+        values = np.asarray(raw, dtype=np.float64)
+        if not np.all(np.isfinite(values)):
+            bad = int(np.flatnonzero(~np.isfinite(values))[0])
+            raise ValidationError(f"genome locus {bad} is not finite ({values[bad]!r})")
+        outside = (values < self.lo) | (values > self.hi)
+        if np.any(outside):
+            bad = int(np.flatnonzero(outside)[0])
+            raise ValidationError(
+                f"genome locus {bad} = {values[bad]!r} is outside [{self.lo[bad]}, {self.hi[bad]}]"
+            )
+        return self.make(values)

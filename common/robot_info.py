@@ -1,0 +1,65 @@
+"""Provides `RobotInfo`: what the pure core needs to know about a robot, as plain data.
+
+The experiment validator checks sensor and servo names against it, and the controller scales
+inputs and maps outputs with it. The robot packages under ``robots/`` fill it in from their
+figure tables; nothing here touches a simulator.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Mapping
+
+# Controller input/output name of the CPG: an input neuron fed with sin(frame * 0.1 + o_sinus)
+# and an output neuron giving o_sinus (seed 002, section 3.6.2).
+CPG = "cpg"
+
+
+@dataclass(frozen=True)
+class RobotInfo:
+    """A robot's servos, sensors and named poses.
+
+    Attributes:
+        name: the name experiments use (``[robot] name``).
+        servos: servo names in model order.
+        servo_range: servo name -> (lower, upper) limit in rad; also the input scaling of its angle.
+        sensors: non-servo sensor name -> (low, high) range mapped onto [-1, 1] for the network.
+        leg_poses: leg pose name -> servo angles.
+        arm_poses: arm pose name -> servo angles.
+        base_pose: angles of every servo; poses override it.
+    """
+
+    name: str
+    servos: tuple[str, ...]
+    servo_range: Mapping[str, tuple[float, float]]
+    sensors: Mapping[str, tuple[float, float]]
+    leg_poses: Mapping[str, Mapping[str, float]]
+    arm_poses: Mapping[str, Mapping[str, float]]
+    base_pose: Mapping[str, float] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        for name in ("servo_range", "sensors", "leg_poses", "arm_poses", "base_pose"):
+            object.__setattr__(self, name, MappingProxyType(dict(getattr(self, name))))
+
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        return (*self.servos, *self.sensors, CPG)
+
+    @property
+    def output_names(self) -> tuple[str, ...]:
+        return (*self.servos, CPG)
+
+    def initial_pose(self, legs: str, arms: str) -> dict[str, float]:
+        """Angles of every servo at the start of an evaluation."""
+        pose = dict(self.base_pose)
+        pose.update(self.leg_poses[legs])
+        pose.update(self.arm_poses[arms])
+        return pose
+
+    def input_range(self, name: str) -> tuple[float, float]:
+        if name in self.servo_range:
+            return self.servo_range[name]
+        if name == CPG:
+            return (-1.0, 1.0)
+        return self.sensors[name]

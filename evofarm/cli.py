@@ -1,0 +1,103 @@
+"""Provides the `evofarm` command line: one parser, one table of subcommands, one error wrapper.
+
+Every user mistake (`ConfigError`, a bad flag) becomes one line on stderr and exit status 2;
+a run-time failure exit status 1; Ctrl-C 130. ``--traceback`` shows the Python traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Callable, Sequence, TextIO
+
+from .exit_codes import ExitStatus
+
+
+class UsageError(Exception):
+    """A command-line argument is wrong (exit status 2)."""
+
+
+def load(spec: str):
+    """Loads an experiment (preset name or TOML path) against the shipped robots."""
+    from evofarm.common.experiment import load_experiment
+    from evofarm.robots import catalog
+
+    return load_experiment(spec, catalog())
+
+
+def cmd_presets(args: argparse.Namespace, out: TextIO) -> int:
+    from evofarm.common.experiment import preset_names
+
+    if args.name:
+        out.write(load(args.name).to_toml())
+        return ExitStatus.SUCCESS
+    names = preset_names()
+    width = max(map(len, names))
+    for name in names:
+        exp = load(name)
+        out.write(f"{name:<{width}}  {exp.summary()}\n")
+    return ExitStatus.SUCCESS
+
+
+def cmd_not_built(args: argparse.Namespace, out: TextIO) -> int:
+    if getattr(args, "experiment", None):
+        load(args.experiment)  # a bad experiment is still reported as such
+    sys.stderr.write(f"evofarm {args.command}: not built yet (see the README's status section)\n")
+    return ExitStatus.ERROR
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line and status 2, as for every other user mistake
+        raise UsageError(f"{self.prog}: {message}")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="evofarm", description="Distributed evolution of walking controllers.")
+    parser.add_argument("--traceback", action="store_true", help="show Python tracebacks on errors")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+
+    p = sub.add_parser("presets", help="list the shipped experiments (or print one as TOML)")
+    p.add_argument("name", nargs="?", help="a preset or TOML file to print fully resolved")
+    p.set_defaults(func=cmd_presets)
+
+    for name, text in (("run", "server + embedded router + local workers"), ("server", "the evolution server")):
+        p = sub.add_parser(name, help=text)
+        p.add_argument("experiment", help="preset name, TOML file or run directory")
+        p.set_defaults(func=cmd_not_built)
+    for name, text in (
+        ("worker", "evaluation worker processes"),
+        ("dashboard", "the terminal dashboard"),
+        ("status", "a farm's state"),
+    ):
+        p = sub.add_parser(name, help=text)
+        p.set_defaults(func=cmd_not_built)
+    return parser
+
+
+
+
+def main(argv: Sequence[str] | None = None, out: TextIO | None = None) -> int:
+    """Runs one command; returns its exit status."""
+    from evofarm.common.errors import EvofarmError
+
+    out = out or sys.stdout
+    argv = list(sys.argv[1:] if argv is None else argv)
+    show_traceback = "--traceback" in argv
+    try:
+        args = build_parser().parse_args(argv)
+        return int(args.func(args, out))
+    except SystemExit as done:  # --help
+        return int(done.code or 0)
+    except KeyboardInterrupt:
+        sys.stderr.write("evofarm: interrupted\n")
+        return ExitStatus.CTRL_C
+    except (UsageError, EvofarmError) as err:
+        if show_traceback:
+            raise
+        from evofarm.common.errors import ConfigError
+
+        status = ExitStatus.USAGE if isinstance(err, (UsageError, ConfigError)) else ExitStatus.ERROR
+        prefix = "" if isinstance(err, UsageError) else "evofarm: "
+        sys.stderr.write(f"{prefix}{err}\n")
+        return status

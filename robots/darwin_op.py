@@ -1,0 +1,65 @@
+"""Provides the DARwIn-OP's servos, sensors and poses, read from its figure table.
+
+``darwin-op-figures.json`` holds public figures of the robot (masses, link offsets, joint limits,
+poses; see ``../shared/robots/darwin-op-figures.md`` for their sources and frames). The URDF
+generator (`urdf_gen`) and the evaluation both read them through this module.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from functools import lru_cache
+from importlib import resources
+from typing import Any
+
+from evofarm.common.robot_info import RobotInfo
+
+NAME = "darwin-op"
+FIGURES_FILE = "darwin-op-figures.json"
+
+# Input scaling of the IMU: the Webots model's sensor ranges (figures' "reading" fields):
+# accelerometer +-4 g, gyroscope +-27.925 rad/s, both mapped onto [-1, 1].
+ACCEL_RANGE = 4 * 9.81
+GYRO_RANGE = 27.925
+
+
+@lru_cache(maxsize=1)
+def figures() -> dict[str, Any]:
+    """The figure table as plain data."""
+    return json.loads(resources.files(__package__).joinpath(FIGURES_FILE).read_text())
+
+
+def _arm_poses(fig: dict[str, Any]) -> dict[str, dict[str, float]]:
+    joints = fig["joints"]
+    walk = fig["standing_pose"]["walk_ready"]["angles"]
+    bent = {j: walk[j] for j in ("ShoulderR", "ShoulderL", "ArmUpperR", "ArmUpperL", "ArmLowerR", "ArmLowerL")}
+    # Straight: upper arms hanging along the body (at zero they are abducted 45 deg; the roll
+    # limits stop at about 39 deg), elbows straight (at zero they are bent 90 deg), no pitch.
+    roll = min(math.pi / 4, -joints["ArmUpperR"]["lower"], joints["ArmUpperL"]["upper"])
+    straight = {
+        "ShoulderR": 0.0, "ShoulderL": 0.0,
+        "ArmUpperR": -roll, "ArmUpperL": roll,
+        "ArmLowerR": -math.pi / 2, "ArmLowerL": math.pi / 2,
+    }
+    return {"straight": straight, "bent": bent}
+
+
+@lru_cache(maxsize=1)
+def info() -> RobotInfo:
+    """The DARwIn-OP as the pure core sees it."""
+    fig = figures()
+    joints = fig["joints"]
+    sensors = {f"accel_{a}": (-ACCEL_RANGE, ACCEL_RANGE) for a in "xyz"}
+    sensors.update({f"gyro_{a}": (-GYRO_RANGE, GYRO_RANGE) for a in "xyz"})
+    walk = dict(fig["standing_pose"]["walk_ready"]["angles"])
+    legs = {k: v for k, v in walk.items() if not k.startswith(("Shoulder", "Arm", "Neck", "Head"))}
+    return RobotInfo(
+        name=NAME,
+        servos=tuple(joints),
+        servo_range={j: (v["lower"], v["upper"]) for j, v in joints.items()},
+        sensors=sensors,
+        leg_poses={"walk-ready": legs},
+        arm_poses=_arm_poses(fig),
+        base_pose=walk,
+    )

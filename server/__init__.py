@@ -1,0 +1,1 @@
+"""Provides the population, selection strategies, stop conditions and the farm service."""

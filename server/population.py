@@ -1,0 +1,79 @@
+"""Provides the population grid: individuals on a toroidal grid (seed 002, section 3.2.1).
+
+A grid of ``rows x cols`` cells (7 x 8 by default) each holds one individual. A tournament
+window is a 2x2 block anchored at a cell; windows wrap around the edges, so every cell lies in
+four windows.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from evofarm.common.genome import Genome
+
+
+@dataclass
+class Individual:
+    """One cell's occupant.
+
+    Attributes:
+        id: unique within a run, counting from 0.
+        genome: what it is.
+        parents: ids of the individual(s) it was mutated from (empty for the initial ones).
+        born: the tournament it was born in (0 for the initial population).
+        fitness: None until evaluated (and for a failed individual).
+        failed: evaluation failed too often; ranks below every fitness.
+        details: the evaluation's components (alpha, beta, ..., termination reason).
+    """
+
+    id: int
+    genome: Genome
+    parents: tuple[int, ...] = ()
+    born: int = 0
+    fitness: float | None = None
+    failed: bool = False
+    details: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def evaluated(self) -> bool:
+        return self.fitness is not None or self.failed
+
+    @property
+    def rank_value(self) -> float:
+        """What tournaments compare: a failed individual is lower than any fitness."""
+        return float("-inf") if self.failed or self.fitness is None else self.fitness
+
+
+class Grid:
+    """Cells in row-major order with toroidal 2x2 windows."""
+
+    def __init__(self, rows: int, cols: int, cells: list[Individual]):
+        if rows < 2 or cols < 2:
+            raise ValueError(f"a grid needs at least 2x2 cells for its windows, got {rows}x{cols}")
+        if len(cells) != rows * cols:
+            raise ValueError(f"{rows}x{cols} grid needs {rows * cols} cells, got {len(cells)}")
+        self.rows, self.cols, self.cells = rows, cols, cells
+
+    def __len__(self) -> int:
+        return len(self.cells)
+
+    def index(self, row: int, col: int) -> int:
+        return (row % self.rows) * self.cols + (col % self.cols)
+
+    def position(self, index: int) -> tuple[int, int]:
+        return divmod(index, self.cols)
+
+    def window(self, anchor: int) -> tuple[int, int, int, int]:
+        """The four cells of the window whose top-left cell is ``anchor``."""
+        r, c = self.position(anchor)
+        return (self.index(r, c), self.index(r, c + 1), self.index(r + 1, c), self.index(r + 1, c + 1))
+
+    def windows_of(self, cell: int) -> tuple[int, ...]:
+        """Anchors of the four windows containing ``cell`` (fewer on a 2-wide grid, no repeats)."""
+        r, c = self.position(cell)
+        anchors = (self.index(r, c), self.index(r - 1, c), self.index(r, c - 1), self.index(r - 1, c - 1))
+        return tuple(dict.fromkeys(anchors))
+
+    def window_ready(self, anchor: int) -> bool:
+        return all(self.cells[i].evaluated for i in self.window(anchor))

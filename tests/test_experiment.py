@@ -1,0 +1,184 @@
+"""Experiments: presets, inheritance, validation and the command line's answers."""
+
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from evofarm.common.errors import ConfigError
+from evofarm.common.experiment import load_experiment, preset_names
+
+TABLE_4_1 = {  # E: (I, H, O, arms, cpg, h_min, cod, sloped, fitness)
+    1: (16, 5, 10, "bent", False, 0.17, 0.0, False, "F1"),
+    2: (16, 0, 10, "bent", False, 0.17, 0.0, False, "F2"),
+    3: (16, 5, 10, "bent", False, 0.0, 0.0, True, "F2"),
+    4: (16, 0, 10, "bent", False, 0.0, 0.0, True, "F2"),
+    5: (7, 5, 8, "bent", True, 0.17, 0.0, False, "F2"),
+    6: (14, 5, 8, "bent", False, 0.17, 0.0, False, "F2"),
+    7: (16, 5, 10, "straight", False, 0.17, 0.05, False, "F3"),
+    8: (14, 5, 8, "straight", False, 0.17, 0.05, False, "F3"),
+    9: (14, 9, 8, "straight", False, 0.17, 0.05, False, "F3"),
+    10: (7, 5, 8, "straight", True, 0.17, 0.05, False, "F3"),
+    11: (7, 0, 10, "straight", True, 0.27, 0.05, False, "F4"),
+    12: (16, 0, 10, "straight", False, 0.27, 0.05, False, "F4"),
+    13: (16, 2, 10, "straight", False, 0.27, 0.05, False, "F4"),
+    14: (16, 3, 10, "straight", False, 0.27, 0.05, False, "F4"),
+    15: (16, 4, 10, "straight", False, 0.27, 0.05, False, "F4"),
+    16: (16, 5, 10, "straight", False, 0.27, 0.05, False, "F4"),
+    17: (16, 10, 10, "straight", False, 0.27, 0.05, False, "F4"),
+}
+
+
+def test_all_18_presets_are_listed():
+    names = preset_names()
+    assert sorted(names) == sorted([f"darwin-e{i}" for i in range(1, 18)] + ["darwin-e16-f5"])
+    assert names[0] == "darwin-e1" and names.index("darwin-e16-f5") == names.index("darwin-e16") + 1
+
+
+@pytest.mark.parametrize("e", sorted(TABLE_4_1))
+def test_presets_reproduce_table_4_1(robots, e):
+    i, h, o, arms, cpg, h_min, cod, sloped, fit = TABLE_4_1[e]
+    exp = load_experiment(f"darwin-e{e}", robots)
+    c = exp.controller
+    assert (len(c.inputs), c.hidden, len(c.outputs)) == (i, h, o)
+    assert exp.robot.arms == arms
+    assert ("cpg" in c.inputs) == cpg
+    assert exp.fitness.h_min == h_min and exp.fitness.cod_speed == cod and exp.fitness.version == fit
+    assert (exp.fitness.slopes_deg == (-0.5, 0.0, 0.5)) == sloped
+    assert (exp.evolution.rows, exp.evolution.cols) == (7, 8)
+
+
+def test_e16_f5_differs_from_e16_only_in_the_fitness_version(robots):
+    a, b = load_experiment("darwin-e16", robots), load_experiment("darwin-e16-f5", robots)
+    assert b.fitness.version == "F5"
+    da, db = a.to_dict(), b.to_dict()
+    da["fitness"].pop("version"), db["fitness"].pop("version"), da.pop("description"), db.pop("description")
+    assert da == db
+
+
+def test_table_4_2_inputs_and_outputs(robots):
+    e16 = load_experiment("darwin-e16", robots).controller
+    assert e16.inputs[:2] == ("ShoulderR", "ShoulderL") and e16.inputs[-6:] == (
+        "accel_x", "accel_y", "accel_z", "gyro_x", "gyro_y", "gyro_z")
+    assert set(e16.outputs) == set(e16.inputs[:10])
+    e8 = load_experiment("darwin-e8", robots).controller
+    assert not any(n.startswith("Shoulder") for n in e8.inputs + e8.outputs)
+
+
+def write(tmp_path, text, name="exp.toml"):
+    p = tmp_path / name
+    p.write_text(textwrap.dedent(text))
+    return str(p)
+
+
+def test_file_inherits_a_preset_and_overrides_key_by_key(tmp_path, robots):
+    path = write(tmp_path, """
+        preset = "darwin-e16"
+        [controller]
+        hidden = 9
+        [evolution]
+        rows = 4
+        """)
+    exp = load_experiment(path, robots)
+    assert exp.controller.hidden == 9 and len(exp.controller.inputs) == 16
+    assert (exp.evolution.rows, exp.evolution.cols) == (4, 8)
+    assert exp.fitness.version == "F4"
+
+
+def test_changing_the_version_changes_its_defaults(tmp_path, robots):
+    exp = load_experiment(write(tmp_path, 'preset = "darwin-e16"\n[fitness]\nversion = "F2"\n'), robots)
+    assert exp.fitness.h_min == 0.17 and exp.fitness.cod_speed == 0.0
+
+
+def test_to_toml_loads_back_to_the_same_experiment(tmp_path, robots):
+    for name in preset_names():
+        exp = load_experiment(name, robots)
+        again = load_experiment(write(tmp_path, exp.to_toml()), robots)
+        assert again == exp and again.hash == exp.hash
+
+
+def test_hash_and_layout_identity(robots):
+    e16, e17 = load_experiment("darwin-e16", robots), load_experiment("darwin-e17", robots)
+    f5 = load_experiment("darwin-e16-f5", robots)
+    assert e16.hash != f5.hash and e16.layout == f5.layout != e17.layout
+    assert len(e16.template()) == e16.shape.n_loci == 385
+
+
+@pytest.mark.parametrize(
+    "body, field, words",
+    [
+        ('[evolution]\nrowz = 7\n', "evolution.rowz", "a known key"),
+        ('[evolution]\nrows = 1\n', "evolution.rows", "an integer from 2"),
+        ('[evolution]\nrows = "7"\n', "evolution.rows", "an integer"),
+        ('[fitness]\nversion = "F9"\n', "fitness.version", "one of 'F1'"),
+        ('[robot]\nname = "nao"\n', "robot.name", "'darwin-op'"),
+        ('[robot]\narms = "up"\n', "robot.arms", "'straight'"),
+        ('[controller]\ninputs = ["Elbow"]\n', "controller.inputs", "darwin-op name"),
+        ('[controller]\noutputs = ["cpg"]\n', "controller.outputs", "only with a 'cpg' input"),
+        ('[controller]\ntau = [5, 1]\n', "controller.tau", "min < max"),
+        ('[simulation]\nframes = 0\n', "simulation.frames", "an integer from 1"),
+        ('[fitness]\nslopes_deg = []\n', "fitness.slopes_deg", "non-empty"),
+        ('[stop]\nwall_time_s = -1\n', "stop.wall_time_s", "> 0"),
+        ('colour = "red"\n', "colour", "a known key"),
+        ('evolution = 3\n', "evolution", "table"),
+        ('preset = "darwin-e99"\n', "preset", "darwin-e16"),
+        ('[evolution\nrows = 7\n', "toml", "valid TOML"),
+    ],
+)
+def test_bad_files_are_refused_naming_the_field(tmp_path, robots, body, field, words):
+    with pytest.raises(ConfigError) as err:
+        load_experiment(write(tmp_path, body), robots)
+    assert err.value.field == field
+    assert words in str(err.value)
+
+
+def test_missing_file_and_unknown_preset(robots):
+    with pytest.raises(ConfigError, match="existing TOML file"):
+        load_experiment("/no/such/file.toml", robots)
+    with pytest.raises(ConfigError, match="a preset name"):
+        load_experiment("darwin-e0", robots)
+
+
+def test_preset_must_be_a_name(tmp_path, robots):
+    with pytest.raises(ConfigError, match="preset name") as err:
+        load_experiment(write(tmp_path, "preset = 5\n"), robots)
+    assert err.value.field == "preset"
+
+
+def _cli(*args):
+    exe = Path(sys.executable).with_name("evofarm")
+    return subprocess.run([str(exe), *args], capture_output=True, text=True, timeout=60, env=dict(os.environ))
+
+
+def test_cli_lists_presets_with_table_columns():
+    done = _cli("presets")
+    assert done.returncode == 0, done.stderr
+    lines = done.stdout.strip().splitlines()
+    assert len(lines) == 18
+    e16 = next(line for line in lines if line.startswith("darwin-e16 "))
+    for part in ("16/5/10", "straight", "CPG no", "27cm", "0.05m/s", "flat", "F4"):
+        assert part in e16
+
+
+@pytest.mark.parametrize(
+    "body, needle",
+    [
+        ("[evolution]\nrowz = 7\n", "evolution.rowz"),
+        ("[evolution\n", "valid TOML"),
+        ('[robot]\nname = "nao"\n', "robot.name"),
+        ("[evolution]\nmutation_rate = 1.5\n", "evolution.mutation_rate"),
+    ],
+)
+def test_cli_turns_a_bad_file_into_one_line_and_status_2(tmp_path, body, needle):
+    done = _cli("presets", write(tmp_path, body))
+    assert done.returncode == 2
+    assert done.stderr.count("\n") == 1 and needle in done.stderr
+    assert "Traceback" not in done.stderr
+
+
+def test_cli_bad_argument_is_status_2():
+    done = _cli("presets", "--bogus")
+    assert done.returncode == 2 and "Traceback" not in done.stderr

@@ -1,0 +1,178 @@
+"""The grid population and local 2x2 tournament selection (seed 002, 3.2.4)."""
+
+import numpy as np
+import pytest
+
+from evofarm.common.genome import GenomeTemplate
+from evofarm.common.mutation import ConservativeGaussMutator
+from evofarm.server.population import Grid, Individual
+from evofarm.server.selection import GridTournament
+from evofarm.server.stop import StopCondition
+
+N_LOCI = 12
+TARGET = np.linspace(-0.8, 0.8, N_LOCI)
+
+
+def analytic_fitness(genome):
+    """A cheap fitness with its maximum 0 at TARGET."""
+    return -float(np.sum((genome.values - TARGET) ** 2))
+
+
+def make(seed=0, rows=7, cols=8):
+    t = GenomeTemplate(np.full(N_LOCI, -1.0), np.full(N_LOCI, 1.0), np.ones(N_LOCI, bool), "t")
+    return GridTournament(t, ConservativeGaussMutator(), rows, cols, np.random.default_rng(seed))
+
+
+def evaluate_all_pending(s, fitness=analytic_fitness):
+    """Evaluates the individuals pending now (their offspring wait for the next call)."""
+    batch = [s.ask() for _ in range(s.pending)]
+    return [s.tell(ind.id, fitness(ind.genome)) for ind in batch]
+
+
+def test_windows_wrap_around_the_edges():
+    g = Grid(7, 8, [None] * 56)
+    assert g.window(g.index(6, 7)) == (55, 48, 7, 0)
+    assert set(g.windows_of(0)) == {0, g.index(6, 0), g.index(0, 7), g.index(6, 7)}
+    for cell in range(56):
+        assert all(cell in g.window(a) for a in g.windows_of(cell))
+        assert len(g.windows_of(cell)) == 4
+
+
+def test_initial_population_is_pending_in_cell_order():
+    s = make()
+    assert s.pending == 56 and s.in_flight == 0
+    assert [s.ask().id for _ in range(3)] == [0, 1, 2]
+    assert s.in_flight == 3
+
+
+def test_tournament_waits_for_a_fully_evaluated_window():
+    s = make()
+    g = s.grid
+    window = g.window(g.index(3, 3))
+    for cell in window[:3]:
+        assert s.tell(g.cells[cell].id, 1.0).tournaments == []
+    out = s.tell(g.cells[window[3]].id, 2.0)
+    assert len(out.tournaments) == 1 and out.tournaments[0].anchor == g.index(3, 3)
+    assert s.tournaments == 1
+
+
+def test_tournament_keeps_winners_replaces_losers_and_touches_nothing_else():
+    s = make(seed=3)
+    g = s.grid
+    anchor = g.index(6, 7)  # the window wraps around both edges
+    window = g.window(anchor)
+    before = list(g.cells)
+    fitness = {window[0]: 4.0, window[1]: 1.0, window[2]: 3.0, window[3]: 2.0}
+    outs = [s.tell(g.cells[c].id, f) for c, f in fitness.items()]
+    rec = outs[-1].tournaments[0]
+    assert set(rec.winners) == {before[window[0]].id, before[window[2]].id}
+    assert set(rec.losers) == {before[window[1]].id, before[window[3]].id}
+    for cell in range(56):
+        if cell not in (window[1], window[3]):
+            assert g.cells[cell] is before[cell], f"cell {cell} changed"
+    assert g.cells[window[0]].fitness == 4.0 and g.cells[window[2]].fitness == 3.0
+    for cell in (window[1], window[3]):
+        child = g.cells[cell]
+        assert child.fitness is None and child.born == 1
+        (parent_id,) = child.parents
+        parent = before[window[0]] if parent_id == before[window[0]].id else before[window[2]]
+        assert parent_id in rec.winners
+        changed = np.mean(child.genome.values != parent.genome.values)
+        assert changed < 1.0, "a child is a mutated copy of its parent, not a new random genome"
+    # one child per winner
+    assert {g.cells[c].parents[0] for c in (window[1], window[3])} == set(rec.winners)
+    # the children are pending, last in line
+    assert s.pending == 56 - 4 + 2
+
+
+def test_ties_are_broken_by_the_seeded_rng():
+    winners = set()
+    for seed in range(30):
+        s = make(seed=seed)
+        g = s.grid
+        outs = [s.tell(g.cells[c].id, 1.0) for c in g.window(0)]
+        winners.add(outs[-1].tournaments[0].winners)
+    assert len(winners) > 1
+
+
+def test_same_seed_and_results_give_the_same_population():
+    a, b = make(seed=11), make(seed=11)
+    for s in (a, b):
+        for _ in range(4):
+            evaluate_all_pending(s)
+    assert a.tournaments == b.tournaments > 0
+    assert [c.id for c in a.grid.cells] == [c.id for c in b.grid.cells]
+    assert all(x.genome == y.genome and x.fitness == y.fitness for x, y in zip(a.grid.cells, b.grid.cells))
+    c = make(seed=12)
+    evaluate_all_pending(c)
+    assert any(x.genome != y.genome for x, y in zip(a.grid.cells, c.grid.cells))
+
+
+def test_progress_rows_every_grid_size_tournaments():
+    s = make(seed=5)
+    rows = []
+    while s.tournaments < 56 * 3:
+        for out in evaluate_all_pending(s):
+            rows += out.progress
+    assert [r.tournaments for r in rows][:3] == [56, 112, 168]
+    assert all(r.max_fitness >= r.mean_fitness for r in rows)
+
+
+def test_strategy_improves_an_analytic_fitness():
+    s = make(seed=21)
+    evaluate_all_pending(s)
+    first_best = s.best.fitness
+    while s.tournaments < 3000:
+        evaluate_all_pending(s)
+    assert s.best.fitness > first_best + 0.5 * abs(first_best), (first_best, s.best.fitness)
+    assert s.progress().mean_fitness > first_best
+
+
+def test_tell_refuses_misuse():
+    s = make()
+    ind = s.ask()
+    with pytest.raises(ValueError, match="finite"):
+        s.tell(ind.id, float("nan"))
+    s.tell(ind.id, 1.0)
+    with pytest.raises(ValueError, match="already evaluated"):
+        s.tell(ind.id, 1.0)
+    with pytest.raises(KeyError, match="not in the population"):
+        s.tell(10_000, 1.0)
+
+
+def test_requeue_puts_the_individual_first_in_line():
+    s = make()
+    a, b = s.ask(), s.ask()
+    s.requeue(b.id)
+    assert s.ask().id == b.id
+    with pytest.raises(KeyError):
+        s.requeue(999)
+    assert a.id == 0
+
+
+def test_failed_individuals_lose_every_tournament():
+    s = make(seed=2)
+    g = s.grid
+    window = g.window(0)
+    failed_id = g.cells[window[0]].id
+    s.tell_failed(failed_id, "simulation raised")
+    outs = [s.tell(g.cells[c].id, -1e9) for c in window[1:]]
+    rec = outs[-1].tournaments[0]
+    assert failed_id in rec.losers
+
+
+def test_stop_condition_reports_the_first_limit_reached():
+    stop = StopCondition(tournaments=10, evaluations=100, wall_time_s=5.0, fitness=3.0)
+    assert stop.reason(9, 99, 2.9, 4.9) is None
+    assert "tournaments" in stop.reason(10, 0, None, 0)
+    assert "evaluations" in stop.reason(0, 100, None, 0)
+    assert "wall time" in stop.reason(0, 0, None, 5.0)
+    assert "fitness" in stop.reason(0, 0, 3.0, 0)
+    assert StopCondition().reason(10**9, 10**9, 1e9, 1e9) is None
+
+
+def test_individual_rank_value():
+    ind = Individual(0, None)
+    assert ind.rank_value == float("-inf") and not ind.evaluated
+    ind.fitness = 1.5
+    assert ind.rank_value == 1.5

@@ -1,0 +1,1 @@
+"""Provides the headless PyBullet evaluation and the worker processes."""
