@@ -189,8 +189,8 @@ class EvolutionSection:
 class SimulationSection:
     frame_s: float = spec(0.032, number(0.001, 1.0), "controller period (s)")
     frames: int = spec(640, integer(1, 1_000_000), "frames per evaluation")
-    substeps: int = spec(2, integer(1, 100), "physics steps per frame")
-    solver_iterations: int = spec(20, integer(1, 1000), "constraint-solver iterations per step")
+    substeps: int = spec(3, integer(1, 100), "physics steps per frame")
+    solver_iterations: int = spec(15, integer(1, 1000), "constraint-solver iterations per step")
     friction: float = spec(1.0, number(0.0, 10.0), "foot-ground friction coefficient")
 
 

@@ -17,11 +17,19 @@ from evofarm.common.robot_info import RobotInfo
 
 NAME = "darwin-op"
 FIGURES_FILE = "darwin-op-figures.json"
+URDF_FILE = "darwin-op.urdf"
+KNEES = ("LegLowerR", "LegLowerL")
+FEET = ("FootR", "FootL")
 
 # Input scaling of the IMU: the Webots model's sensor ranges (figures' "reading" fields):
 # accelerometer +-4 g, gyroscope +-27.925 rad/s, both mapped onto [-1, 1].
 ACCEL_RANGE = 4 * 9.81
 GYRO_RANGE = 27.925
+
+
+def urdf_path():
+    """Path of the generated URDF inside the installed package."""
+    return resources.files(__package__).joinpath(URDF_FILE)
 
 
 @lru_cache(maxsize=1)

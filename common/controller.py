@@ -1,0 +1,76 @@
+"""Provides the network controller: a CTRNN wired to a robot's sensors and servos.
+
+The experiment names the input and output neurons (Table 4.2). Each input neuron scales its
+sensor onto [-1, 1] by the sensor's range; each servo output maps ``o`` in [-1, 1] onto the
+servo's range, ``lo + (o + 1) / 2 * (hi - lo)``. The CPG input neuron is fed with
+``sin(frame * 0.1 + o_sinus)``, where ``o_sinus`` is the 'cpg' output neuron's activation
+(0 when the experiment has no such output), seed 002, section 3.6.2.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .experiment import Experiment
+from .robot_info import CPG, RobotInfo
+
+CPG_RATE = 0.1  # radians per frame
+
+
+class NetworkController:
+    """Turns sensor readings into servo targets, one frame at a time.
+
+    Args:
+        experiment: names the inputs, outputs and initial pose.
+        robot: the robot's servo and sensor ranges.
+        values: the genome's values.
+
+    The sensor vector given to `act` holds every servo angle (in ``robot.servos`` order)
+    followed by the robot's other sensors (in ``robot.sensors`` order).
+    """
+
+    def __init__(self, experiment: Experiment, robot: RobotInfo, values: np.ndarray):
+        c = experiment.controller
+        self.pose = robot.initial_pose(experiment.robot.legs, experiment.robot.arms)
+        sensor_names = (*robot.servos, *robot.sensors)
+        inputs = [n for n in c.inputs if n != CPG]
+        self.in_index = np.array([sensor_names.index(n) for n in inputs], dtype=np.intp)
+        in_lo = np.array([robot.input_range(n)[0] for n in inputs])
+        in_hi = np.array([robot.input_range(n)[1] for n in inputs])
+        self.in_lo, self.in_scale = in_lo, 2.0 / (in_hi - in_lo)
+        self.in_slots = np.array([i for i, n in enumerate(c.inputs) if n != CPG], dtype=np.intp)
+        self.cpg_in = c.inputs.index(CPG) if CPG in c.inputs else None
+        self.cpg_out = c.outputs.index(CPG) if CPG in c.outputs else None
+
+        servo_outputs = [n for n in c.outputs if n != CPG]
+        self.driven = tuple(servo_outputs)
+        self.driven_index = np.array([robot.servos.index(n) for n in servo_outputs], dtype=np.intp)
+        self.out_slots = np.array([i for i, n in enumerate(c.outputs) if n != CPG], dtype=np.intp)
+        out_lo = np.array([robot.servo_range[n][0] for n in servo_outputs])
+        out_hi = np.array([robot.servo_range[n][1] for n in servo_outputs])
+        self.out_lo, self.out_half = out_lo, (out_hi - out_lo) / 2.0
+
+        p_init = np.full(len(c.outputs), 0.5)  # the cpg output rests at o_sinus = 0
+        start = np.array([self.pose[n] for n in servo_outputs])
+        p_init[self.out_slots] = (start - out_lo) / (out_hi - out_lo)
+        self.network = experiment.shape.decode(values, p_init)
+        self._x = np.zeros(len(c.inputs))
+        self.last_inputs = self._x
+        self.last_outputs = self.network.outputs()
+
+    def reset(self) -> None:
+        self.network.reset()
+        self.last_outputs = self.network.outputs()
+
+    def act(self, frame: int, sensors: np.ndarray) -> np.ndarray:
+        """Advances the network one frame; returns the targets of the driven servos (rad)."""
+        x = self._x
+        x[self.in_slots] = (sensors[self.in_index] - self.in_lo) * self.in_scale - 1.0
+        np.minimum(x, 1.0, out=x)  # np.clip's Python wrapper costs ~10x these two ufuncs
+        np.maximum(x, -1.0, out=x)
+        if self.cpg_in is not None:
+            phase = self.last_outputs[self.cpg_out] if self.cpg_out is not None else 0.0
+            x[self.cpg_in] = np.sin(frame * CPG_RATE + phase)
+        o = self.network.step(x)
+        self.last_inputs, self.last_outputs = x, o
+        return self.out_lo + (o[self.out_slots] + 1.0) * self.out_half

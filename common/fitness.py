@@ -1,0 +1,154 @@
+"""Provides the fitness functions F1-F5 and the termination criteria (seed 002, 3.2.3, 5.2, B.1).
+
+``fitness = w1*alpha + w2*beta + w3*delta + w4*Delta + w5*tau`` over a trace of N frames:
+
+- ``Delta``: integrated distance on the ground plane, frame by frame (F1-F4); F5 sums it over
+  samples taken every half second, each measured from the previous sample (the fix of 5.2.2);
+- ``delta = |p_N - p_0| - P * 0.74`` (the seed's penalty constant), ``tau = ln(N)``;
+- ``beta = 1`` when the knees move in each of six equal time pieces by more than 0.25 degrees
+  (integrated, both knees together), then ``alpha = max(0, N (300 - (A - 1.5)) / (300 * 640))``
+  with A the integrated movement of the network-driven servos in radians; otherwise both are 0.
+
+Termination: (1) the robot's position falls below h_min, (2) from ``cod_start_s`` on the robot is
+inside the circle-of-death around its start (radius ``cod_speed * t``), (3) the frame limit.
+(1) and (2) set the penalty P = 1. Everything here is pure numpy over recorded arrays.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+WEIGHTS = {
+    "F1": (2.0, 2.0, 3.0, 15.0, 1.4),
+    "F2": (2.0, 4.0, 3.5, 19.25, 1.4),
+    "F3": (2.0, 4.0, 3.5, 19.25, 1.4),
+    "F4": (2.0, 4.0, 3.5, 19.25, 1.4),
+    "F5": (2.0, 4.0, 3.5, 19.25, 1.4),
+}
+PENALTY_M = 0.74  # "twice the robot's initial height" in the seed; kept as the seed's number
+KNEE_PIECES = 6
+KNEE_MIN_DEG = 0.25
+F5_SAMPLE_S = 0.5
+
+TIME_LIMIT = "time limit"
+FELL = "fell below h_min"
+COD = "circle-of-death"
+
+
+@dataclass(frozen=True)
+class Termination:
+    """The per-frame termination test of one experiment."""
+
+    h_min: float
+    cod_speed: float
+    cod_start_s: float
+    frame_s: float
+    frames: int
+
+    def check(self, frame: int, x: float, y: float, z: float, x0: float, y0: float) -> str | None:
+        """Why the evaluation ends after ``frame`` (1-based) with the robot at (x, y, z), or None."""
+        if z < self.h_min:
+            return FELL
+        t = frame * self.frame_s
+        if self.cod_speed > 0.0 and t >= self.cod_start_s - 1e-12:
+            if math.hypot(x - x0, y - y0) < self.cod_speed * t:
+                return COD
+        if frame >= self.frames:
+            return TIME_LIMIT
+        return None
+
+
+@dataclass(frozen=True)
+class FitnessResult:
+    """The fitness and every component (a result carries them, not only the sum)."""
+
+    fitness: float
+    alpha: float
+    beta: float
+    delta: float
+    Delta: float
+    tau: float
+    N: int
+    P: int
+    reason: str
+
+    def to_dict(self) -> dict[str, float | int | str]:
+        return asdict(self)
+
+
+def integrated_distance(xy: np.ndarray) -> float:
+    """Sum of the frame-to-frame steps on the ground plane (F1-F4)."""
+    return float(np.sum(np.hypot(*np.diff(xy, axis=0).T)))
+
+
+def sampled_distance(xy: np.ndarray, frame_s: float, sample_s: float = F5_SAMPLE_S) -> float:
+    """Sum of the steps between samples taken every ``sample_s`` seconds, and to the last frame (F5)."""
+    n = len(xy) - 1
+    marks = [0]
+    k = 1
+    while True:
+        frame = math.ceil(k * sample_s / frame_s - 1e-9)
+        if frame > n:
+            break
+        marks.append(frame)
+        k += 1
+    if marks[-1] != n:
+        marks.append(n)
+    return integrated_distance(xy[marks])
+
+
+def knee_reward(knees_deg: np.ndarray, driven_rad: np.ndarray, n: int) -> tuple[float, float]:
+    """(alpha, beta) of appendix B.1 for N = n frames.
+
+    Args:
+        knees_deg: (n + 1, k) knee angles in degrees, frame 0 first.
+        driven_rad: (n + 1, s) angles of the network-driven servos in radians.
+    """
+    steps = np.abs(np.diff(knees_deg, axis=0)).sum(axis=1)
+    pieces = np.array_split(steps, KNEE_PIECES)
+    if not all(piece.size and piece.sum() > KNEE_MIN_DEG for piece in pieces):
+        return 0.0, 0.0
+    effort = float(np.abs(np.diff(driven_rad, axis=0)).sum())
+    alpha = max(0.0, n * (300.0 - (effort - 1.5)) / (300.0 * 640.0))
+    return alpha, 1.0
+
+
+def score(
+    version: str,
+    positions: np.ndarray,
+    knees_deg: np.ndarray,
+    driven_rad: np.ndarray,
+    reason: str,
+    frame_s: float,
+) -> FitnessResult:
+    """The fitness of one evaluation.
+
+    Args:
+        version: "F1" ... "F5".
+        positions: (N + 1, 2 or 3) robot positions in metres, frame 0 (the start) first; only x, y count.
+        knees_deg: (N + 1, k) knee angles in degrees.
+        driven_rad: (N + 1, s) network-driven servo angles in radians.
+        reason: the termination reason (`TIME_LIMIT`, `FELL` or `COD`).
+        frame_s: the frame period (F5's half-second samples).
+    """
+    w = WEIGHTS[version]
+    xy = np.asarray(positions, dtype=np.float64)[:, :2]
+    n = len(xy) - 1
+    if n < 1:
+        raise ValueError("a trace needs at least one frame after the start")
+    penalty = 0 if reason == TIME_LIMIT else 1
+    Delta = sampled_distance(xy, frame_s) if version == "F5" else integrated_distance(xy)
+    delta = float(np.hypot(*(xy[-1] - xy[0]))) - penalty * PENALTY_M
+    tau = math.log(n)
+    alpha, beta = knee_reward(np.asarray(knees_deg, float), np.asarray(driven_rad, float), n)
+    total = w[0] * alpha + w[1] * beta + w[2] * delta + w[3] * Delta + w[4] * tau
+    return FitnessResult(total, alpha, beta, delta, Delta, tau, n, penalty, reason)
+
+
+def aggregate(results: list[FitnessResult], how: str) -> float:
+    """Fitness over several slopes: their mean or their minimum."""
+    values = [r.fitness for r in results]
+    return float(np.mean(values)) if how == "mean" else float(min(values))

@@ -1,0 +1,183 @@
+"""Provides the evaluation of a genome: simulate, terminate, score (SPEC 4).
+
+One `Evaluator` per process loads the robot once and reuses its world for every genome of an
+experiment. A frame: read the sensors, step the network, command the servos, run the physics
+sub-steps, record the robot's position and servo angles, test the termination criteria.
+Frame 0 is the initial state. On sloped ground the genome is evaluated once per slope and the
+fitnesses are combined (mean or min). Usable without any network.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+from evofarm.common import fitness as fit
+from evofarm.common.controller import NetworkController
+from evofarm.common.experiment import Experiment
+from evofarm.common.robot_info import RobotInfo
+from evofarm.robots import darwin_op
+
+from .simulation import RobotWorld, SimulationError
+
+Progress = Callable[[int], None]
+
+
+@dataclass
+class Trace:
+    """Per-frame columns of one evaluation (one slope), frame 0 first."""
+
+    columns: list[str]
+    rows: np.ndarray  # (N + 1, len(columns))
+
+    def column(self, name: str) -> np.ndarray:
+        return self.rows[:, self.columns.index(name)]
+
+    def write_csv(self, path: str) -> None:
+        with open(path, "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(self.columns)
+            for row in self.rows:
+                w.writerow([int(row[0])] + [f"{v:.6g}" for v in row[1:]])
+
+
+@dataclass
+class Evaluation:
+    """The result of evaluating one genome: fitness, components per slope, optional traces."""
+
+    fitness: float
+    components: list[fit.FitnessResult]
+    slopes_deg: tuple[float, ...]
+    traces: list[Trace] = field(default_factory=list)
+
+    @property
+    def reason(self) -> str:
+        return self.components[0].reason if len(self.components) == 1 else "; ".join(
+            f"{s:+g}deg: {c.reason}" for s, c in zip(self.slopes_deg, self.components)
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain data: the fitness, the first slope's components (flat) and every slope's."""
+        first = self.components[0].to_dict()
+        out: dict[str, Any] = {**first, "fitness": self.fitness, "reason": self.reason}
+        if len(self.components) > 1:
+            out["slopes"] = [{"slope_deg": s, **c.to_dict()} for s, c in zip(self.slopes_deg, self.components)]
+        return out
+
+
+class Evaluator:
+    """Evaluates genomes of one experiment in a world loaded once.
+
+    Args:
+        experiment: the experiment (robot, controller, fitness, simulation).
+        robot: its `RobotInfo` (from `evofarm.robots.catalog()`).
+        world: a world to reuse; by default one is made (headless).
+    """
+
+    def __init__(self, experiment: Experiment, robot: RobotInfo | None = None, world: RobotWorld | None = None):
+        if experiment.robot.name != darwin_op.NAME:
+            raise ValueError(f"no simulation for robot {experiment.robot.name!r}")
+        self.experiment = experiment
+        self.robot = robot or darwin_op.info()
+        self.world = world or RobotWorld(experiment.simulation)
+        f, s = experiment.fitness, experiment.simulation
+        self.termination = fit.Termination(f.h_min, f.cod_speed, f.cod_start_s, s.frame_s, s.frames)
+
+    def close(self) -> None:
+        self.world.close()
+
+    def evaluate(
+        self,
+        values: np.ndarray,
+        trace: bool = False,
+        progress: Progress | None = None,
+        push: tuple[float, float, float] | None = None,
+        push_frames: int = 0,
+    ) -> Evaluation:
+        """Simulates a genome on every slope of the experiment and scores it.
+
+        Args:
+            values: the genome's values.
+            trace: also return the per-frame trace of each slope.
+            progress: called with the frame reached, every frame (the worker's pong uses it).
+            push: a force (N, world frame) on the torso during the first ``push_frames`` frames.
+
+        Raises:
+            SimulationError: the simulation produced non-finite numbers.
+        """
+        slopes = self.experiment.fitness.slopes_deg
+        results, traces = [], []
+        for slope in slopes:
+            result, tr = self._run(values, slope, trace, progress, push, push_frames)
+            results.append(result)
+            if tr is not None:
+                traces.append(tr)
+        total = fit.aggregate(results, self.experiment.fitness.slope_aggregate)
+        return Evaluation(total, results, slopes, traces)
+
+    def _run(self, values, slope, trace, progress, push, push_frames):
+        exp, world, term = self.experiment, self.world, self.termination
+        ctrl = NetworkController(exp, self.robot, np.asarray(values, dtype=np.float64))
+        frames = exp.simulation.frames
+        n_servo = len(world.servos)
+        positions = np.empty((frames + 1, 3))
+        angles = np.empty((frames + 1, n_servo))
+        extra = np.empty((frames + 1, 6 + len(exp.controller.inputs) + len(exp.controller.outputs))) if trace else None
+        targets = np.array([ctrl.pose[n] for n in world.servos])
+        driven = ctrl.driven_index
+
+        reading = world.start(ctrl.pose, slope)
+        x0, y0 = reading.origin[0], reading.origin[1]
+        positions[0], angles[0] = reading.origin, reading.angles
+        if extra is not None:
+            extra[0] = np.concatenate([reading.accel, reading.gyro, np.zeros(len(exp.controller.inputs)), ctrl.last_outputs])
+        sensors = np.concatenate([reading.angles, reading.accel, reading.gyro])
+        reason = fit.TIME_LIMIT
+        n = frames
+        for i in range(1, frames + 1):
+            targets[driven] = ctrl.act(i - 1, sensors)
+            world.command(targets)
+            world.step_frame(push if i <= push_frames else None)
+            reading = world.read()
+            o = reading.origin
+            positions[i], angles[i] = o, reading.angles
+            sensors[:n_servo], sensors[n_servo : n_servo + 3], sensors[n_servo + 3 :] = (
+                reading.angles, reading.accel, reading.gyro)
+            # A NaN/inf in the physics reaches the base at once; the angles are checked in the fitness.
+            if not math.isfinite(o[0] + o[1] + o[2] + sum(reading.accel) + sum(reading.gyro)):
+                raise SimulationError(f"non-finite simulation state at frame {i}")
+            if extra is not None:
+                extra[i] = np.concatenate([reading.accel, reading.gyro, ctrl.last_inputs, ctrl.last_outputs])
+            if progress is not None:
+                progress(i)
+            end = term.check(i, o[0], o[1], o[2], x0, y0)
+            if end is not None:
+                reason, n = end, i
+                break
+        result = fit.score(
+            exp.fitness.version,
+            positions[: n + 1],
+            np.degrees(angles[: n + 1, world.knees]),
+            angles[: n + 1, driven],
+            reason,
+            exp.simulation.frame_s,
+        )
+        if not math.isfinite(result.fitness):
+            raise SimulationError("non-finite fitness (a servo angle went non-finite)")
+        tr = None
+        if extra is not None:
+            tr = self._trace(positions[: n + 1], angles[: n + 1], extra[: n + 1])
+        return result, tr
+
+    def _trace(self, positions, angles, extra) -> Trace:
+        exp, frame_s = self.experiment, self.experiment.simulation.frame_s
+        frames = np.arange(len(positions), dtype=np.float64)
+        columns = ["frame", "time", "x", "y", "z", *self.world.servos]
+        columns += ["accel_x", "accel_y", "accel_z", "gyro_x", "gyro_y", "gyro_z"]
+        columns += [f"in_{n}" for n in exp.controller.inputs] + [f"out_{n}" for n in exp.controller.outputs]
+        rows = np.column_stack([frames, frames * frame_s, positions, np.degrees(angles), extra])
+        return Trace(columns, rows)

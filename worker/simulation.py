@@ -1,0 +1,228 @@
+"""Provides the PyBullet world of one robot: loaded once, reset by restoreState.
+
+Headless (DIRECT) unless a GUI is asked for (replays). The world holds the robot on a plane,
+standing in an experiment's initial pose, saved once per pose and restored for every
+evaluation. Sub-steps are separate ``stepSimulation`` calls (so motor force caps mean what they
+say, see pybullet-notes.md), servos are position-controlled with the MX-28's torque and speed.
+
+Readings per frame: every servo angle, the torso link frame's origin (the robot's position:
+the midpoint between the shoulder-pitch axes, not the torso's centre of mass), and the IMU: a
+torso accelerometer (specific force in the torso frame, gravity included, m/s^2) and gyroscope
+(rad/s in the torso frame).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pybullet as p
+
+from evofarm.common.experiment import SimulationSection
+from evofarm.robots import darwin_op
+
+GRAVITY = 9.81
+# POSITION_CONTROL asks for joint speed = gain * error / step; this gives 62.5 rad/s per rad of
+# error at any step length, capped by the servo's speed limit (pybullet-notes.md).
+SERVO_RATE = 62.5
+SETTLE_S = 2.0  # simulated seconds a placed robot stands before its state is saved
+
+
+class SimulationError(RuntimeError):
+    """The simulation produced non-finite numbers or failed."""
+
+
+@dataclass
+class Reading:
+    angles: np.ndarray  # servo angles, rad, in model order
+    origin: tuple[float, float, float]  # torso link frame origin, world, m
+    accel: tuple[float, float, float]  # specific force in the torso frame, m/s^2
+    gyro: tuple[float, float, float]  # angular rate in the torso frame, rad/s
+
+
+class RobotWorld:
+    """A PyBullet client with a plane and the DARwIn-OP.
+
+    Args:
+        settings: the experiment's simulation section (step, sub-steps, solver, friction).
+        gui: open the PyBullet window instead of running headless.
+    """
+
+    def __init__(self, settings: SimulationSection, gui: bool = False):
+        self.settings = settings
+        self.cid = p.connect(p.GUI if gui else p.DIRECT)
+        if self.cid < 0:
+            raise SimulationError("PyBullet could not start a physics client")
+        self.dt = settings.frame_s / settings.substeps
+        p.setPhysicsEngineParameter(
+            fixedTimeStep=self.dt,
+            numSubSteps=0,
+            numSolverIterations=settings.solver_iterations,
+            deterministicOverlappingPairs=1,
+            physicsClientId=self.cid,
+        )
+        plane_shape = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=self.cid)
+        self.plane = p.createMultiBody(0, plane_shape, physicsClientId=self.cid)
+        p.changeDynamics(self.plane, -1, lateralFriction=settings.friction, physicsClientId=self.cid)
+        self.robot = p.loadURDF(
+            str(darwin_op.urdf_path()),
+            flags=p.URDF_USE_INERTIA_FROM_FILE,
+            physicsClientId=self.cid,
+        )
+        info = darwin_op.info()
+        names = {
+            p.getJointInfo(self.robot, j, physicsClientId=self.cid)[1].decode(): j
+            for j in range(p.getNumJoints(self.robot, physicsClientId=self.cid))
+        }
+        self.servos = info.servos
+        self.joints = [names[n] for n in self.servos]
+        self._index = {n: i for i, n in enumerate(self.servos)}
+        self.knees = np.array([self._index[n] for n in darwin_op.KNEES], dtype=np.intp)
+        fig = darwin_op.figures()
+        self.max_torque = [fig["joints"][n]["max_torque"] for n in self.servos]
+        self.gains = [SERVO_RATE * self.dt] * len(self.joints)
+        # Drag off (it is not the robot's), links' friction 1 so the contact's is the plane's.
+        p.changeDynamics(self.robot, -1, linearDamping=0.0, angularDamping=0.0, physicsClientId=self.cid)
+        # Friction anchors stop the soles creeping under a standing robot (without them a still
+        # robot rocked on its soles for the whole evaluation).
+        for link in range(-1, len(self.joints)):
+            p.changeDynamics(self.robot, link, lateralFriction=1.0, frictionAnchor=1, physicsClientId=self.cid)
+        for j, n in zip(self.joints, self.servos):
+            # maxVelocity survives later array commands and restores (pybullet-notes.md).
+            p.setJointMotorControl2(
+                self.robot, j, p.POSITION_CONTROL, targetPosition=0.0, force=self.max_torque[self._index[n]],
+                maxVelocity=fig["joints"][n]["max_velocity"], physicsClientId=self.cid,
+            )
+        # Base frame = inertial frame (COM, principal axes); the link frame is offset from it.
+        # Link frame = base frame * inverse(local inertial frame).
+        ip, io = p.getDynamicsInfo(self.robot, -1, physicsClientId=self.cid)[3:5]
+        inv_pos, inv_orn = p.invertTransform(ip, io)
+        self._inertial_rot = None if np.allclose(io, (0, 0, 0, 1)) else tuple(p.getMatrixFromQuaternion(inv_orn))
+        self._inertial_pos = tuple(ip)
+        acc = fig["sensors"]["accelerometer"]["xyz"]
+        self._acc_from_com = tuple(a - b for a, b in zip(acc, ip))  # accelerometer - COM, link frame
+        self.n = len(self.joints)
+        self._states: dict[tuple[tuple[str, float], ...], int] = {}
+        self._gravity = (0.0, 0.0, -GRAVITY)
+        self._v_prev = (0.0, 0.0, 0.0)
+
+    def close(self) -> None:
+        if self.cid >= 0:
+            p.disconnect(physicsClientId=self.cid)
+            self.cid = -1
+
+    def __enter__(self) -> RobotWorld:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # ---- setting up ------------------------------------------------------------------------
+
+    def start(self, pose: dict[str, float], slope_deg: float = 0.0) -> Reading:
+        """Puts the robot at rest in ``pose`` with its soles on the ground; returns frame 0's reading.
+
+        The first time a pose is asked for, the robot is placed and the world saved; later
+        calls restore that state (bodies, velocities, contacts). Gravity and motor commands
+        are not part of a saved state, so they are set here every time.
+        """
+        key = tuple(sorted(pose.items()))
+        state = self._states.get(key)
+        if state is None:
+            self._place(pose)
+            self._states[key] = state = p.saveState(physicsClientId=self.cid)
+        p.restoreState(stateId=state, physicsClientId=self.cid)
+        # A slope of theta about y (+theta makes +x downhill) is gravity tilted in the plane's frame.
+        th = math.radians(slope_deg)
+        self._gravity = (GRAVITY * math.sin(th), 0.0, -GRAVITY * math.cos(th))
+        p.setGravity(*self._gravity, physicsClientId=self.cid)
+        self.command([pose[n] for n in self.servos])
+        return self.read(first=True)
+
+    def _place(self, pose: dict[str, float]) -> None:
+        cid, r = self.cid, self.robot
+        for j, n in zip(self.joints, self.servos):
+            p.resetJointState(r, j, pose[n], 0.0, physicsClientId=cid)
+        p.resetBasePositionAndOrientation(r, [0, 0, 1.0], [0, 0, 0, 1], physicsClientId=cid)
+        # Pitch the torso so that the soles are level (the walk-ready pose leans it forward). Only
+        # the feet's mean pitch: their small rolls are mirrored, so levelling one would tilt the other.
+        pitch = np.mean([
+            p.getEulerFromQuaternion(
+                p.getLinkState(r, self.joints[self._index[f]], computeForwardKinematics=True, physicsClientId=cid)[5]
+            )[1]
+            for f in darwin_op.FEET
+        ])
+        level = p.getQuaternionFromEuler([0.0, -pitch, 0.0])
+        p.resetBasePositionAndOrientation(r, [0, 0, 1.0], level, physicsClientId=cid)
+        gap = min(c[8] for c in p.getClosestPoints(r, self.plane, 2.0, physicsClientId=cid))
+        p.resetBasePositionAndOrientation(r, [0, 0, 1.0 - gap], level, physicsClientId=cid)
+        # Put the origin of the torso link frame at x = y = 0.
+        origin = self.read(first=True).origin
+        com, orn = p.getBasePositionAndOrientation(r, physicsClientId=cid)
+        p.resetBasePositionAndOrientation(r, [com[0] - origin[0], com[1] - origin[1], com[2]], orn, physicsClientId=cid)
+        p.resetBaseVelocity(r, [0, 0, 0], [0, 0, 0], physicsClientId=cid)
+        # Let it settle under gravity with the servos holding the pose, then start from there:
+        # a robot at rest, its servos loaded, its soles in contact.
+        self.command([pose[n] for n in self.servos])
+        p.setGravity(0, 0, -GRAVITY, physicsClientId=cid)
+        for _ in range(int(round(SETTLE_S / self.settings.frame_s))):
+            self.step_frame()
+        origin = self.read(first=True).origin
+        com, orn = p.getBasePositionAndOrientation(r, physicsClientId=cid)
+        p.resetBasePositionAndOrientation(r, [com[0] - origin[0], com[1] - origin[1], com[2]], orn, physicsClientId=cid)
+
+    # ---- running ---------------------------------------------------------------------------
+
+    def command(self, targets) -> None:
+        """Position targets (rad) for every servo, in model order."""
+        p.setJointMotorControlArray(
+            self.robot, self.joints, p.POSITION_CONTROL, targetPositions=targets,
+            forces=self.max_torque, positionGains=self.gains, physicsClientId=self.cid,
+        )
+
+    def step_frame(self, push: tuple[float, float, float] | None = None) -> None:
+        """Advances one frame; ``push`` is a force (N, world frame) on the torso's centre of mass."""
+        for _ in range(self.settings.substeps):
+            if push is not None:
+                com, _ = p.getBasePositionAndOrientation(self.robot, physicsClientId=self.cid)
+                p.applyExternalForce(self.robot, -1, push, com, p.WORLD_FRAME, physicsClientId=self.cid)
+            p.stepSimulation(physicsClientId=self.cid)
+
+    def read(self, first: bool = False) -> Reading:
+        """Servo angles, the robot's position and the IMU after the last frame.
+
+        Three-vector arithmetic is plain floats: per frame it is cheaper than numpy's call
+        overhead (this runs 640 times per evaluation, next to the physics).
+        """
+        cid, r = self.cid, self.robot
+        angles = np.fromiter((s[0] for s in p.getJointStates(r, self.joints, physicsClientId=cid)), float, self.n)
+        (cx, cy, cz), orn = p.getBasePositionAndOrientation(r, physicsClientId=cid)
+        (lx, ly, lz), (wx, wy, wz) = p.getBaseVelocity(r, physicsClientId=cid)
+        m = p.getMatrixFromQuaternion(orn)
+        if self._inertial_rot is not None:
+            m = _matmul(m, self._inertial_rot)
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = m  # torso link frame, row-major
+        px, py, pz = self._inertial_pos
+        origin = (cx - (r00 * px + r01 * py + r02 * pz), cy - (r10 * px + r11 * py + r12 * pz),
+                  cz - (r20 * px + r21 * py + r22 * pz))
+        # Velocity of the accelerometer's point, v_com + w x d, differenced over one frame.
+        qx, qy, qz = self._acc_from_com
+        dx, dy, dz = r00 * qx + r01 * qy + r02 * qz, r10 * qx + r11 * qy + r12 * qz, r20 * qx + r21 * qy + r22 * qz
+        v = (lx + wy * dz - wz * dy, ly + wz * dx - wx * dz, lz + wx * dy - wy * dx)
+        gx, gy, gz = self._gravity
+        if first:
+            ax, ay, az = -gx, -gy, -gz
+        else:
+            k = 1.0 / self.settings.frame_s
+            vp = self._v_prev
+            ax, ay, az = (v[0] - vp[0]) * k - gx, (v[1] - vp[1]) * k - gy, (v[2] - vp[2]) * k - gz
+        self._v_prev = v
+        accel = (r00 * ax + r10 * ay + r20 * az, r01 * ax + r11 * ay + r21 * az, r02 * ax + r12 * ay + r22 * az)
+        gyro = (r00 * wx + r10 * wy + r20 * wz, r01 * wx + r11 * wy + r21 * wz, r02 * wx + r12 * wy + r22 * wz)
+        return Reading(angles, origin, accel, gyro)
+
+
+def _matmul(a, b):
+    """Product of two row-major 3x3 matrices given as 9-tuples (b is the inertial frame's inverse)."""
+    return tuple(sum(a[3 * i + k] * b[3 * k + j] for k in range(3)) for i in range(3) for j in range(3))
