@@ -111,11 +111,18 @@ class Evaluator:
         """
         slopes = self.experiment.fitness.slopes_deg
         results, traces = [], []
-        for slope in slopes:
-            result, tr = self._run(values, slope, trace, progress, push, push_frames)
-            results.append(result)
-            if tr is not None:
-                traces.append(tr)
+        try:
+            for slope in slopes:
+                result, tr = self._run(values, slope, trace, progress, push, push_frames)
+                results.append(result)
+                if tr is not None:
+                    traces.append(tr)
+        except Exception:
+            # A blown-up simulation leaves state behind that restoreState does not clear
+            # (measured: the next genome collapsed at frame 3); start a clean world.
+            self.world.close()
+            self.world = RobotWorld(self.experiment.simulation)
+            raise
         total = fit.aggregate(results, self.experiment.fitness.slope_aggregate)
         return Evaluation(total, results, slopes, traces)
 
@@ -140,6 +147,8 @@ class Evaluator:
         n = frames
         for i in range(1, frames + 1):
             targets[driven] = ctrl.act(i - 1, sensors)
+            if not math.isfinite(ctrl.last_outputs.sum()):
+                raise SimulationError(f"non-finite network output at frame {i}")
             world.command(targets)
             world.step_frame(push if i <= push_frames else None)
             reading = world.read()
