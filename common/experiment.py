@@ -122,8 +122,9 @@ def interval() -> Check:
             or len(v) != 2
             or not all(_is_number(x) and math.isfinite(x) for x in v)
             or not v[0] < v[1]
+            or not math.isfinite(float(v[1]) - float(v[0]))  # a span that overflows breaks sampling
         ):
-            raise _Bad("a list [min, max] of two finite numbers with min < max")
+            raise _Bad("a list [min, max] of two finite numbers with min < max and a finite span")
         return (float(v[0]), float(v[1]))
     return check
 
@@ -202,6 +203,13 @@ class StopSection:
     fitness: float | None = spec(None, optional(number(-1e300)), "stop when the best fitness reaches this")
 
 
+@dataclass(frozen=True)
+class FarmSection:
+    ping_interval_s: float = spec(2.0, number(0.05, 60.0), "the server pings lease holders this often (s)")
+    pong_timeout_s: float = spec(20.0, number(0.1, 3600.0), "a lease holder silent this long is lost (s)")
+    long_poll_s: float = spec(5.0, number(0.0, 60.0), "a task query waits this long for work (s)")
+
+
 SECTIONS: dict[str, type] = {
     "robot": RobotSection,
     "controller": ControllerSection,
@@ -209,6 +217,7 @@ SECTIONS: dict[str, type] = {
     "evolution": EvolutionSection,
     "simulation": SimulationSection,
     "stop": StopSection,
+    "farm": FarmSection,
 }
 TOP_LEVEL = ("preset", "description", *SECTIONS)
 
@@ -224,6 +233,7 @@ class Experiment:
     evolution: EvolutionSection
     simulation: SimulationSection
     stop: StopSection
+    farm: FarmSection = FarmSection()
     source: str = field(default="", compare=False)
 
     def to_dict(self) -> dict[str, Any]:
@@ -422,6 +432,8 @@ def _check_consistency(exp: Experiment, catalog: Mapping[str, RobotInfo], source
         for n in given:
             if n not in allowed:
                 raise ConfigError(f"controller.{key}", n, f"a {robot.name} name: " + ", ".join(allowed), source)
+    if c.tau[0] <= 0.0:
+        raise ConfigError("controller.tau", list(c.tau), "time constants above 0", source)
     if CPG in c.outputs and CPG not in c.inputs:
         raise ConfigError("controller.outputs", "cpg", "'cpg' only with a 'cpg' input (it sets its phase)", source)
     e = exp.evolution

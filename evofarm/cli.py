@@ -61,17 +61,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("name", nargs="?", help="a preset or TOML file to print fully resolved")
     p.set_defaults(func=cmd_presets)
 
-    for name, text in (("run", "server + embedded router + local workers"), ("server", "the evolution server")):
-        p = sub.add_parser(name, help=text)
-        p.add_argument("experiment", help="preset name, TOML file or run directory")
-        p.set_defaults(func=cmd_not_built)
-    for name, text in (
-        ("worker", "evaluation worker processes"),
-        ("dashboard", "the terminal dashboard"),
-        ("status", "a farm's state"),
-    ):
-        p = sub.add_parser(name, help=text)
-        p.set_defaults(func=cmd_not_built)
+    from .farm_commands import add_parsers
+
+    add_parsers(sub)
+    p = sub.add_parser("dashboard", help="the terminal dashboard")
+    p.set_defaults(func=cmd_not_built)
     return parser
 
 

@@ -119,6 +119,8 @@ def test_hash_and_layout_identity(robots):
         ('[controller]\ninputs = ["Elbow"]\n', "controller.inputs", "darwin-op name"),
         ('[controller]\noutputs = ["cpg"]\n', "controller.outputs", "only with a 'cpg' input"),
         ('[controller]\ntau = [5, 1]\n', "controller.tau", "min < max"),
+        ('[controller]\nweight = [-1e308, 1e308]\n', "controller.weight", "finite span"),
+        ('[controller]\ntau = [0, 10]\n', "controller.tau", "above 0"),
         ('[simulation]\nframes = 0\n', "simulation.frames", "an integer from 1"),
         ('[fitness]\nslopes_deg = []\n', "fitness.slopes_deg", "non-empty"),
         ('[stop]\nwall_time_s = -1\n', "stop.wall_time_s", "> 0"),

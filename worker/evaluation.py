@@ -143,30 +143,30 @@ class Evaluator:
         if extra is not None:
             extra[0] = np.concatenate([reading.accel, reading.gyro, np.zeros(len(exp.controller.inputs)), ctrl.last_outputs])
         sensors = np.concatenate([reading.angles, reading.accel, reading.gyro])
-        reason = fit.TIME_LIMIT
-        n = frames
-        for i in range(1, frames + 1):
-            targets[driven] = ctrl.act(i - 1, sensors)
-            if not math.isfinite(ctrl.last_outputs.sum()):
-                raise SimulationError(f"non-finite network output at frame {i}")
-            world.command(targets)
-            world.step_frame(push if i <= push_frames else None)
-            reading = world.read()
-            o = reading.origin
-            positions[i], angles[i] = o, reading.angles
-            sensors[:n_servo], sensors[n_servo : n_servo + 3], sensors[n_servo + 3 :] = (
-                reading.angles, reading.accel, reading.gyro)
-            # A NaN/inf in the physics reaches the base at once; the angles are checked in the fitness.
-            if not math.isfinite(o[0] + o[1] + o[2] + sum(reading.accel) + sum(reading.gyro)):
-                raise SimulationError(f"non-finite simulation state at frame {i}")
-            if extra is not None:
-                extra[i] = np.concatenate([reading.accel, reading.gyro, ctrl.last_inputs, ctrl.last_outputs])
-            if progress is not None:
-                progress(i)
-            end = term.check(i, o[0], o[1], o[2], x0, y0)
-            if end is not None:
-                reason, n = end, i
-                break
+        reason, n = fit.TIME_LIMIT, frames
+        with np.errstate(over="ignore", invalid="ignore"):  # non-finite values are caught here, as errors
+            for i in range(1, frames + 1):
+                targets[driven] = ctrl.act(i - 1, sensors)
+                if not math.isfinite(ctrl.last_outputs.sum()):
+                    raise SimulationError(f"non-finite network output at frame {i}")
+                world.command(targets)
+                world.step_frame(push if i <= push_frames else None)
+                reading = world.read()
+                o = reading.origin
+                positions[i], angles[i] = o, reading.angles
+                sensors[:n_servo], sensors[n_servo : n_servo + 3], sensors[n_servo + 3 :] = (
+                    reading.angles, reading.accel, reading.gyro)
+                # A NaN/inf in the physics reaches the base at once; angles are checked in the fitness.
+                if not math.isfinite(o[0] + o[1] + o[2] + sum(reading.accel) + sum(reading.gyro)):
+                    raise SimulationError(f"non-finite simulation state at frame {i}")
+                if extra is not None:
+                    extra[i] = np.concatenate([reading.accel, reading.gyro, ctrl.last_inputs, ctrl.last_outputs])
+                if progress is not None:
+                    progress(i)
+                end = term.check(i, o[0], o[1], o[2], x0, y0)
+                if end is not None:
+                    reason, n = end, i
+                    break
         result = fit.score(
             exp.fitness.version,
             positions[: n + 1],

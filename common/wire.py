@@ -1,0 +1,160 @@
+"""Provides the farm's wire format: msgpack maps of plain types, validated on receipt.
+
+Every message is a map with ``v`` (the protocol version) and ``type``; `SCHEMAS` lists each
+type's fields. `decode` refuses anything else with a `ValidationError` before it can touch
+state: wrong size, not msgpack, an extension type, not a map, another version, an unknown type,
+a missing or extra field, a wrong type, a non-finite number, an over-long string or list.
+No pickle anywhere; genomes travel as ``{"layout": str, "values": [float, ...]}``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import msgpack
+
+from .errors import ValidationError
+
+PROTOCOL = 1
+MAX_MESSAGE = 1 << 20  # bytes; a 16/10/10 genome is ~6 KB
+MAX_TEXT = 1 << 16  # characters of one string (an experiment's TOML fits)
+MAX_ITEMS = 100_000  # entries of one list or map
+
+# field -> (kind, required). Kinds: str, int, num (finite float or int), bool, map, list, any.
+_TASK = {
+    "farm": ("str", True), "task_id": ("int", True), "lease": ("str", True), "individual": ("int", True),
+    "genome": ("map", True), "experiment": ("str", True),
+}
+SCHEMAS: dict[str, dict[str, tuple[str, bool]]] = {
+    # worker -> server, on evofarm/<farm>/task
+    "get_task": {"worker": ("str", True), "host": ("str", True), "wait_s": ("num", False)},
+    # server -> worker replies
+    "task": _TASK,
+    "none": {},
+    "done": {"reason": ("str", True)},
+    "error": {"error": ("str", True)},
+    # worker -> server, on evofarm/<farm>/result
+    "report": {
+        "worker": ("str", True), "host": ("str", True), "task_id": ("int", True), "lease": ("str", True),
+        "outcome": ("str", True),  # "result", "failed" or "released"
+        "fitness": ("num", False), "components": ("map", False), "reason": ("str", False),
+        "eval_s": ("num", False), "next": ("bool", False), "wait_s": ("num", False),
+    },
+    "ack": {"task_id": ("int", True), "status": ("str", True), "next": ("map", False)},
+    # server -> worker on evofarm/<farm>/ping/<worker>, and its reply
+    "ping": {"farm": ("str", True)},
+    "pong": {
+        "worker": ("str", True), "host": ("str", True), "task_id": ("int", False), "frame": ("int", True),
+        "farm": ("str", False),
+    },
+    # anyone -> server
+    "get_experiment": {"hash": ("str", True)},
+    "experiment": {"hash": ("str", True), "toml": ("str", True)},
+    "get_status": {},
+    "status": {"status": ("map", True)},
+}
+REPORT_OUTCOMES = ("result", "failed", "released")
+
+
+def encode(kind: str, **fields: Any) -> bytes:
+    """Packs a message of a known type (checked against its schema, so we never send garbage)."""
+    msg = {"v": PROTOCOL, "type": kind, **fields}
+    _check(msg)
+    return msgpack.packb(msg, use_bin_type=True)
+
+
+def _no_ext(code: int, data: bytes) -> Any:
+    raise ValidationError(f"msgpack extension type {code} is not allowed")
+
+
+def decode(data: bytes | None, expect: tuple[str, ...] | str | None = None) -> dict[str, Any]:
+    """Unpacks and validates a message.
+
+    Args:
+        data: the payload.
+        expect: the type(s) acceptable here; None accepts any known type.
+
+    Raises:
+        ValidationError: with what is wrong, in one line.
+    """
+    if data is None:
+        raise ValidationError("empty message")
+    if len(data) > MAX_MESSAGE:
+        raise ValidationError(f"message of {len(data)} bytes is over the {MAX_MESSAGE}-byte cap")
+    try:
+        msg = msgpack.unpackb(
+            data, raw=False, strict_map_key=True, ext_hook=_no_ext, use_list=True,
+            max_str_len=MAX_TEXT, max_bin_len=0, max_array_len=MAX_ITEMS, max_map_len=MAX_ITEMS,
+        )
+    except ValidationError:
+        raise
+    except Exception as err:  # msgpack raises several types for malformed input
+        raise ValidationError(f"not a msgpack message ({type(err).__name__}: {err})") from None
+    _check(msg)
+    if expect is not None:
+        allowed = (expect,) if isinstance(expect, str) else expect
+        if msg["type"] not in allowed:
+            raise ValidationError(f"message type {msg['type']!r} is not one of {', '.join(allowed)} here")
+    return msg
+
+
+def _check(msg: Any) -> None:
+    if not isinstance(msg, dict):
+        raise ValidationError(f"message must be a map, got {type(msg).__name__}")
+    if msg.get("v") != PROTOCOL:
+        raise ValidationError(f"protocol version {msg.get('v')!r} is not {PROTOCOL}")
+    kind = msg.get("type")
+    schema = SCHEMAS.get(kind) if isinstance(kind, str) else None
+    if schema is None:
+        raise ValidationError(f"unknown message type {kind!r}")
+    for name in msg:
+        if name not in schema and name not in ("v", "type"):
+            raise ValidationError(f"{kind}: unknown field {name!r}")
+    for name, (field_kind, required) in schema.items():
+        if name not in msg:
+            if required:
+                raise ValidationError(f"{kind}: missing field {name!r}")
+            continue
+        if not _is(field_kind, msg[name]):
+            raise ValidationError(f"{kind}.{name}: expected {field_kind}, got {_describe(msg[name])}")
+    _check_plain(msg, depth=0)
+
+
+def _is(kind: str, v: Any) -> bool:
+    if kind == "str":
+        return isinstance(v, str)
+    if kind == "int":
+        return isinstance(v, int) and not isinstance(v, bool)
+    if kind == "num":
+        return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+    if kind == "bool":
+        return isinstance(v, bool)
+    if kind == "map":
+        return isinstance(v, dict)
+    if kind == "list":
+        return isinstance(v, list)
+    return True
+
+
+def _check_plain(v: Any, depth: int) -> None:
+    """Nested values: plain types only, finite floats, bounded depth."""
+    if depth > 8:
+        raise ValidationError("message nests too deeply")
+    if isinstance(v, float) and not math.isfinite(v):
+        raise ValidationError("message holds a non-finite number")
+    if isinstance(v, dict):
+        for k, x in v.items():
+            if not isinstance(k, str):
+                raise ValidationError("message map keys must be strings")
+            _check_plain(x, depth + 1)
+    elif isinstance(v, list):
+        for x in v:
+            _check_plain(x, depth + 1)
+    elif not isinstance(v, (str, int, float, bool)) and v is not None:
+        raise ValidationError(f"message holds a {type(v).__name__}")
+
+
+def _describe(v: Any) -> str:
+    text = repr(v)
+    return f"{type(v).__name__} {text[:40]}"

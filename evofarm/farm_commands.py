@@ -1,0 +1,288 @@
+"""Provides the farm's commands: `evofarm server`, `worker`, `run` and `status`."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import socket
+import sys
+import time
+from pathlib import Path
+from typing import Any, TextIO
+
+from evofarm.common import wire
+from evofarm.common.errors import ConfigError, EvofarmError
+from evofarm.exit_codes import ExitStatus
+from evofarm.zenoh_session import (
+    DEFAULT_CONNECT,
+    DEFAULT_LISTEN,
+    add_connection_flags,
+    client_endpoints,
+    make_config,
+    open_session,
+)
+
+
+def add_run_flags(p: argparse.ArgumentParser) -> None:
+    p.add_argument("experiment", help="preset name or TOML file")
+    p.add_argument("--run-dir", type=Path, help="run directory (default runs/<farm>)")
+    p.add_argument("--farm", help="the run's name on the router (default: the run directory's name)")
+    p.add_argument("--seed", type=int, help="RNG seed (default: the experiment's, or drawn and stored)")
+    p.add_argument("--max-evaluations", type=int, metavar="N", help="stop after N evaluations")
+    p.add_argument("--max-tournaments", type=int, metavar="N", help="stop after N tournaments")
+
+
+def add_parsers(sub) -> None:
+    p = sub.add_parser("server", help="the evolution server (by default also the Zenoh router)")
+    add_run_flags(p)
+    add_connection_flags(p, listen_default=DEFAULT_LISTEN)
+    p.set_defaults(func=cmd_server)
+
+    p = sub.add_parser("run", help="server + embedded router + local workers")
+    add_run_flags(p)
+    p.add_argument("--workers", type=int, default=os.cpu_count() or 1, metavar="N",
+                   help="local worker processes (default: the number of cores)")
+    p.add_argument("--no-dashboard", action="store_true", help="plain progress lines (the dashboard is not built yet)")
+    add_connection_flags(p, listen_default=DEFAULT_LISTEN)
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("worker", help="evaluation worker processes")
+    p.add_argument("--procs", type=int, default=os.cpu_count() or 1, metavar="N",
+                   help="worker processes (default: the number of cores)")
+    p.add_argument("--farm", help="serve only this farm (default: every farm on the router)")
+    p.add_argument("--once", action="store_true", help="exit when the farm(s) served are done")
+    add_connection_flags(p)
+    p.set_defaults(func=cmd_worker)
+
+    p = sub.add_parser("router", help="a standalone Zenoh router (for machines without zenohd)")
+    add_connection_flags(p, listen_default=DEFAULT_LISTEN)
+    p.add_argument("--config", dest="zenoh_config_alias", type=Path, metavar="FILE", help="same as --zenoh-config")
+    p.set_defaults(func=cmd_router)
+
+    p = sub.add_parser("status", help="a farm's state")
+    p.add_argument("--farm", help="the farm (default: the only one on the router)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    add_connection_flags(p)
+    p.set_defaults(func=cmd_status)
+
+
+def _positive(name: str, value: int | None) -> None:
+    if value is not None and value < 1:
+        raise ConfigError(name, value, "a whole number >= 1")
+
+
+# ---- server and run ------------------------------------------------------------------------
+
+
+def _prepare(args: argparse.Namespace):
+    from evofarm.cli import load
+    from evofarm.server.runner import new_run
+
+    for name in ("max_evaluations", "max_tournaments", "workers"):
+        _positive("--" + name.replace("_", "-"), getattr(args, name, None))
+    if getattr(args, "experiment", None) and Path(args.experiment).is_dir():
+        raise ConfigError("EXPERIMENT", args.experiment, "a preset or TOML file (resuming a run directory is not built yet)")
+    exp = load(args.experiment)
+    if args.farm is not None:
+        from evofarm.server.runner import check_farm_name
+
+        check_farm_name(args.farm)
+    return new_run(exp, args.run_dir, args.farm, args.seed, args.max_evaluations, args.max_tournaments)
+
+
+class Progress:
+    """One progress line: rewritten in place on a terminal, a line every 10 s otherwise."""
+
+    def __init__(self, out: TextIO):
+        self.out, self.tty = out, out.isatty()
+        self.last = 0.0
+        self.last_evals, self.last_t = 0, time.monotonic()
+        self.rate = 0.0
+
+    def tick(self, sched, force: bool = False) -> None:
+        now = time.monotonic()
+        if not force and now - self.last < (1.0 if self.tty else 10.0):
+            return
+        s = sched.strategy
+        dt = now - self.last_t
+        if dt > 0:
+            self.rate = (s.evaluations - self.last_evals) / dt
+        self.last, self.last_evals, self.last_t = now, s.evaluations, now
+        live = sum(1 for w in sched.workers.values() if w.state in ("idle", "evaluating"))
+        best = sched.best_fitness
+        line = (f"tournaments {s.tournaments}  evaluations {s.evaluations}  best "
+                f"{'-' if best is None else f'{best:.3f}'}  eval/s {self.rate:.1f}  workers {live}  "
+                f"pending {s.pending}  in flight {len(sched.leases)}")
+        if self.tty:
+            self.out.write("\r" + line + "\x1b[K")
+        else:
+            self.out.write(line + "\n")
+        self.out.flush()
+
+    def done(self) -> None:
+        if self.tty:
+            self.out.write("\n")
+
+
+def _serve(args: argparse.Namespace, out: TextIO, mode: str, listen, connect, spawner=None) -> int:
+    from evofarm.logs import setup_logging
+    from evofarm.server.service import FarmService, ServiceSettings
+
+    setup_logging()
+    run = _prepare(args)
+    conf = make_config(mode, connect, listen, args.zenoh_config)
+    session = open_session(conf, "server")
+    f = run.experiment.farm
+    service = FarmService(session, run.farm, run.experiment, run.scheduler, run.store,
+                          ServiceSettings(ping_interval_s=f.ping_interval_s, long_poll_s=f.long_poll_s))
+    interrupted = {}
+
+    def on_signal(signum, frame):
+        interrupted["sig"] = signum
+        service.stop_requested.set()
+
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
+    progress = Progress(out)
+    where = ", ".join(listen or connect or [])
+    out.write(f"farm {run.farm}: {run.experiment.summary()}\nrun directory {run.store.path}; "
+              f"{'listening on' if mode == 'router' else 'connected to'} {where}\n")
+    out.flush()
+    last_check = 0.0
+
+    def tick() -> None:
+        nonlocal last_check
+        progress.tick(run.scheduler)
+        if spawner is not None and time.monotonic() - last_check > 0.5:
+            last_check = time.monotonic()
+            spawner.check()
+
+    try:
+        service.start()
+        if spawner is not None:
+            spawner.start()
+        reason = service.serve(on_tick=tick)
+    finally:
+        progress.tick(run.scheduler, force=True)
+        progress.done()
+        if spawner is not None:
+            spawner.stop()
+        service.close()
+        session.close()
+        for s, handler in old.items():
+            signal.signal(s, handler)
+    if interrupted:
+        out.write(f"farm {run.farm} stopped by signal; run directory {run.store.path}\n")
+        return ExitStatus.CTRL_C
+    out.write(f"farm {run.farm} finished: {reason}; run directory {run.store.path}\n")
+    return ExitStatus.SUCCESS
+
+
+def cmd_server(args: argparse.Namespace, out: TextIO) -> int:
+    mode = "client" if args.connect and not args.listen else "router"
+    listen = args.listen or ([DEFAULT_LISTEN] if mode == "router" else None)
+    return _serve(args, out, mode, listen, args.connect)
+
+
+def cmd_run(args: argparse.Namespace, out: TextIO) -> int:
+    from evofarm.worker.spawner import Spawner
+
+    listen = args.listen or [DEFAULT_LISTEN]
+    conn = {"connect": client_endpoints(listen), "zenoh_config": args.zenoh_config}
+    spawner = Spawner(conn, args.workers, farm=None, id_prefix=f"{socket.gethostname()}-{os.getpid()}")
+    return _serve(args, out, "router", listen, args.connect, spawner=spawner)
+
+
+# ---- worker ----------------------------------------------------------------------------------
+
+
+def cmd_worker(args: argparse.Namespace, out: TextIO) -> int:
+    from evofarm.logs import setup_logging
+    from evofarm.server.runner import check_farm_name
+    from evofarm.worker.spawner import Spawner, run_spawner
+
+    setup_logging()
+    _positive("--procs", args.procs)
+    if args.farm is not None:
+        check_farm_name(args.farm)
+    make_config("client", args.connect, None, args.zenoh_config)  # refuse a bad config before spawning
+    conn = {"connect": args.connect or [DEFAULT_CONNECT], "zenoh_config": args.zenoh_config}
+    spawner = Spawner(conn, args.procs, args.farm, args.once, id_prefix=f"{socket.gethostname()}-{os.getpid()}")
+    return run_spawner(spawner)
+
+
+# ---- router ----------------------------------------------------------------------------------
+
+
+def cmd_router(args: argparse.Namespace, out: TextIO) -> int:
+    from evofarm.logs import setup_logging
+
+    setup_logging()
+    listen = args.listen or [DEFAULT_LISTEN]
+    conf = make_config("router", args.connect, listen, args.zenoh_config or args.zenoh_config_alias)
+    session = open_session(conf, "router")
+    stop = {"sig": None}
+
+    def on_signal(signum, frame):
+        stop["sig"] = signum
+
+    for s in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(s, on_signal)
+    out.write(f"router listening on {', '.join(listen)}\n")
+    out.flush()
+    try:
+        while stop["sig"] is None:
+            time.sleep(0.2)
+    finally:
+        session.close()
+    return ExitStatus.SUCCESS if stop["sig"] == signal.SIGTERM else ExitStatus.CTRL_C
+
+
+# ---- status ----------------------------------------------------------------------------------
+
+
+def cmd_status(args: argparse.Namespace, out: TextIO) -> int:
+    conf = make_config("client", args.connect or [DEFAULT_CONNECT], None, args.zenoh_config)
+    conf.insert_json5("connect/timeout_ms", "3000")  # a status query should not wait forever
+    conf.insert_json5("connect/exit_on_failure", "true")
+    session = open_session(conf, "status")
+    try:
+        farm = args.farm or _only_farm(session)
+        status = None
+        for reply in session.get(f"evofarm/{farm}/status", payload=wire.encode("get_status"), timeout=5.0):
+            if reply.ok is not None:
+                status = wire.decode(reply.ok.payload.to_bytes(), "status")["status"]
+        if status is None:
+            raise EvofarmError(f"no server answered for farm {farm!r}")
+    finally:
+        session.close()
+    if args.json:
+        out.write(json.dumps(status) + "\n")
+    else:
+        out.write(_format_status(status))
+    return ExitStatus.SUCCESS
+
+
+def _only_farm(session) -> str:
+    farms = sorted({str(r.ok.key_expr).split("/")[1]
+                    for r in session.liveliness().get("evofarm/*/server", timeout=2.0) if r.ok is not None})
+    if not farms:
+        raise EvofarmError("no farm found on the router")
+    if len(farms) > 1:
+        raise ConfigError("--farm", None, "one of " + ", ".join(farms) + " (several farms share this router)")
+    return farms[0]
+
+
+def _format_status(s: dict[str, Any]) -> str:
+    best = s.get("best") or {}
+    lines = [
+        f"farm {s['farm']} ({s['experiment']}){' finished: ' + s['finished'] if s.get('finished') else ''}",
+        f"evaluations {s['evaluations']}  tournaments {s['tournaments']}  pending {s['pending']}  "
+        f"in flight {s['in_flight']}  best {best.get('fitness', '-')} (id {best.get('id', '-')})",
+        f"workers ({len(s['workers'])}):",
+    ]
+    for w in s["workers"]:
+        lines.append(f"  {w['id']:<30} {w['host']:<16} {w['state']:<10} evaluations {w['evaluations']:<6} "
+                     f"last pong {w['last_pong_s'] if w['last_pong_s'] is not None else '-'} s")
+    return "\n".join(lines) + "\n"

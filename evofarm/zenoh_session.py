@@ -1,0 +1,90 @@
+"""Provides Zenoh session configuration from the command line's connection flags.
+
+Every command takes ``--connect``, ``--listen`` and ``--zenoh-config`` (defined once here).
+Sessions never use multicast scouting or shared memory (zenoh-notes.md: shared memory bypassed
+the size cap and has a known query/reply race), cap received messages, and clients keep
+retrying their router, so a restarted router is rejoined by itself.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import zenoh
+
+from evofarm.common.errors import ConfigError
+from evofarm.common.wire import MAX_MESSAGE
+
+DEFAULT_PORT = 7447
+DEFAULT_LISTEN = f"tcp/0.0.0.0:{DEFAULT_PORT}"
+DEFAULT_CONNECT = f"tcp/127.0.0.1:{DEFAULT_PORT}"
+
+
+def add_connection_flags(parser: argparse.ArgumentParser, listen_default: str | None = None) -> None:
+    parser.add_argument("--connect", action="append", metavar="EP",
+                        help=f"router endpoint to connect to (default {DEFAULT_CONNECT} for clients); repeatable")
+    parser.add_argument("--listen", action="append", metavar="EP",
+                        help="endpoint to listen on" + (f" (default {listen_default})" if listen_default else ""))
+    parser.add_argument("--zenoh-config", metavar="FILE", type=Path,
+                        help="Zenoh JSON5 configuration (TLS, authentication, access control)")
+
+
+def make_config(mode: str, connect: list[str] | None = None, listen: list[str] | None = None,
+                config_file: Path | None = None) -> zenoh.Config:
+    """A Zenoh configuration for a router or a client.
+
+    Raises:
+        ConfigError: the configuration file is missing or not valid JSON5, or an endpoint is bad.
+    """
+    if config_file is not None:
+        if not config_file.is_file():
+            raise ConfigError("--zenoh-config", str(config_file), "an existing JSON5 file")
+        try:
+            conf = zenoh.Config.from_file(str(config_file))
+        except Exception as err:
+            raise ConfigError("--zenoh-config", str(config_file), f"a valid Zenoh JSON5 configuration ({err})") from None
+    else:
+        conf = zenoh.Config()
+    settings = {
+        "mode": mode,
+        "scouting/multicast/enabled": False,
+        "transport/shared_memory/enabled": False,
+        "transport/link/rx/max_message_size": MAX_MESSAGE * 2,
+    }
+    if mode == "client":
+        settings["connect/timeout_ms"] = -1  # wait for the router instead of failing at once
+        settings["connect/exit_on_failure"] = False
+        settings["connect/retry"] = {"period_init_ms": 250, "period_max_ms": 1000, "period_increase_factor": 2}
+    for key, value in settings.items():
+        conf.insert_json5(key, json.dumps(value))
+    for key, endpoints in (("connect/endpoints", connect), ("listen/endpoints", listen)):
+        if endpoints:
+            for ep in endpoints:
+                if "/" not in ep:
+                    raise ConfigError("--" + key.split("/")[0], ep, "an endpoint such as tcp/HOST:PORT or tls/HOST:PORT")
+            conf.insert_json5(key, json.dumps(list(endpoints)))
+    return conf
+
+
+def client_endpoints(listen: list[str] | None) -> list[str]:
+    """Where local clients connect to reach a router listening on ``listen``."""
+    out = []
+    for ep in listen or [DEFAULT_LISTEN]:
+        proto, _, addr = ep.partition("/")
+        host, _, port = addr.rpartition(":")
+        if host in ("0.0.0.0", "[::]", ""):
+            host = "127.0.0.1"
+        out.append(f"{proto}/{host}:{port}")
+    return out
+
+
+def open_session(conf: zenoh.Config, what: str) -> zenoh.Session:
+    """Opens a session; a failure (port in use, bad certificate) becomes one clear error."""
+    from evofarm.common.errors import EvofarmError
+
+    try:
+        return zenoh.open(conf)
+    except Exception as err:
+        raise EvofarmError(f"cannot open the {what}'s Zenoh session: {err}") from None

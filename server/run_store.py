@@ -1,0 +1,91 @@
+"""Provides the run directory: what a run leaves on disk for people and other tools (SPEC 6).
+
+``experiment.toml`` (the experiment as run, seed included), ``stats.csv`` (one progress row every
+grid-size tournaments: tournaments, evaluations, max and mean fitness, wall time), ``best.json``
+(the best individual so far, with its genome) and ``events.log`` (one line per event).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+from evofarm.common.errors import ConfigError
+from evofarm.common.experiment import Experiment
+
+from .population import Individual
+from .selection.grid_tournament import ProgressRow
+
+STATS_COLUMNS = ["tournaments", "evaluations", "max_fitness", "mean_fitness", "wall_time_s"]
+
+
+def write_atomic(path: Path, text: str) -> None:
+    """Writes a whole file so that readers see the old or the new one, never half of one."""
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "w") as f:
+        f.write(text)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+class RunStore:
+    """One run's directory."""
+
+    def __init__(self, path: Path):
+        self.path = Path(path)
+
+    @property
+    def experiment_file(self) -> Path:
+        return self.path / "experiment.toml"
+
+    def exists(self) -> bool:
+        return self.experiment_file.is_file()
+
+    def create(self, experiment: Experiment) -> None:
+        """Makes the directory with the experiment copy; refuses to overwrite another run."""
+        if self.exists():
+            raise ConfigError("--run-dir", str(self.path), "a directory that holds no other run (it holds one)")
+        self.path.mkdir(parents=True, exist_ok=True)
+        write_atomic(self.experiment_file, experiment.to_toml())
+        with open(self.path / "stats.csv", "w", newline="") as f:
+            csv.writer(f).writerow(STATS_COLUMNS)
+
+    def progress(self, row: ProgressRow, wall_time_s: float) -> None:
+        with open(self.path / "stats.csv", "a", newline="") as f:
+            csv.writer(f).writerow([
+                row.tournaments, row.evaluations,
+                "" if row.max_fitness is None else f"{row.max_fitness:.6f}",
+                "" if row.mean_fitness is None else f"{row.mean_fitness:.6f}",
+                f"{wall_time_s:.3f}",
+            ])
+
+    def best(self, ind: Individual, tournaments: int, evaluations: int) -> None:
+        write_atomic(self.path / "best.json", json.dumps(individual_record(ind, tournaments, evaluations), indent=1) + "\n")
+
+    def event(self, text: str) -> None:
+        stamp = time.strftime("%Y-%m-%dT%H:%M:%S")
+        with open(self.path / "events.log", "a") as f:
+            f.write(f"{stamp} {text}\n")
+
+
+def individual_record(ind: Individual, tournaments: int | None = None, evaluations: int | None = None) -> dict[str, Any]:
+    """An individual as plain JSON-able data."""
+    out: dict[str, Any] = {
+        "id": ind.id,
+        "fitness": ind.fitness,
+        "failed": ind.failed,
+        "parents": list(ind.parents),
+        "born": ind.born,
+        "details": ind.details,
+        "genome": ind.genome.to_wire(),
+    }
+    if tournaments is not None:
+        out["at_tournament"] = tournaments
+    if evaluations is not None:
+        out["at_evaluation"] = evaluations
+    return out

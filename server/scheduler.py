@@ -1,0 +1,316 @@
+"""Provides the farm's scheduler: leases, liveness, retries and the workers table.
+
+It wraps a selection strategy (ask/tell) and decides who evaluates what (seed 002, 3.4.4; SPEC 5):
+
+- a task is a lease on one individual: a task id, a random token and the worker holding it;
+- a result counts once, only from the lease holder with the right token; late results (the
+  lease was revoked) and duplicates (already applied) are acknowledged, ignored and counted;
+  a wrong token changes nothing and is counted as forged;
+- a lease whose worker has not answered a ping for ``pong_timeout_s`` is revoked and its
+  individual goes first in line; so is every lease of a worker whose session closed;
+- a failed evaluation, or a lost one, counts as an attempt; after ``max_attempts`` the
+  individual is marked failed (lowest fitness); a retry goes to another worker where possible.
+
+Pure and single-threaded: the service calls it from one thread with the current time.
+"""
+
+from __future__ import annotations
+
+import secrets
+from collections import Counter
+from dataclasses import dataclass, field
+from typing import Any
+
+from .selection.grid_tournament import GridTournament, TellOutcome
+from .stop import StopCondition
+
+
+@dataclass
+class Lease:
+    task_id: int
+    individual: int
+    worker: str
+    token: str
+    issued: float
+    last_pong: float
+    frame: int = 0
+
+
+@dataclass
+class WorkerInfo:
+    id: str
+    host: str
+    first_seen: float
+    last_seen: float
+    last_pong: float | None = None
+    state: str = "idle"  # idle, evaluating, lost, gone
+    evaluations: int = 0
+    eval_s_total: float = 0.0
+    task_id: int | None = None
+    frame: int = 0
+
+    @property
+    def mean_eval_s(self) -> float | None:
+        return self.eval_s_total / self.evaluations if self.evaluations else None
+
+
+@dataclass
+class Task:
+    task_id: int
+    individual: int
+    token: str
+    genome: Any  # a Genome
+
+
+@dataclass
+class ReportOutcome:
+    status: str  # applied, failed, retry, released, late, duplicate, forged, unknown
+    tell: TellOutcome | None = None
+    finished: str | None = None
+
+
+@dataclass
+class Scheduler:
+    """Leases over a strategy.
+
+    Args:
+        strategy: the population and its selection (ask/tell).
+        stop: the run's stop condition.
+        max_attempts: evaluation attempts before an individual is marked failed.
+        pong_timeout_s: silence after which a lease holder is lost.
+        started: the clock reading at the start (wall time for the stop condition).
+    """
+
+    strategy: GridTournament
+    stop: StopCondition
+    max_attempts: int = 3
+    pong_timeout_s: float = 20.0
+    started: float = 0.0
+    elapsed_before: float = 0.0  # wall time of earlier sessions of this run (resume)
+    counters: Counter = field(default_factory=Counter)
+    leases: dict[int, Lease] = field(default_factory=dict)
+    workers: dict[str, WorkerInfo] = field(default_factory=dict)
+    events: list[tuple[float, str]] = field(default_factory=list)
+    finished: str | None = None
+    paused: bool = False
+    next_task_id: int = 1
+    _attempts: Counter = field(default_factory=Counter)
+    _tried_on: dict[int, set[str]] = field(default_factory=dict)
+    _done_tasks: set[int] = field(default_factory=set)
+    _revoked: set[int] = field(default_factory=set)
+
+    # ---- workers ---------------------------------------------------------------------------
+
+    def seen(self, worker: str, host: str, now: float) -> WorkerInfo:
+        info = self.workers.get(worker)
+        if info is None:
+            info = self.workers[worker] = WorkerInfo(worker, host, now, now)
+            self.event(now, f"worker {worker} joined from {host}")
+        elif info.state in ("lost", "gone"):
+            info.state = "idle"
+            self.event(now, f"worker {worker} is back")
+        info.last_seen = now
+        info.host = host
+        return info
+
+    def event(self, now: float, text: str) -> None:
+        self.events.append((now, text))
+
+    # ---- handing out -----------------------------------------------------------------------
+
+    def request(self, worker: str, host: str, now: float) -> Task | str:
+        """A task for ``worker``, or "none" (nothing now) or "done" (the run is over)."""
+        info = self.seen(worker, host, now)
+        if self.finished:
+            return "done"
+        if self.paused:
+            return "none"
+        ind = self._ask_for(worker)
+        if ind is None:
+            return "none"
+        task = Task(self.next_task_id, ind.id, secrets.token_hex(8), ind.genome)
+        self.next_task_id += 1
+        self.leases[task.task_id] = Lease(task.task_id, ind.id, worker, task.token, now, now)
+        info.state, info.task_id, info.frame = "evaluating", task.task_id, 0
+        self.counters["tasks_issued"] += 1
+        return task
+
+    def _ask_for(self, worker: str):
+        """Next individual, skipping retries already tried on this worker while others can take them."""
+        live = [w.id for w in self.workers.values() if w.state not in ("lost", "gone") and w.id != worker]
+        skipped, chosen = [], None
+        while (ind := self.strategy.ask()) is not None:
+            tried = self._tried_on.get(ind.id, ())
+            if worker in tried and len(skipped) < 64 and any(w not in tried for w in live):
+                skipped.append(ind)  # another live worker has not tried it yet: leave it for them
+                continue
+            chosen = ind
+            break
+        for ind in reversed(skipped):
+            self.strategy.requeue(ind.id)
+        return chosen
+
+    # ---- results ---------------------------------------------------------------------------
+
+    def report(self, msg: dict[str, Any], now: float) -> ReportOutcome:
+        """Applies a worker's report (already validated as a message)."""
+        worker, task_id = msg["worker"], msg["task_id"]
+        info = self.seen(worker, msg["host"], now)
+        lease = self.leases.get(task_id)
+        if lease is None:
+            if task_id in self._done_tasks:
+                self.counters["duplicate_results"] += 1
+                return ReportOutcome("duplicate")
+            if task_id in self._revoked:
+                self.counters["late_results"] += 1
+                return ReportOutcome("late")
+            self.counters["unknown_results"] += 1
+            return ReportOutcome("unknown")
+        if lease.worker != worker or not secrets.compare_digest(lease.token, msg["lease"]):
+            self.counters["forged_results"] += 1
+            self.event(now, f"forged report for task {task_id} from {worker} ignored")
+            return ReportOutcome("forged")
+        del self.leases[task_id]
+        self._done_tasks.add(task_id)
+        info.state, info.task_id = "idle", None
+        if self.finished:
+            self.counters["after_finish"] += 1
+            return ReportOutcome("finished")  # the run is over: its numbers stay what they were
+        outcome = msg["outcome"]
+        if outcome == "released":
+            self.strategy.requeue(lease.individual)
+            self.counters["released"] += 1
+            self.event(now, f"worker {worker} handed back task {task_id}")
+            return ReportOutcome("released")
+        if outcome == "failed":
+            self.counters["failed_evaluations"] += 1
+            reason = msg.get("reason", "unknown")
+            self.event(now, f"evaluation of individual {lease.individual} failed on {worker}: {reason}")
+            return self._attempt_failed(lease, reason, now)
+        if "fitness" not in msg:
+            self.counters["invalid_messages"] += 1
+            self.strategy.requeue(lease.individual)
+            return ReportOutcome("unknown")
+        info.evaluations += 1
+        info.eval_s_total += float(msg.get("eval_s", 0.0))
+        best_before = self.best_fitness
+        tell = self.strategy.tell(lease.individual, float(msg["fitness"]), msg.get("components"))
+        if self._attempts[lease.individual]:
+            self.event(now, f"individual {lease.individual} evaluated by {worker} after "
+                            f"{self._attempts[lease.individual]} lost or failed attempt(s)")
+        self._clear_attempts(lease.individual)
+        self.counters["results"] += 1
+        if tell.new_best and (best_before is None or self.best_fitness > best_before):
+            self.event(now, f"new best {self.best_fitness:.4g} (individual {lease.individual})")
+        self._check_stop(now)
+        return ReportOutcome("applied", tell, self.finished)
+
+    def _attempt_failed(self, lease: Lease, reason: str, now: float) -> ReportOutcome:
+        ind = lease.individual
+        self._attempts[ind] += 1
+        self._tried_on.setdefault(ind, set()).add(lease.worker)
+        if self._attempts[ind] >= self.max_attempts:
+            tell = self.strategy.tell_failed(ind, reason)
+            self._clear_attempts(ind)
+            self.counters["marked_failed"] += 1
+            self.event(now, f"individual {ind} marked failed after {self.max_attempts} attempts ({reason})")
+            self._check_stop(now)
+            return ReportOutcome("failed", tell, self.finished)
+        self.strategy.requeue(ind)
+        self.counters["retries"] += 1
+        return ReportOutcome("retry")
+
+    def _clear_attempts(self, ind: int) -> None:
+        self._attempts.pop(ind, None)
+        self._tried_on.pop(ind, None)
+
+    def _check_stop(self, now: float) -> None:
+        if self.finished is None:
+            reason = self.stop.reason(
+                self.strategy.tournaments, self.strategy.evaluations, self.best_fitness, self.elapsed(now)
+            )
+            if reason:
+                self.finish(reason, now)
+
+    def finish(self, reason: str, now: float) -> None:
+        if self.finished is None:
+            self.finished = reason
+            self.event(now, f"run finished: {reason}")
+
+    # ---- liveness --------------------------------------------------------------------------
+
+    def pong(self, worker: str, host: str, task_id: int | None, frame: int, now: float) -> None:
+        info = self.seen(worker, host, now)
+        info.last_pong = now
+        lease = self.leases.get(task_id) if task_id is not None else None
+        if lease is not None and lease.worker == worker:
+            lease.last_pong, lease.frame = now, frame
+            info.frame = frame
+
+    def to_ping(self) -> list[tuple[str, int]]:
+        """(worker, task id) of every lease holder."""
+        return [(lease.worker, lease.task_id) for lease in self.leases.values()]
+
+    def expire(self, now: float) -> list[Lease]:
+        """Revokes leases whose holder has been silent too long; returns them."""
+        lost = [lease for lease in self.leases.values() if now - lease.last_pong > self.pong_timeout_s]
+        for lease in lost:
+            self._revoke(lease, now, f"no pong for {now - lease.last_pong:.0f} s")
+        return lost
+
+    def worker_gone(self, worker: str, now: float) -> None:
+        """The worker's session closed (its liveliness token went away)."""
+        info = self.workers.get(worker)
+        for lease in [lease for lease in self.leases.values() if lease.worker == worker]:
+            self._revoke(lease, now, "its session closed")
+        if info is not None and info.state != "lost":
+            info.state = "gone"
+            info.task_id = None
+
+    def _revoke(self, lease: Lease, now: float, why: str) -> None:
+        del self.leases[lease.task_id]
+        self._revoked.add(lease.task_id)
+        info = self.workers.get(lease.worker)
+        if info is not None:
+            info.state, info.task_id = "lost", None
+        self.counters["lost_leases"] += 1
+        self.event(now, f"worker {lease.worker} lost ({why}); individual {lease.individual} requeued")
+        self._attempt_failed(lease, f"worker lost: {why}", now)
+
+    # ---- reading ---------------------------------------------------------------------------
+
+    @property
+    def best_fitness(self) -> float | None:
+        best = self.strategy.best
+        return None if best is None else best.fitness
+
+    def elapsed(self, now: float) -> float:
+        return self.elapsed_before + now - self.started
+
+    def status(self, now: float, farm: str, experiment: str) -> dict[str, Any]:
+        """The fields `evofarm status --json` prints (SPEC 8)."""
+        s = self.strategy
+        best = s.best
+        return {
+            "farm": farm,
+            "experiment": experiment,
+            "evaluations": s.evaluations,
+            "tournaments": s.tournaments,
+            "pending": s.pending,
+            "in_flight": len(self.leases),
+            "paused": self.paused,
+            "finished": self.finished,
+            "elapsed_s": round(self.elapsed(now), 3),
+            "workers": [
+                {
+                    "id": w.id, "host": w.host, "state": w.state,
+                    "last_pong_s": None if w.last_pong is None else round(now - w.last_pong, 3),
+                    "evaluations": w.evaluations, "task_id": w.task_id, "frame": w.frame,
+                    "mean_eval_s": None if w.mean_eval_s is None else round(w.mean_eval_s, 4),
+                }
+                for w in self.workers.values()
+            ],
+            "best": None if best is None else {"id": best.id, "fitness": best.fitness},
+            "grid": s.fitness_grid(),
+            "counters": dict(self.counters),
+        }

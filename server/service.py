@@ -1,0 +1,276 @@
+"""Provides the farm server: the scheduler behind Zenoh keys (SPEC 5; README "Protocol").
+
+Keys under ``evofarm/<farm>/``: ``task`` and ``result`` (queryables: workers pull tasks and
+report results), ``experiment`` (queryable: the experiment by hash), ``status`` (queryable),
+``server`` (liveliness token: the farm exists), ``alive/<worker>`` (workers' liveliness tokens,
+watched) and ``ping/<worker>`` (the server pings lease holders there).
+
+Zenoh callbacks only put what arrived on one queue; one thread takes it from there, so the
+scheduler and the run directory are touched by one thread only. A task query that finds nothing
+to do is held (long poll) until work appears or its wait ends.
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import socket
+import threading
+import time
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import zenoh
+
+from evofarm.common.errors import ValidationError
+from evofarm.common.experiment import Experiment
+from evofarm.common import wire
+
+from .run_store import RunStore
+from .scheduler import ReportOutcome, Scheduler, Task
+
+log = logging.getLogger("evofarm.server")
+
+
+@dataclass(frozen=True)
+class ServiceSettings:
+    ping_interval_s: float = 2.0
+    long_poll_s: float = 5.0
+    finish_grace_s: float = 1.0  # keep answering "done" this long after the stop condition
+
+
+def keys(farm: str) -> dict[str, str]:
+    base = f"evofarm/{farm}"
+    return {
+        "task": f"{base}/task", "result": f"{base}/result", "experiment": f"{base}/experiment",
+        "status": f"{base}/status", "server": f"{base}/server", "alive": f"{base}/alive/*",
+        "ping": f"{base}/ping",
+    }
+
+
+class FarmService:
+    """Serves one run over a Zenoh session.
+
+    Args:
+        session: an open session (the server's own router, or a client of one).
+        farm: the run's name (the key prefix).
+        experiment: the run's experiment.
+        scheduler: the run's scheduler.
+        store: the run directory.
+        settings: timings.
+        clock: monotonic seconds (tests may pass another).
+    """
+
+    def __init__(self, session: zenoh.Session, farm: str, experiment: Experiment, scheduler: Scheduler,
+                 store: RunStore, settings: ServiceSettings = ServiceSettings(),
+                 clock: Callable[[], float] = time.monotonic):
+        self.session, self.farm, self.experiment = session, farm, experiment
+        self.scheduler, self.store, self.settings, self.clock = scheduler, store, settings, clock
+        self.keys = keys(farm)
+        self.inbox: queue.SimpleQueue = queue.SimpleQueue()
+        self.waiting: list[tuple[float, zenoh.Query, dict[str, Any]]] = []
+        self.stop_requested = threading.Event()
+        self.experiment_toml = experiment.to_toml()
+        self.host = socket.gethostname()
+        self._entities: list[Any] = []
+        self._last_ping = 0.0
+        self._events_seen = 0
+        self.started_wall = time.time()
+
+    # ---- Zenoh edges: enqueue only --------------------------------------------------------
+
+    def start(self) -> None:
+        s, k = self.session, self.keys
+        for name in ("task", "result", "experiment", "status"):
+            self._entities.append(s.declare_queryable(k[name], lambda q, n=name: self.inbox.put((n, q))))
+        self._entities.append(
+            s.liveliness().declare_subscriber(k["alive"], lambda sample: self.inbox.put(("alive", sample)), history=True)
+        )
+        self._entities.append(s.liveliness().declare_token(k["server"]))
+        log.info("farm %s serving %s (%s)", self.farm, self.experiment.source or "experiment", self.experiment.summary())
+
+    def close(self) -> None:
+        for q in [q for _, q, _ in self.waiting]:
+            self._reply(q, "done", reason=self.scheduler.finished or "server stopped")
+        self.waiting.clear()
+        for entity in reversed(self._entities):
+            try:
+                entity.undeclare()
+            except Exception:  # already gone with its session
+                pass
+        self._entities.clear()
+
+    # ---- the one thread --------------------------------------------------------------------
+
+    def serve(self, on_tick: Callable[[], None] | None = None) -> str:
+        """Runs until the stop condition (then a short grace period) or `stop_requested`.
+
+        Returns:
+            why it ended: the stop condition reached, or "stopped".
+        """
+        finished_at = None
+        while not self.stop_requested.is_set():
+            try:
+                kind, item = self.inbox.get(timeout=0.05)
+            except queue.Empty:
+                kind = None
+            now = self.clock()
+            if kind is not None:
+                self._handle(kind, item, now)
+            self._periodic(now)
+            if on_tick is not None:
+                on_tick()
+            if self.scheduler.finished:
+                finished_at = finished_at or now
+                if now - finished_at >= self.settings.finish_grace_s and self.inbox.empty():
+                    return self.scheduler.finished
+        return self.scheduler.finished or "stopped"
+
+    def _handle(self, kind: str, item: Any, now: float) -> None:
+        is_query = kind not in ("alive", "pong")
+        keep = False
+        try:
+            if kind == "alive":
+                self._on_alive(item, now)
+            elif kind == "pong":
+                self._on_pong(item, now)
+            else:
+                keep = bool(getattr(self, f"_on_{kind}")(item, now))
+        except ValidationError as err:
+            self.scheduler.counters["invalid_messages"] += 1
+            log.warning("invalid %s message ignored: %s", kind, err)
+            if is_query:
+                self._reply(item, "error", error=str(err))
+        except Exception:  # a bug, not a message's fault: log it, keep serving
+            self.scheduler.counters["handler_errors"] += 1
+            log.exception("error while handling a %s message", kind)
+        finally:
+            if is_query and not keep:
+                item.drop()  # finish the query (replied or not)
+
+    def _reply(self, query: zenoh.Query, kind: str, **fields: Any) -> None:
+        try:
+            query.reply(query.key_expr, wire.encode(kind, **fields))
+        except Exception as err:  # the querier gave up or left: nothing to do
+            log.debug("reply to %s failed: %s", query.key_expr, err)
+
+    @staticmethod
+    def _payload(query: zenoh.Query) -> bytes | None:
+        return None if query.payload is None else query.payload.to_bytes()
+
+    def _task_fields(self, task: Task) -> dict[str, Any]:
+        return {"farm": self.farm, "task_id": task.task_id, "lease": task.token, "individual": task.individual,
+                "genome": task.genome.to_wire(), "experiment": self.experiment.hash}
+
+    def _on_task(self, query: zenoh.Query, now: float) -> bool:
+        msg = wire.decode(self._payload(query), "get_task")
+        answer = self.scheduler.request(msg["worker"], msg["host"], now)
+        if isinstance(answer, Task):
+            self._reply(query, "task", **self._task_fields(answer))
+        elif answer == "done":
+            self._reply(query, "done", reason=self.scheduler.finished)
+        else:
+            wait = min(float(msg.get("wait_s", self.settings.long_poll_s)), self.settings.long_poll_s)
+            self.waiting.append((now + max(0.0, wait), query, msg))
+            return True  # held open: answered when work appears or the wait ends
+        return False
+
+    def _on_result(self, query: zenoh.Query, now: float) -> None:
+        msg = wire.decode(self._payload(query), "report")
+        if msg["outcome"] not in wire.REPORT_OUTCOMES:
+            raise ValidationError(f"report.outcome: expected one of {', '.join(wire.REPORT_OUTCOMES)}")
+        outcome = self.scheduler.report(msg, now)
+        self._record(outcome, now)
+        fields: dict[str, Any] = {"task_id": msg["task_id"], "status": outcome.status}
+        if msg.get("next") and outcome.status != "forged" and msg["outcome"] != "released":
+            answer = self.scheduler.request(msg["worker"], msg["host"], now)
+            if isinstance(answer, Task):
+                fields["next"] = self._task_fields(answer)
+        self._reply(query, "ack", **fields)
+        self._serve_waiting(now)
+
+    def _on_experiment(self, query: zenoh.Query, now: float) -> None:
+        msg = wire.decode(self._payload(query), "get_experiment")
+        if msg["hash"] != self.experiment.hash:
+            raise ValidationError(f"no experiment {msg['hash']!r} here (this farm runs {self.experiment.hash})")
+        self._reply(query, "experiment", hash=self.experiment.hash, toml=self.experiment_toml)
+
+    def _on_status(self, query: zenoh.Query, now: float) -> None:
+        wire.decode(self._payload(query), "get_status")
+        self._reply(query, "status", status=self.scheduler.status(now, self.farm, self.experiment.source))
+
+    def _on_alive(self, sample: zenoh.Sample, now: float) -> None:
+        worker = str(sample.key_expr).rsplit("/", 1)[-1]
+        if sample.kind == zenoh.SampleKind.DELETE:
+            self.scheduler.worker_gone(worker, now)
+            self._serve_waiting(now)
+
+    def _on_pong(self, payload: bytes, now: float) -> None:
+        msg = wire.decode(payload, "pong")
+        self.scheduler.pong(msg["worker"], msg["host"], msg.get("task_id"), msg["frame"], now)
+
+    # ---- periodic work ---------------------------------------------------------------------
+
+    def _periodic(self, now: float) -> None:
+        if now - self._last_ping >= self.settings.ping_interval_s:
+            self._last_ping = now
+            self._ping_all()
+            if self.scheduler.expire(now):
+                self._serve_waiting(now)
+        if self.waiting:
+            self._serve_waiting(now)
+        self._flush_events()
+
+    def _ping_all(self) -> None:
+        ping = wire.encode("ping", farm=self.farm)
+        for worker in {w for w, _ in self.scheduler.to_ping()}:
+            try:
+                self.session.get(
+                    f"{self.keys['ping']}/{worker}", self._on_ping_reply, payload=ping,
+                    timeout=self.settings.ping_interval_s,
+                )
+            except Exception as err:
+                log.debug("ping to %s failed: %s", worker, err)
+
+    def _on_ping_reply(self, reply: zenoh.Reply) -> None:
+        if reply.ok is not None:  # an error reply (timeout) is just a missing pong
+            self.inbox.put(("pong", reply.ok.payload.to_bytes()))
+
+    def _serve_waiting(self, now: float) -> None:
+        still = []
+        for deadline, query, msg in self.waiting:
+            answer = self.scheduler.request(msg["worker"], msg["host"], now) if not self.scheduler.finished else "done"
+            if isinstance(answer, Task):
+                self._reply(query, "task", **self._task_fields(answer))
+            elif answer == "done":
+                self._reply(query, "done", reason=self.scheduler.finished or "")
+            elif now >= deadline:
+                self._reply(query, "none")
+            else:
+                still.append((deadline, query, msg))
+                continue
+            query.drop()
+        self.waiting = still
+
+    # ---- the run directory -----------------------------------------------------------------
+
+    def _record(self, outcome: ReportOutcome, now: float) -> None:
+        tell = outcome.tell
+        if tell is None:
+            return
+        s = self.scheduler
+        for row in tell.progress:
+            self.store.progress(row, s.elapsed(now))
+        if tell.new_best and s.strategy.best is not None:
+            self.store.best(s.strategy.best, s.strategy.tournaments, s.strategy.evaluations)
+
+    def _flush_events(self) -> None:
+        events = self.scheduler.events
+        while self._events_seen < len(events):
+            _, text = events[self._events_seen]
+            self._events_seen += 1
+            log.info("%s", text)
+            self.store.event(text)
+        if len(events) > 10_000:  # the log keeps them; memory need not
+            del events[: self._events_seen]
+            self._events_seen = 0

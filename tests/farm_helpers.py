@@ -1,0 +1,149 @@
+"""Helpers for tests that run real farms: processes on loopback, free ports, a probe session."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import zenoh
+
+from evofarm.common import wire
+
+EVOFARM = str(Path(sys.executable).with_name("evofarm"))
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def endpoint(port: int) -> str:
+    return f"tcp/127.0.0.1:{port}"
+
+
+def experiment_file(tmp_path: Path, name: str, body: str) -> str:
+    path = tmp_path / f"{name}.toml"
+    path.write_text(textwrap.dedent(body))
+    return str(path)
+
+
+# Every evaluation runs all 640 frames (~0.7 s): long enough to kill a worker in the middle.
+SLOW = """
+    preset = "darwin-e16"
+    [fitness]
+    version = "F2"
+    h_min = 0.0
+    [farm]
+    ping_interval_s = 0.5
+    pong_timeout_s = {timeout}
+"""
+
+
+class Proc:
+    """A command in its own process group, its output in files."""
+
+    def __init__(self, args: list[str], tmp_path: Path, name: str):
+        self.name = name
+        self.out_path, self.err_path = tmp_path / f"{name}.out", tmp_path / f"{name}.err"
+        self.proc = subprocess.Popen(
+            [EVOFARM, *args], stdout=open(self.out_path, "w"), stderr=open(self.err_path, "w"),
+            stdin=subprocess.DEVNULL, start_new_session=True, env={**os.environ, "PYTHONUNBUFFERED": "1"},
+        )
+
+    @property
+    def pid(self) -> int:
+        return self.proc.pid
+
+    def text(self) -> str:
+        return self.out_path.read_text() + self.err_path.read_text()
+
+    def wait_for(self, needle: str, timeout: float = 30.0) -> None:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if needle in self.text():
+                return
+            if self.proc.poll() is not None:
+                raise AssertionError(f"{self.name} exited ({self.proc.returncode}) before {needle!r}:\n{self.text()}")
+            time.sleep(0.1)
+        raise AssertionError(f"{self.name}: no {needle!r} within {timeout} s:\n{self.text()[-3000:]}")
+
+    def wait(self, timeout: float = 60.0) -> int:
+        try:
+            return self.proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            raise AssertionError(f"{self.name} still running after {timeout} s:\n{self.text()[-3000:]}") from None
+
+    def signal(self, sig: int) -> None:
+        if self.proc.poll() is None:
+            os.kill(self.proc.pid, sig)
+
+    def kill(self) -> None:
+        if self.proc.poll() is None:
+            try:
+                os.killpg(self.proc.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+            self.proc.wait(10)
+
+
+def children(pid: int) -> list[int]:
+    """Worker child process ids of a spawner (Linux /proc; multiprocessing's tracker left out)."""
+    try:
+        text = Path(f"/proc/{pid}/task/{pid}/children").read_text()
+    except FileNotFoundError:
+        return []
+    out = []
+    for child in map(int, text.split()):
+        try:
+            cmd = Path(f"/proc/{child}/cmdline").read_bytes()
+        except FileNotFoundError:
+            continue
+        if b"resource_tracker" not in cmd:
+            out.append(child)
+    return out
+
+
+class Probe:
+    """A real Zenoh client session on the test's router, for status queries and hostile traffic."""
+
+    def __init__(self, port: int):
+        conf = zenoh.Config()
+        for key, value in (("mode", "client"), ("scouting/multicast/enabled", False),
+                           ("transport/shared_memory/enabled", False), ("connect/endpoints", [endpoint(port)]),
+                           ("connect/timeout_ms", -1),
+                           ("connect/retry", {"period_init_ms": 100, "period_max_ms": 500, "period_increase_factor": 2})):
+            conf.insert_json5(key, json.dumps(value))
+        self.session = zenoh.open(conf)
+
+    def close(self) -> None:
+        self.session.close()
+
+    def raw_get(self, key: str, payload: bytes | None, timeout: float = 3.0) -> list[bytes]:
+        out = []
+        for reply in self.session.get(key, payload=payload, timeout=timeout):
+            if reply.ok is not None:
+                out.append(reply.ok.payload.to_bytes())
+        return out
+
+    def status(self, farm: str, timeout: float = 3.0) -> dict | None:
+        for payload in self.raw_get(f"evofarm/{farm}/status", wire.encode("get_status"), timeout):
+            return wire.decode(payload, "status")["status"]
+        return None
+
+    def wait_status(self, farm: str, check, timeout: float = 60.0, what: str = "condition") -> dict:
+        deadline = time.monotonic() + timeout
+        last = None
+        while time.monotonic() < deadline:
+            last = self.status(farm)
+            if last is not None and check(last):
+                return last
+            time.sleep(0.2)
+        raise AssertionError(f"farm {farm}: no {what} within {timeout} s; last status: {json.dumps(last)[:2000]}")

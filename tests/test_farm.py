@@ -1,0 +1,278 @@
+"""The farm with real processes on loopback: a server, workers, a router, and what goes wrong."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import re
+import signal
+import subprocess
+import time
+
+import msgpack
+import pytest
+
+from evofarm.common import wire
+
+from .farm_helpers import EVOFARM, SLOW, Probe, Proc, children, endpoint, experiment_file, free_port
+
+pytestmark = pytest.mark.farm
+
+
+@pytest.fixture
+def procs():
+    started: list[Proc] = []
+    yield started
+    for p in started:
+        p.kill()
+
+
+def server(procs, tmp_path, experiment, farm, port, *extra, connect=False, name="server"):
+    flag = ["--connect", endpoint(port)] if connect else ["--listen", endpoint(port)]
+    p = Proc(["server", experiment, "--farm", farm, "--run-dir", str(tmp_path / farm), *flag, *extra], tmp_path, name)
+    procs.append(p)
+    p.wait_for("run directory")
+    return p
+
+
+def workers(procs, tmp_path, port, n=1, *extra, name="workers"):
+    p = Proc(["worker", "--connect", endpoint(port), "--procs", str(n), *extra], tmp_path, name)
+    procs.append(p)
+    return p
+
+
+def test_run_finishes_by_itself_and_leaves_progress_rows(tmp_path):
+    port = free_port()
+    run_dir = tmp_path / "r"
+    done = subprocess.run(
+        [EVOFARM, "run", "darwin-e16", "--workers", "2", "--max-evaluations", "150", "--listen", endpoint(port),
+         "--run-dir", str(run_dir)], capture_output=True, text=True, timeout=120, stdin=subprocess.DEVNULL,
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert "150 evaluations reached" in done.stdout
+    rows = list(csv.DictReader(open(run_dir / "stats.csv")))
+    assert rows and int(rows[0]["tournaments"]) == 56
+    assert float(rows[0]["max_fitness"]) >= float(rows[0]["mean_fitness"])
+    best = json.loads((run_dir / "best.json").read_text())
+    assert best["fitness"] is not None and len(best["genome"]["values"]) == 385
+    assert "Traceback" not in done.stderr
+
+
+def test_status_json_of_a_live_run(procs, tmp_path):
+    port = free_port()
+    exp = experiment_file(tmp_path, "slow", SLOW.format(timeout=20))
+    srv = server(procs, tmp_path, exp, "live", port, "--max-evaluations", "5000")
+    workers(procs, tmp_path, port, 1)
+    probe = Probe(port)
+    try:
+        probe.wait_status("live", lambda s: s["evaluations"] >= 1 and s["in_flight"] >= 1, what="an evaluation")
+    finally:
+        probe.close()
+    done = subprocess.run([EVOFARM, "status", "--json", "--connect", endpoint(port)],
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    status = json.loads(done.stdout)
+    for key in ("farm", "experiment", "evaluations", "tournaments", "pending", "in_flight", "workers", "best", "grid"):
+        assert key in status
+    assert status["farm"] == "live"
+    assert len(status["grid"]) == 7 and all(len(row) == 8 for row in status["grid"])
+    (w,) = status["workers"]
+    assert {"id", "host", "state", "last_pong_s", "evaluations"} <= set(w)
+    assert w["state"] == "evaluating" and w["last_pong_s"] is not None and w["last_pong_s"] < 2.0
+    human = subprocess.run([EVOFARM, "status", "--connect", endpoint(port)], capture_output=True, text=True, timeout=60)
+    assert "farm live" in human.stdout and w["id"] in human.stdout
+    srv.signal(signal.SIGINT)
+    assert srv.wait(30) == 130
+
+
+def _evaluating_child(probe, farm, spawner):
+    """Waits until a child of `spawner` holds a lease; returns (worker id, child pid)."""
+    status = probe.wait_status(
+        farm, lambda s: any(w["state"] == "evaluating" and w["id"].split("-")[-2] == str(spawner.pid)
+                            for w in s["workers"]), what="a busy worker")
+    wid = next(w["id"] for w in status["workers"] if w["state"] == "evaluating" and w["id"].split("-")[-2] == str(spawner.pid))
+    (child,) = children(spawner.pid)
+    return wid, child
+
+
+def test_killed_worker_is_lost_and_its_individual_evaluated_by_another(procs, tmp_path):
+    port = free_port()
+    exp = experiment_file(tmp_path, "slow", SLOW.format(timeout=5))
+    srv = server(procs, tmp_path, exp, "kill", port, "--max-evaluations", "12")
+    victim = workers(procs, tmp_path, port, 1, name="victim")
+    workers(procs, tmp_path, port, 1, name="other")
+    probe = Probe(port)
+    try:
+        wid, child = _evaluating_child(probe, "kill", victim)
+        t0 = time.monotonic()
+        os.kill(child, signal.SIGKILL)
+        status = probe.wait_status("kill", lambda s: s["counters"].get("lost_leases", 0) >= 1, timeout=6,
+                                   what="the lost lease")
+        assert time.monotonic() - t0 < 5.0, "lost within the ping timeout"
+        assert next(w for w in status["workers"] if w["id"] == wid)["state"] in ("lost", "gone")
+    finally:
+        probe.close()
+    assert srv.wait(120) == 0
+    events = (tmp_path / "kill" / "events.log").read_text()
+    lost = re.search(rf"worker {re.escape(wid)} lost .*; individual (\d+) requeued", events)
+    assert lost, events
+    ind = lost.group(1)
+    assert re.search(rf"individual {ind} evaluated by (\S+) after 1 lost or failed attempt\(s\)", events), events
+    assert "restarting" in victim.text(), "the spawner restarts the killed process"
+
+
+def test_hung_worker_is_lost_after_the_pong_timeout(procs, tmp_path):
+    port = free_port()
+    exp = experiment_file(tmp_path, "slow", SLOW.format(timeout=3))
+    srv = server(procs, tmp_path, exp, "hung", port, "--max-evaluations", "10")
+    victim = workers(procs, tmp_path, port, 1, name="victim")
+    workers(procs, tmp_path, port, 1, name="other")
+    probe = Probe(port)
+    try:
+        wid, child = _evaluating_child(probe, "hung", victim)
+        os.kill(child, signal.SIGSTOP)  # what a network cut or a stuck simulator looks like
+        t0 = time.monotonic()
+        probe.wait_status("hung", lambda s: s["counters"].get("lost_leases", 0) >= 1, timeout=10, what="the lost lease")
+        assert 2.5 < time.monotonic() - t0 < 6.0
+        os.kill(child, signal.SIGCONT)
+    finally:
+        probe.close()
+    assert srv.wait(120) == 0
+    assert "no pong for" in (tmp_path / "hung" / "events.log").read_text()
+
+
+def test_workers_carry_on_after_a_router_restart(procs, tmp_path):
+    port = free_port()
+    router = Proc(["router", "--listen", endpoint(port)], tmp_path, "router")
+    procs.append(router)
+    router.wait_for("router listening")
+    exp = experiment_file(tmp_path, "slow", SLOW.format(timeout=20))
+    srv = server(procs, tmp_path, exp, "rr", port, "--max-evaluations", "14", connect=True)
+    workers(procs, tmp_path, port, 2)
+    probe = Probe(port)
+    try:
+        before = probe.wait_status("rr", lambda s: s["evaluations"] >= 3, what="3 evaluations")
+        router.kill()
+        time.sleep(1.0)
+        router2 = Proc(["router", "--listen", endpoint(port)], tmp_path, "router2")
+        procs.append(router2)
+        router2.wait_for("router listening")
+        probe.wait_status("rr", lambda s: s["evaluations"] > before["evaluations"] + 2, timeout=60,
+                          what="evaluations after the restart")
+    finally:
+        probe.close()
+    assert srv.wait(120) == 0
+
+
+HOSTILE = [
+    b"", b"\x00", b"\xff" * 64, os.urandom(300), b"garbage" * 1000,
+    msgpack.packb([1, 2, 3]), msgpack.packb("text"), msgpack.packb(None),
+    msgpack.packb({"v": 99, "type": "get_task", "worker": "x", "host": "h"}),
+    msgpack.packb({"v": 1, "type": "get_task"}),
+    msgpack.packb({"v": 1, "type": "get_task", "worker": 5, "host": "h"}),
+    msgpack.packb({"v": 1, "type": "get_task", "worker": "x", "host": "h", "extra": 1}),
+    msgpack.packb({"v": 1, "type": "nonsense"}),
+    msgpack.packb({"v": 1, "type": "report", "worker": "x", "host": "h", "task_id": 1, "lease": "y",
+                   "outcome": "result", "fitness": float("nan")}),
+    msgpack.packb({"v": 1, "type": "report", "worker": "x", "host": "h", "task_id": 1, "lease": "y",
+                   "outcome": "explode", "fitness": 1.0}),
+    msgpack.packb({"v": 1, "type": "get_experiment", "hash": "nope"}),
+    msgpack.packb({"v": 1, "type": "get_task", "worker": "x" * 70_000, "host": "h"}),
+    msgpack.packb({1: 2}),
+    msgpack.packb(msgpack.ExtType(5, b"boom")),
+    msgpack.packb({"v": 1, "type": "pong", "worker": "w", "host": "h", "frame": "x"}),
+]
+
+
+def test_hostile_bytes_on_every_key_change_nothing(procs, tmp_path):
+    port = free_port()
+    srv = server(procs, tmp_path, "darwin-e16", "hostile", port, "--max-evaluations", "120")
+    probe = Probe(port)
+    try:
+        before = probe.status("hostile")
+        for key in ("task", "result", "experiment", "status", "ping/x", "alive/x", "server", "nothing"):
+            for payload in HOSTILE:
+                probe.raw_get(f"evofarm/hostile/{key}", payload, timeout=1.0)
+                probe.session.put(f"evofarm/hostile/{key}", payload)
+        # a well-formed report with a forged lease token
+        forged = wire.encode("report", worker="intruder", host="h", task_id=1, lease="0" * 16, outcome="result",
+                             fitness=1e9)
+        probe.raw_get("evofarm/hostile/result", forged)
+        after = probe.status("hostile")
+        for key in ("evaluations", "tournaments", "pending", "in_flight", "grid", "best"):
+            assert after[key] == before[key], key
+        assert after["counters"]["invalid_messages"] >= 3 * 15
+        workers(procs, tmp_path, port, 2)
+    finally:
+        probe.close()
+    assert srv.wait(120) == 0
+    assert "Traceback" not in srv.text()
+    assert "invalid task message ignored" in srv.text()
+
+
+def test_a_genome_that_breaks_the_simulation_is_retried_then_marked_failed(procs, tmp_path):
+    port = free_port()
+    # Time constants of 1e-300 make the Euler step overflow within 3 frames: every evaluation raises.
+    exp = experiment_file(tmp_path, "boom", """
+        preset = "darwin-e16"
+        [controller]
+        tau = [1e-300, 2e-300]
+    """)
+    srv = server(procs, tmp_path, exp, "boom", port, "--max-evaluations", "6")
+    workers(procs, tmp_path, port, 2)
+    assert srv.wait(120) == 0
+    events = (tmp_path / "boom" / "events.log").read_text()
+    failed = re.findall(r"individual (\d+) marked failed after 3 attempts", events)
+    assert len(failed) >= 6
+    ind = failed[0]
+    tried_on = set(re.findall(rf"evaluation of individual {ind} failed on (\S+): SimulationError", events))
+    assert len(tried_on) == 2, "retried on the other worker where possible"
+
+
+def test_two_farms_on_one_router_served_by_one_fleet(procs, tmp_path):
+    port = free_port()
+    router = Proc(["router", "--listen", endpoint(port)], tmp_path, "router")
+    procs.append(router)
+    router.wait_for("router listening")
+    a = server(procs, tmp_path, "darwin-e16", "farm-a", port, "--max-evaluations", "100", connect=True, name="a")
+    b = server(procs, tmp_path, "darwin-e7", "farm-b", port, "--max-evaluations", "300", connect=True, name="b")
+    fleet = workers(procs, tmp_path, port, 2, "--once")
+    assert a.wait(120) == 0 and b.wait(120) == 0
+    assert fleet.wait(60) == 0, fleet.text()[-2000:]
+    for farm, n in (("farm-a", 100), ("farm-b", 300)):
+        events = (tmp_path / farm / "events.log").read_text()
+        assert f"{n} evaluations reached" in events
+        assert len(set(re.findall(r"worker (\S+) joined", events))) == 2, "the same two workers served both"
+
+
+def test_sigterm_hands_the_task_back(procs, tmp_path):
+    port = free_port()
+    exp = experiment_file(tmp_path, "slow", SLOW.format(timeout=20))
+    server(procs, tmp_path, exp, "term", port, "--max-evaluations", "1000")
+    fleet = workers(procs, tmp_path, port, 1)
+    probe = Probe(port)
+    try:
+        probe.wait_status("term", lambda s: s["in_flight"] == 1, what="a task in flight")
+        fleet.signal(signal.SIGTERM)
+        status = probe.wait_status("term", lambda s: s["counters"].get("released", 0) == 1, timeout=10,
+                                   what="the task handed back")
+        assert status["in_flight"] == 0 and status["counters"].get("lost_leases", 0) == 0
+        assert fleet.wait(30) == 0
+    finally:
+        probe.close()
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["server", "nope"], "experiment = 'nope'"),
+    (["server", "darwin-e16", "--farm", "a/b"], "--farm"),
+    (["run", "darwin-e16", "--workers", "0"], "--workers"),
+    (["worker", "--procs", "0"], "--procs"),
+    (["server", "darwin-e16", "--max-evaluations", "0"], "--max-evaluations"),
+    (["server", "darwin-e16", "--zenoh-config", "/no/such.json5"], "--zenoh-config"),
+])
+def test_bad_arguments_are_one_line_and_status_2(args, needle):
+    done = subprocess.run([EVOFARM, *args], capture_output=True, text=True, timeout=60, stdin=subprocess.DEVNULL)
+    assert done.returncode == 2, (done.stdout, done.stderr)
+    assert needle in done.stderr and "Traceback" not in done.stderr
+    assert done.stderr.strip().count("\n") == 0

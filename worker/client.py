@@ -1,0 +1,275 @@
+"""Provides the worker loop: pull a task, evaluate it, report it, over Zenoh.
+
+A worker serves one farm (``--farm``) or every farm it finds on the router (each server holds a
+liveliness token ``evofarm/<farm>/server``), taking tasks from them in turn. It fetches each
+experiment once by hash and keeps one evaluator per experiment. While it simulates, its ping
+queryable (``evofarm/*/ping/<worker>``) answers the server with the task and frame reached.
+Reports are retried until acknowledged; the acknowledgement may carry the next task. On
+SIGTERM or Ctrl-C the current task is handed back ("released") so it is requeued at once.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import socket
+import time
+import tomllib
+from typing import Any, Callable
+
+import zenoh
+
+from evofarm.common import wire
+from evofarm.common.errors import EvofarmError, ValidationError
+from evofarm.common.experiment import Experiment, experiment_from_dict
+from evofarm.robots import catalog
+
+from .evaluation import Evaluator
+
+log = logging.getLogger("evofarm.worker")
+
+GET_TIMEOUT_S = 10.0  # above the server's longest long poll
+REPORT_GIVE_UP_S = 600.0
+FARM_GONE_S = 15.0  # with --once, a farm gone from the router this long counts as over
+
+
+class Interrupted(Exception):
+    """The worker was asked to stop in the middle of an evaluation."""
+
+
+class Worker:
+    """One worker process's loop.
+
+    Args:
+        session: an open client session.
+        worker_id: unique on the router (the spawner makes host-pid-index ids).
+        farm: serve only this farm; None serves every farm found.
+        once: exit when the farm(s) served report they are done.
+    """
+
+    def __init__(self, session: zenoh.Session, worker_id: str, farm: str | None = None, once: bool = False):
+        self.session, self.id, self.only_farm, self.once = session, worker_id, farm, once
+        self.host = socket.gethostname()
+        self.stopping = False
+        self.current: tuple[str, int] | None = None  # (farm, task id) being evaluated
+        self.frame = 0
+        self.done_farms: set[str] = set()
+        self.seen_farms: set[str] = set()
+        self.farm_last_seen: dict[str, float] = {}
+        self.experiments: dict[str, Experiment] = {}
+        self.evaluators: dict[str, Evaluator] = {}
+        self.tokens: dict[str, Any] = {}
+        self.evaluations = 0
+        self._turn = 0
+        self._pinger = session.declare_queryable(f"evofarm/*/ping/{worker_id}", self._on_ping)
+
+    # ---- liveness --------------------------------------------------------------------------
+
+    def _on_ping(self, query: zenoh.Query) -> None:
+        """Runs on a Zenoh thread while the main thread simulates: reply at once, nothing else."""
+        try:
+            farm = str(query.key_expr).split("/")[1]
+            current = self.current
+            fields: dict[str, Any] = {"worker": self.id, "host": self.host, "frame": self.frame, "farm": farm}
+            if current is not None and current[0] == farm:
+                fields["task_id"] = current[1]
+            query.reply(query.key_expr, wire.encode("pong", **fields))
+        except Exception as err:
+            log.debug("pong failed: %s", err)
+        finally:
+            query.drop()
+
+    def _join(self, farm: str) -> None:
+        if farm not in self.tokens:
+            self.tokens[farm] = self.session.liveliness().declare_token(f"evofarm/{farm}/alive/{self.id}")
+
+    def close(self) -> None:
+        for token in self.tokens.values():
+            token.undeclare()
+        self._pinger.undeclare()
+        for ev in self.evaluators.values():
+            ev.close()
+
+    # ---- discovery -------------------------------------------------------------------------
+
+    def farms(self) -> list[str]:
+        """Farms to serve now, in the order to visit them."""
+        if self.only_farm:
+            found = [self.only_farm]
+            self.seen_farms.add(self.only_farm)
+        else:
+            found = []
+            try:
+                for reply in self.session.liveliness().get("evofarm/*/server", timeout=1.0):
+                    if reply.ok is not None:
+                        found.append(str(reply.ok.key_expr).split("/")[1])
+            except Exception as err:
+                log.debug("discovery failed: %s", err)
+            found = sorted(set(found))
+            self.seen_farms.update(found)
+            now = time.monotonic()
+            self.farm_last_seen.update((f, now) for f in found)
+        return [f for f in found if f not in self.done_farms]
+
+    def _all_done(self) -> bool:
+        """Every farm seen has said it is done, or has been gone from the router for a while."""
+        now = time.monotonic()
+        return bool(self.seen_farms) and all(
+            f in self.done_farms or now - self.farm_last_seen.get(f, now) > FARM_GONE_S for f in self.seen_farms
+        )
+
+    # ---- the loop --------------------------------------------------------------------------
+
+    def run(self, registered: Callable[[], None] | None = None) -> int:
+        """Serves until stopped (or, with ``once``, until its farms are done). Returns an exit status."""
+        if registered is not None:
+            registered()
+        idle_since = time.monotonic()
+        while not self.stopping:
+            farms = self.farms()
+            if self.once and self._all_done():
+                log.info("worker %s: farm(s) %s finished, exiting", self.id, ", ".join(sorted(self.done_farms)))
+                return 0
+            if not farms:
+                time.sleep(0.5)
+                continue
+            worked = False
+            start = self._turn % len(farms)
+            self._turn += 1
+            for farm in farms[start:] + farms[:start]:
+                if self.stopping:
+                    break
+                wait = 5.0 if len(farms) == 1 else 0.25  # several farms: do not sit on one
+                answer = self._get_task(farm, wait)
+                if answer is None:
+                    continue
+                if answer["type"] == "task":
+                    self._work(farm, answer)
+                    worked = True
+                elif answer["type"] == "done":
+                    log.info("worker %s: farm %s is done (%s)", self.id, farm, answer["reason"])
+                    self.done_farms.add(farm)
+            if not worked and time.monotonic() - idle_since > 1.0:
+                time.sleep(0.05)
+            if worked:
+                idle_since = time.monotonic()
+        return 0
+
+    def _query(self, key: str, payload: bytes, timeout: float = GET_TIMEOUT_S) -> dict[str, Any] | None:
+        """One query, one decoded reply; None when nothing (or only an error) came back."""
+        try:
+            replies = list(self.session.get(key, payload=payload, timeout=timeout))
+        except Exception as err:
+            log.debug("query %s failed: %s", key, err)
+            return None
+        for reply in replies:
+            if reply.ok is None:
+                continue
+            try:
+                msg = wire.decode(reply.ok.payload.to_bytes())
+            except ValidationError as err:
+                log.warning("worker %s: invalid reply on %s ignored: %s", self.id, key, err)
+                continue
+            if msg["type"] == "error":
+                log.warning("worker %s: server refused a message on %s: %s", self.id, key, msg["error"])
+                return None
+            return msg
+        return None
+
+    def _get_task(self, farm: str, wait: float) -> dict[str, Any] | None:
+        self._join(farm)
+        payload = wire.encode("get_task", worker=self.id, host=self.host, wait_s=wait)
+        answer = self._query(f"evofarm/{farm}/task", payload)
+        if answer is None or answer["type"] not in ("task", "none", "done"):
+            return None
+        return answer
+
+    def _work(self, farm: str, task: dict[str, Any] | None) -> None:
+        while task is not None:
+            task = self._evaluate_and_report(farm, task)
+
+    def _evaluate_and_report(self, farm: str, task: dict[str, Any]) -> dict[str, Any] | None:
+        report: dict[str, Any] = {"worker": self.id, "host": self.host, "task_id": task["task_id"],
+                                  "lease": task["lease"], "next": not self.stopping}
+        self.current, self.frame = (farm, task["task_id"]), 0
+        t0 = time.perf_counter()
+        try:
+            exp = self._experiment(farm, task["experiment"])
+            genome = exp.template().from_wire(task["genome"])
+            result = self._evaluator(exp).evaluate(genome.values, progress=self._progress)
+            report.update(outcome="result", fitness=result.fitness, components=_plain(result.to_dict()),
+                          eval_s=time.perf_counter() - t0)
+            self.evaluations += 1
+        except Interrupted:
+            report.update(outcome="released", next=False)
+        except Exception as err:  # a genome that breaks the simulation is a designed path
+            reason = f"{type(err).__name__}: {err}"[:500]
+            log.warning("worker %s: task %d failed: %s", self.id, task["task_id"], reason)
+            report.update(outcome="failed", reason=reason)
+        finally:
+            self.current = None
+        ack = self._report(farm, report)
+        return None if ack is None or self.stopping else ack.get("next")
+
+    def _progress(self, frame: int) -> None:
+        self.frame = frame
+        if self.stopping:
+            raise Interrupted()
+
+    def _report(self, farm: str, report: dict[str, Any]) -> dict[str, Any] | None:
+        """Sends a report until it is acknowledged (or the server stays away too long)."""
+        payload = wire.encode("report", **report)
+        deadline, delay = time.monotonic() + REPORT_GIVE_UP_S, 0.1
+        while True:
+            ack = self._query(f"evofarm/{farm}/result", payload)
+            if ack is not None and ack["type"] == "ack":
+                if ack["status"] == "finished":
+                    self.done_farms.add(farm)
+                if ack["status"] not in ("applied", "failed", "retry", "released"):
+                    log.info("worker %s: task %d acknowledged as %s", self.id, report["task_id"], ack["status"])
+                return ack
+            if time.monotonic() > deadline or (self.stopping and report["outcome"] != "released"):
+                log.warning("worker %s: gave up reporting task %d", self.id, report["task_id"])
+                return None
+            time.sleep(delay)
+            delay = min(delay * 2, 2.0)
+
+    # ---- experiments -----------------------------------------------------------------------
+
+    def _experiment(self, farm: str, digest: str) -> Experiment:
+        exp = self.experiments.get(digest)
+        if exp is not None:
+            return exp
+        answer = self._query(f"evofarm/{farm}/experiment", wire.encode("get_experiment", hash=digest))
+        if answer is None or answer["type"] != "experiment":
+            raise EvofarmError(f"farm {farm} did not send experiment {digest}")
+        exp = experiment_from_dict(tomllib.loads(answer["toml"]), catalog(), source=f"{farm}:{digest}")
+        if exp.hash != digest:
+            raise EvofarmError(f"experiment from farm {farm} hashes to {exp.hash}, not {digest}")
+        self.experiments[digest] = exp
+        return exp
+
+    def _evaluator(self, exp: Experiment) -> Evaluator:
+        ev = self.evaluators.get(exp.hash)
+        if ev is None:
+            ev = self.evaluators[exp.hash] = Evaluator(exp)
+        return ev
+
+
+def _plain(d: dict[str, Any]) -> dict[str, Any]:
+    """Components as msgpack-able plain data (numpy scalars become Python numbers)."""
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out[k] = _plain(v)
+        elif isinstance(v, list):
+            out[k] = [_plain(x) if isinstance(x, dict) else x for x in v]
+        elif hasattr(v, "item"):
+            out[k] = v.item()
+        else:
+            out[k] = v
+    return out
+
+
+def worker_id(index: int) -> str:
+    return f"{socket.gethostname()}-{os.getpid()}-{index}"

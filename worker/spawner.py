@@ -1,0 +1,178 @@
+"""Provides the worker spawner: N worker processes, restarted when they die or hang at start.
+
+Children are started with the ``spawn`` method and open their own Zenoh session (a forked
+child that touches a parent's session hangs, zenoh-notes.md). A child that has not registered
+(opened its session and declared itself) within ``register_timeout_s`` is killed and restarted,
+as the seed's server restarted a Webots instance that did not report back within 40 s. On
+SIGTERM or Ctrl-C the spawner asks every child to stop (each hands its task back) and waits.
+"""
+
+from __future__ import annotations
+
+import logging
+import multiprocessing as mp
+import signal
+import time
+from dataclasses import dataclass
+from typing import Any
+
+log = logging.getLogger("evofarm.worker")
+
+REGISTER_TIMEOUT_S = 40.0
+STOP_WAIT_S = 15.0
+
+
+def child_main(conn: dict[str, Any], worker_id: str, farm: str | None, once: bool, registered) -> None:
+    """Entry point of one worker process (spawned: a fresh interpreter)."""
+    import os
+    import sys
+
+    from evofarm.logs import setup_logging
+    from evofarm.zenoh_session import make_config, open_session
+
+    from .client import Worker
+
+    setup_logging(conn.get("log_level", "INFO"))
+    # PyBullet's C code prints to stdout (engine warnings) and stderr (its banner, at import);
+    # a worker's stdout carries nothing of ours, and the banner is noise in every log.
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, 1)
+    saved_err = os.dup(2)
+    os.dup2(devnull, 2)
+    try:
+        import pybullet  # noqa: F401  (the banner goes to /dev/null)
+    finally:
+        os.dup2(saved_err, 2)
+        os.close(saved_err)
+    worker = session = None
+
+    def stop(signum, frame):
+        if worker is not None:
+            worker.stopping = True
+
+    signal.signal(signal.SIGTERM, stop)
+    signal.signal(signal.SIGINT, stop)
+    status = 1
+    try:
+        conf = make_config("client", conn.get("connect"), None, conn.get("zenoh_config"))
+        session = open_session(conf, "worker")
+        worker = Worker(session, worker_id, farm, once)
+        status = worker.run(registered=registered.set)
+    except Exception as err:
+        log.error("worker %s stopped: %s", worker_id, err)
+    finally:
+        if worker is not None:
+            worker.close()
+        if session is not None:
+            session.close()  # without it the interpreter hangs at exit (zenoh-notes.md)
+    sys.stdout.flush()
+    os._exit(status)
+
+
+@dataclass
+class _Slot:
+    index: int
+    proc: Any = None
+    registered: Any = None
+    started: float = 0.0
+    restarts: int = 0
+    finished: bool = False
+
+
+class Spawner:
+    """Keeps ``procs`` worker processes running.
+
+    Args:
+        conn: connection settings for the children (``connect`` endpoints, ``zenoh_config``).
+        procs: how many worker processes.
+        farm: restrict the workers to one farm.
+        once: workers exit when their farm(s) finish; the spawner exits when all have.
+        id_prefix: worker ids are ``<prefix>-<index>``.
+    """
+
+    def __init__(self, conn: dict[str, Any], procs: int, farm: str | None = None, once: bool = False,
+                 id_prefix: str = "w", register_timeout_s: float = REGISTER_TIMEOUT_S):
+        self.conn, self.procs, self.farm, self.once = conn, procs, farm, once
+        self.id_prefix, self.register_timeout_s = id_prefix, register_timeout_s
+        self.ctx = mp.get_context("spawn")
+        self.slots = [_Slot(i) for i in range(procs)]
+        self.stopping = False
+        self.restarts = 0
+
+    def _start(self, slot: _Slot) -> None:
+        slot.registered = self.ctx.Event()
+        wid = f"{self.id_prefix}-{slot.index}"
+        slot.proc = self.ctx.Process(target=child_main, args=(self.conn, wid, self.farm, self.once, slot.registered),
+                                     name=f"evofarm-worker-{slot.index}")
+        slot.proc.start()
+        slot.started = time.monotonic()
+
+    def start(self) -> None:
+        for slot in self.slots:
+            self._start(slot)
+        log.info("started %d worker process(es)", self.procs)
+
+    def check(self) -> bool:
+        """Restarts dead or unregistered children; returns False once every child has finished."""
+        now = time.monotonic()
+        for slot in self.slots:
+            if slot.finished or self.stopping:
+                continue
+            proc = slot.proc
+            if not proc.is_alive():
+                code = proc.exitcode
+                if code == 0 and self.once:
+                    slot.finished = True
+                    continue
+                self._restart(slot, f"exited with status {code}")
+            elif not slot.registered.is_set() and now - slot.started > self.register_timeout_s:
+                proc.kill()
+                proc.join(5)
+                self._restart(slot, f"did not register within {self.register_timeout_s:g} s")
+        return not all(s.finished for s in self.slots)
+
+    def _restart(self, slot: _Slot, why: str) -> None:
+        slot.restarts += 1
+        self.restarts += 1
+        log.warning("worker %s-%d %s: restarting it (restart %d)", self.id_prefix, slot.index, why, slot.restarts)
+        if slot.restarts > 3:
+            time.sleep(min(5.0, 0.5 * slot.restarts))  # a crash loop should not spin
+        self._start(slot)
+
+    def stop(self) -> None:
+        """Asks every child to hand back its task and exit; kills what does not."""
+        self.stopping = True
+        for slot in self.slots:
+            if slot.proc is not None and slot.proc.is_alive():
+                slot.proc.terminate()  # SIGTERM: the child hands its task back
+        deadline = time.monotonic() + STOP_WAIT_S
+        for slot in self.slots:
+            if slot.proc is not None:
+                slot.proc.join(max(0.0, deadline - time.monotonic()))
+                if slot.proc.is_alive():
+                    slot.proc.kill()
+                    slot.proc.join(5)
+
+    def pids(self) -> list[int]:
+        return [s.proc.pid for s in self.slots if s.proc is not None and s.proc.is_alive()]
+
+
+def run_spawner(spawner: Spawner) -> int:
+    """The `evofarm worker` loop: start, watch, stop on a signal. Returns the exit status."""
+    interrupted = {"sig": None}
+
+    def on_signal(signum, frame):
+        interrupted["sig"] = signum
+
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
+    try:
+        spawner.start()
+        while interrupted["sig"] is None and spawner.check():
+            time.sleep(0.2)
+    finally:
+        spawner.stop()
+        for s, handler in old.items():
+            signal.signal(s, handler)
+    if interrupted["sig"] == signal.SIGINT:
+        return 130
+    return 0
