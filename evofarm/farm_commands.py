@@ -26,7 +26,7 @@ from evofarm.zenoh_session import (
 
 
 def add_run_flags(p: argparse.ArgumentParser) -> None:
-    p.add_argument("experiment", help="preset name or TOML file")
+    p.add_argument("experiment", help="preset name, TOML file, or a run directory to resume")
     p.add_argument("--run-dir", type=Path, help="run directory (default runs/<farm>)")
     p.add_argument("--farm", help="the run's name on the router (default: the run directory's name)")
     p.add_argument("--seed", type=int, help="RNG seed (default: the experiment's, or drawn and stored)")
@@ -53,6 +53,7 @@ def add_parsers(sub) -> None:
                    help="worker processes (default: the number of cores)")
     p.add_argument("--farm", help="serve only this farm (default: every farm on the router)")
     p.add_argument("--once", action="store_true", help="exit when the farm(s) served are done")
+    p.add_argument("--ack-log", metavar="FILE", help="append a line per result the server acknowledged (an audit trail)")
     add_connection_flags(p)
     p.set_defaults(func=cmd_worker)
 
@@ -78,17 +79,19 @@ def _positive(name: str, value: int | None) -> None:
 
 def _prepare(args: argparse.Namespace):
     from evofarm.cli import load
-    from evofarm.server.runner import new_run
+    from evofarm.server.runner import check_farm_name, is_run_dir, new_run, resume_run
 
     for name in ("max_evaluations", "max_tournaments", "workers"):
         _positive("--" + name.replace("_", "-"), getattr(args, name, None))
-    if getattr(args, "experiment", None) and Path(args.experiment).is_dir():
-        raise ConfigError("EXPERIMENT", args.experiment, "a preset or TOML file (resuming a run directory is not built yet)")
-    exp = load(args.experiment)
     if args.farm is not None:
-        from evofarm.server.runner import check_farm_name
-
         check_farm_name(args.farm)
+    if is_run_dir(args.experiment):
+        if args.run_dir is not None or args.seed is not None:
+            raise ConfigError("--run-dir/--seed", args.experiment, "not with a run directory (it resumes as it was)")
+        return resume_run(Path(args.experiment), args.farm, args.max_evaluations, args.max_tournaments)
+    if Path(args.experiment).is_dir():
+        raise ConfigError("EXPERIMENT", args.experiment, "a preset, a TOML file or a run directory (with experiment.toml)")
+    exp = load(args.experiment)
     return new_run(exp, args.run_dir, args.farm, args.seed, args.max_evaluations, args.max_tournaments)
 
 
@@ -135,8 +138,10 @@ def _serve(args: argparse.Namespace, out: TextIO, mode: str, listen, connect, sp
     conf = make_config(mode, connect, listen, args.zenoh_config)
     session = open_session(conf, "server")
     f = run.experiment.farm
-    service = FarmService(session, run.farm, run.experiment, run.scheduler, run.store,
+    service = FarmService(session, run.farm, run.experiment, run.scheduler, run.store, run.journal,
                           ServiceSettings(ping_interval_s=f.ping_interval_s, long_poll_s=f.long_poll_s))
+    for note in run.notes or []:
+        run.scheduler.event(time.monotonic(), note)
     interrupted = {}
 
     def on_signal(signum, frame):
@@ -168,7 +173,8 @@ def _serve(args: argparse.Namespace, out: TextIO, mode: str, listen, connect, sp
         progress.done()
         if spawner is not None:
             spawner.stop()
-        service.close()
+        service.close()  # final checkpoint
+        run.journal.close()
         session.close()
         for s, handler in old.items():
             signal.signal(s, handler)
@@ -207,7 +213,7 @@ def cmd_worker(args: argparse.Namespace, out: TextIO) -> int:
     if args.farm is not None:
         check_farm_name(args.farm)
     make_config("client", args.connect, None, args.zenoh_config)  # refuse a bad config before spawning
-    conn = {"connect": args.connect or [DEFAULT_CONNECT], "zenoh_config": args.zenoh_config}
+    conn = {"connect": args.connect or [DEFAULT_CONNECT], "zenoh_config": args.zenoh_config, "ack_log": args.ack_log}
     spawner = Spawner(conn, args.procs, args.farm, args.once, id_prefix=f"{socket.gethostname()}-{os.getpid()}")
     return run_spawner(spawner)
 

@@ -2,12 +2,14 @@
 
 ``experiment.toml`` (the experiment as run, seed included), ``stats.csv`` (one progress row every
 grid-size tournaments: tournaments, evaluations, max and mean fitness, wall time), ``best.json``
-(the best individual so far, with its genome) and ``events.log`` (one line per event).
+(the best individual so far, with its genome), ``bests.jsonl`` (every new best, in order) and
+``events.log`` (one line per event).
 """
 
 from __future__ import annotations
 
 import csv
+import gzip
 import json
 import os
 import time
@@ -21,6 +23,9 @@ from .population import Individual
 from .selection.grid_tournament import ProgressRow
 
 STATS_COLUMNS = ["tournaments", "evaluations", "max_fitness", "mean_fitness", "wall_time_s"]
+CHECKPOINT = "checkpoint.json.gz"
+PREVIOUS_CHECKPOINT = "checkpoint.prev.json.gz"
+CHECKPOINT_VERSION = 1
 
 
 def write_atomic(path: Path, text: str) -> None:
@@ -55,6 +60,18 @@ class RunStore:
         with open(self.path / "stats.csv", "w", newline="") as f:
             csv.writer(f).writerow(STATS_COLUMNS)
 
+    @property
+    def journal_path(self) -> Path:
+        return self.path / "journal.bin"
+
+    def last_progress(self) -> int:
+        """Tournaments of the last progress row (0 if none)."""
+        try:
+            lines = (self.path / "stats.csv").read_text().strip().splitlines()
+            return int(lines[-1].split(",")[0]) if len(lines) > 1 else 0
+        except (OSError, ValueError):
+            return 0
+
     def progress(self, row: ProgressRow, wall_time_s: float) -> None:
         with open(self.path / "stats.csv", "a", newline="") as f:
             csv.writer(f).writerow([
@@ -65,7 +82,45 @@ class RunStore:
             ])
 
     def best(self, ind: Individual, tournaments: int, evaluations: int) -> None:
-        write_atomic(self.path / "best.json", json.dumps(individual_record(ind, tournaments, evaluations), indent=1) + "\n")
+        """Writes best.json and appends the new best to bests.jsonl (the history of bests)."""
+        record = individual_record(ind, tournaments, evaluations)
+        write_atomic(self.path / "best.json", json.dumps(record, indent=1) + "\n")
+        with open(self.path / "bests.jsonl", "a") as f:
+            f.write(json.dumps(record) + "\n")
+
+    def write_checkpoint(self, state: dict) -> None:
+        """Writes the state compressed and atomically; the previous checkpoint is kept as a fallback."""
+        data = gzip.compress(json.dumps({"version": CHECKPOINT_VERSION, **state}).encode(), compresslevel=6)
+        tmp = self.path / (CHECKPOINT + ".tmp")
+        with open(tmp, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        current = self.path / CHECKPOINT
+        if current.exists():
+            os.replace(current, self.path / PREVIOUS_CHECKPOINT)
+        os.replace(tmp, current)
+        dir_fd = os.open(self.path, os.O_RDONLY)
+        try:
+            os.fsync(dir_fd)  # the renames themselves survive a crash
+        finally:
+            os.close(dir_fd)
+
+    def checkpoints(self) -> list[tuple[str, dict | None, str | None]]:
+        """(file name, state or None, problem or None) of the checkpoints, newest first."""
+        out = []
+        for name in (CHECKPOINT, PREVIOUS_CHECKPOINT):
+            path = self.path / name
+            if not path.exists():
+                continue
+            try:
+                state = json.loads(gzip.decompress(path.read_bytes()))
+                if state.get("version") != CHECKPOINT_VERSION:
+                    raise ValueError(f"version {state.get('version')!r}")
+                out.append((name, state, None))
+            except Exception as err:  # truncated, not gzip, not JSON: all mean "do not use"
+                out.append((name, None, f"{type(err).__name__}: {err}"))
+        return out
 
     def event(self, text: str) -> None:
         stamp = time.strftime("%Y-%m-%dT%H:%M:%S")

@@ -20,6 +20,7 @@ from .selection import STRATEGIES
 from .stop import StopCondition
 
 FARM_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$")
+TASK_IDS_PER_EPOCH = 10**9  # task ids of each server session of a run never meet another's
 
 
 @dataclass
@@ -28,6 +29,8 @@ class Run:
     farm: str
     store: RunStore
     scheduler: Scheduler
+    journal: object = None  # a journal.Journal
+    notes: list = None  # what resuming found and did, one line each
 
 
 def check_farm_name(name: str) -> str:
@@ -49,8 +52,8 @@ def new_run(exp: Experiment, run_dir: Path | None = None, farm: str | None = Non
     The seed (given, the experiment's, or drawn) and the stop flags are written into the stored
     experiment, so the run directory alone says how to redo the run.
     """
-    if run_dir is not None and (Path(run_dir) / "experiment.toml").is_file():
-        raise ConfigError("--run-dir", str(run_dir), "a new directory (resuming a run is not built yet)")
+    if run_dir is not None and is_run_dir(run_dir):
+        raise ConfigError("--run-dir", str(run_dir), "a new directory (give the run directory itself to resume it)")
     stem = Path(exp.source).stem if exp.source else "run"
     if farm is None:
         farm = Path(run_dir).name if run_dir is not None else f"{stem}-{time.strftime('%Y%m%d-%H%M%S')}"
@@ -66,14 +69,101 @@ def new_run(exp: Experiment, run_dir: Path | None = None, farm: str | None = Non
     exp = replace(exp, evolution=replace(exp.evolution, seed=seed), stop=stop, source=exp.source)
     store = RunStore(run_dir)
     store.create(exp)
-    e = exp.evolution
-    strategy = STRATEGIES[e.strategy](exp.template(), mutator_of(exp), e.rows, e.cols, np.random.default_rng(seed))
-    s = exp.stop
-    scheduler = Scheduler(
+    from .journal import Journal
+
+    journal = Journal(store.journal_path)
+    journal.append({"k": "run", "epoch": 0, "t": 0.0, "seed": seed})
+    journal.sync()
+    return Run(exp, farm, store, _scheduler(exp, fresh_strategy(exp), now), journal, [])
+
+
+def _scheduler(exp: Experiment, strategy, now: float | None, elapsed_before: float = 0.0, epoch: int = 0) -> Scheduler:
+    s, e = exp.stop, exp.evolution
+    return Scheduler(
         strategy,
         StopCondition(s.tournaments, s.evaluations, s.wall_time_s, s.fitness),
         max_attempts=e.max_attempts,
         pong_timeout_s=exp.farm.pong_timeout_s,
         started=time.monotonic() if now is None else now,
+        elapsed_before=elapsed_before,
+        next_task_id=epoch * TASK_IDS_PER_EPOCH + 1,
     )
-    return Run(exp, farm, store, scheduler)
+
+
+def fresh_strategy(exp: Experiment):
+    e = exp.evolution
+    return STRATEGIES[e.strategy](exp.template(), mutator_of(exp), e.rows, e.cols, np.random.default_rng(e.seed))
+
+
+def is_run_dir(path: str | Path) -> bool:
+    return (Path(path) / "experiment.toml").is_file()
+
+
+def resume_run(run_dir: Path, farm: str | None = None, max_evaluations: int | None = None,
+               max_tournaments: int | None = None, now: float | None = None) -> Run:
+    """Rebuilds a run from its directory: newest good checkpoint + the journal after it.
+
+    Leases of the dead server are void: its individuals in evaluation are pending again, first
+    in line. A stop flag given here replaces the stored one (stored back into experiment.toml).
+    """
+    import tomllib
+
+    from evofarm.common.experiment import experiment_from_dict
+    from evofarm.robots import catalog
+
+    from .journal import Journal
+    from .recovery import replay
+    from .scheduler import tournament_record
+    from .selection.grid_tournament import GridTournament
+
+    store = RunStore(run_dir)
+    exp = experiment_from_dict(tomllib.loads(store.experiment_file.read_text()), catalog(), str(store.experiment_file))
+    stop = exp.stop
+    if max_evaluations is not None:
+        stop = replace(stop, evaluations=max_evaluations)
+    if max_tournaments is not None:
+        stop = replace(stop, tournaments=max_tournaments)
+    if stop != exp.stop:
+        exp = replace(exp, stop=stop)
+        from .run_store import write_atomic
+
+        write_atomic(store.experiment_file, exp.to_toml())
+    farm = check_farm_name(farm or Path(run_dir).resolve().name)
+    journal = Journal(store.journal_path)
+    notes = [journal.repaired] if journal.repaired else []
+    records = journal.records_on_open
+    strategy, start, checkpoint_state = None, 0, None
+    for name, state, problem in store.checkpoints():
+        if state is None:
+            notes.append(f"checkpoint {name} is unreadable ({problem}); using an older one")
+            continue
+        if state["journal_records"] > len(records):
+            notes.append(f"checkpoint {name} is newer than the journal; using an older one")
+            continue
+        strategy = GridTournament.from_state(exp.template(), mutator_of(exp), state["strategy"])
+        start, checkpoint_state = state["journal_records"], state
+        break
+    if strategy is None:
+        strategy = fresh_strategy(exp)
+    done = replay(strategy, records, start)
+    for t in done.unjournaled:
+        journal.append(tournament_record(t))
+    strategy.requeue_all()
+    epoch = done.epoch + 1
+    elapsed = max(done.elapsed_s, (checkpoint_state or {}).get("elapsed_s", 0.0))
+    journal.append({"k": "run", "epoch": epoch, "t": elapsed})
+    journal.sync()
+    scheduler = _scheduler(exp, strategy, now, elapsed_before=elapsed, epoch=epoch)
+    scheduler.check_stop(scheduler.started)  # a run resumed past its stop condition ends at once
+    if checkpoint_state:
+        scheduler.counters.update(checkpoint_state.get("counters", {}))
+    last_row = store.last_progress()
+    for row in done.progress:
+        if row.tournaments > last_row:
+            store.progress(row, elapsed)
+    if strategy.best is not None:
+        store.best(strategy.best, strategy.tournaments, strategy.evaluations)
+    notes.append(f"resumed at {strategy.tournaments} tournaments, {strategy.evaluations} evaluations "
+                 f"({done.results} results replayed from the journal after "
+                 f"{'checkpoint ' + str(start) if checkpoint_state else 'the start'})")
+    return Run(exp, farm, store, scheduler, journal, notes)

@@ -21,7 +21,7 @@ from collections import Counter
 from dataclasses import dataclass, field
 from typing import Any
 
-from .selection.grid_tournament import GridTournament, TellOutcome
+from .selection.grid_tournament import GridTournament, TellOutcome, TournamentRecord
 from .stop import StopCondition
 
 
@@ -94,6 +94,7 @@ class Scheduler:
     finished: str | None = None
     paused: bool = False
     next_task_id: int = 1
+    journal_out: list[dict[str, Any]] = field(default_factory=list)  # records for the journal, in order
     _attempts: Counter = field(default_factory=Counter)
     _tried_on: dict[int, set[str]] = field(default_factory=dict)
     _done_tasks: set[int] = field(default_factory=set)
@@ -195,14 +196,17 @@ class Scheduler:
         info.eval_s_total += float(msg.get("eval_s", 0.0))
         best_before = self.best_fitness
         tell = self.strategy.tell(lease.individual, float(msg["fitness"]), msg.get("components"))
+        self._journal({"k": "result", "i": lease.individual, "f": float(msg["fitness"]),
+                       "d": msg.get("components") or {}, "w": worker}, tell, now)
         if self._attempts[lease.individual]:
             self.event(now, f"individual {lease.individual} evaluated by {worker} after "
                             f"{self._attempts[lease.individual]} lost or failed attempt(s)")
         self._clear_attempts(lease.individual)
         self.counters["results"] += 1
         if tell.new_best and (best_before is None or self.best_fitness > best_before):
-            self.event(now, f"new best {self.best_fitness:.4g} (individual {lease.individual})")
-        self._check_stop(now)
+            self.event(now, f"new best {self.best_fitness:.4g} (individual {lease.individual}, "
+                            f"tournament {self.strategy.tournaments})")
+        self.check_stop(now)
         return ReportOutcome("applied", tell, self.finished)
 
     def _attempt_failed(self, lease: Lease, reason: str, now: float) -> ReportOutcome:
@@ -211,20 +215,28 @@ class Scheduler:
         self._tried_on.setdefault(ind, set()).add(lease.worker)
         if self._attempts[ind] >= self.max_attempts:
             tell = self.strategy.tell_failed(ind, reason)
+            self._journal({"k": "failed", "i": ind, "r": reason}, tell, now)
             self._clear_attempts(ind)
             self.counters["marked_failed"] += 1
             self.event(now, f"individual {ind} marked failed after {self.max_attempts} attempts ({reason})")
-            self._check_stop(now)
+            self.check_stop(now)
             return ReportOutcome("failed", tell, self.finished)
         self.strategy.requeue(ind)
         self.counters["retries"] += 1
         return ReportOutcome("retry")
 
+    def _journal(self, record: dict[str, Any], tell: TellOutcome, now: float) -> None:
+        """Queues what one tell did: the result, then each tournament with its offspring."""
+        record["t"] = round(self.elapsed(now), 3)
+        self.journal_out.append(record)
+        self.journal_out.extend(tournament_record(t) for t in tell.tournaments)
+
     def _clear_attempts(self, ind: int) -> None:
         self._attempts.pop(ind, None)
         self._tried_on.pop(ind, None)
 
-    def _check_stop(self, now: float) -> None:
+    def check_stop(self, now: float) -> None:
+        """Finishes the run if a stop condition is reached (also called when a run resumes)."""
         if self.finished is None:
             reason = self.stop.reason(
                 self.strategy.tournaments, self.strategy.evaluations, self.best_fitness, self.elapsed(now)
@@ -314,3 +326,11 @@ class Scheduler:
             "grid": s.fitness_grid(),
             "counters": dict(self.counters),
         }
+
+
+def tournament_record(t: TournamentRecord) -> dict[str, Any]:
+    """A tournament as a journal record: the window, winners, losers and the offspring's genomes."""
+    return {
+        "k": "tournament", "n": t.number, "anchor": t.anchor, "winners": list(t.winners), "losers": list(t.losers),
+        "offspring": [[o.id, o.cell, o.parent, [float(v) for v in o.genome.values]] for o in t.offspring],
+    }

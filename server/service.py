@@ -37,6 +37,8 @@ class ServiceSettings:
     ping_interval_s: float = 2.0
     long_poll_s: float = 5.0
     finish_grace_s: float = 1.0  # keep answering "done" this long after the stop condition
+    checkpoint_every: int = 560  # tournaments (ten progress rows of a 7x8 grid)
+    batch: int = 64  # messages handled per journal fsync, at most
 
 
 def keys(farm: str) -> dict[str, str]:
@@ -62,9 +64,11 @@ class FarmService:
     """
 
     def __init__(self, session: zenoh.Session, farm: str, experiment: Experiment, scheduler: Scheduler,
-                 store: RunStore, settings: ServiceSettings = ServiceSettings(),
+                 store: RunStore, journal, settings: ServiceSettings = ServiceSettings(),
                  clock: Callable[[], float] = time.monotonic):
-        self.session, self.farm, self.experiment = session, farm, experiment
+        self.session, self.farm, self.experiment, self.journal = session, farm, experiment, journal
+        self.deferred: list[tuple[zenoh.Query, dict[str, Any]]] = []  # acks waiting for the fsync
+        self._last_checkpoint = scheduler.strategy.tournaments
         self.scheduler, self.store, self.settings, self.clock = scheduler, store, settings, clock
         self.keys = keys(farm)
         self.inbox: queue.SimpleQueue = queue.SimpleQueue()
@@ -89,7 +93,38 @@ class FarmService:
         self._entities.append(s.liveliness().declare_token(k["server"]))
         log.info("farm %s serving %s (%s)", self.farm, self.experiment.source or "experiment", self.experiment.summary())
 
+    def _make_durable(self, now: float) -> None:
+        """Journals what was told, fsyncs once, then sends the acknowledgements that waited for it."""
+        for record in self.scheduler.journal_out:
+            self.journal.append(record)
+        self.scheduler.journal_out.clear()
+        self.journal.sync()
+        for query, fields in self.deferred:
+            self._reply(query, "ack", **fields)
+            query.drop()
+        self.deferred.clear()
+        if self.scheduler.strategy.tournaments - self._last_checkpoint >= self.settings.checkpoint_every:
+            self.checkpoint(now)
+
+    def checkpoint(self, now: float) -> None:
+        """Writes the whole state (after the journal it refers to is on disk)."""
+        self.journal.sync()
+        s = self.scheduler
+        self.store.write_checkpoint({
+            "journal_records": self.journal.count,
+            "elapsed_s": round(s.elapsed(now), 3),
+            "strategy": s.strategy.state_dict(),
+            "counters": dict(s.counters),
+        })
+        self._last_checkpoint = s.strategy.tournaments
+        s.event(now, f"checkpoint written at {s.strategy.tournaments} tournaments")
+        self._flush_events()
+
     def close(self) -> None:
+        """Makes everything durable, writes a final checkpoint and leaves the key space."""
+        now = self.clock()
+        self._make_durable(now)
+        self.checkpoint(now)
         for q in [q for _, q, _ in self.waiting]:
             self._reply(q, "done", reason=self.scheduler.finished or "server stopped")
         self.waiting.clear()
@@ -110,14 +145,18 @@ class FarmService:
         """
         finished_at = None
         while not self.stop_requested.is_set():
+            batch = []
             try:
-                kind, item = self.inbox.get(timeout=0.05)
+                batch.append(self.inbox.get(timeout=0.05))
+                while len(batch) < self.settings.batch:
+                    batch.append(self.inbox.get_nowait())
             except queue.Empty:
-                kind = None
+                pass
             now = self.clock()
-            if kind is not None:
+            for kind, item in batch:
                 self._handle(kind, item, now)
             self._periodic(now)
+            self._make_durable(now)
             if on_tick is not None:
                 on_tick()
             if self.scheduler.finished:
@@ -175,7 +214,7 @@ class FarmService:
             return True  # held open: answered when work appears or the wait ends
         return False
 
-    def _on_result(self, query: zenoh.Query, now: float) -> None:
+    def _on_result(self, query: zenoh.Query, now: float) -> bool:
         msg = wire.decode(self._payload(query), "report")
         if msg["outcome"] not in wire.REPORT_OUTCOMES:
             raise ValidationError(f"report.outcome: expected one of {', '.join(wire.REPORT_OUTCOMES)}")
@@ -186,8 +225,9 @@ class FarmService:
             answer = self.scheduler.request(msg["worker"], msg["host"], now)
             if isinstance(answer, Task):
                 fields["next"] = self._task_fields(answer)
-        self._reply(query, "ack", **fields)
+        self.deferred.append((query, fields))  # acknowledged once the journal is on disk
         self._serve_waiting(now)
+        return True
 
     def _on_experiment(self, query: zenoh.Query, now: float) -> None:
         msg = wire.decode(self._payload(query), "get_experiment")

@@ -176,3 +176,24 @@ def test_individual_rank_value():
     assert ind.rank_value == float("-inf") and not ind.evaluated
     ind.fitness = 1.5
     assert ind.rank_value == 1.5
+
+
+def test_state_round_trip_continues_identically():
+    import json
+
+    a = make(seed=4)
+    for _ in range(3):
+        evaluate_all_pending(a)
+    half = [a.ask() for _ in range(5)]  # some out for evaluation when the state is taken
+    state = json.loads(json.dumps(a.state_dict()))  # through JSON, as a checkpoint is stored
+    b = GridTournament.from_state(a.template, a.mutator, state)
+    assert b.pending == a.pending + a.in_flight and b.in_flight == 0
+    for s in (a, b):
+        for ind in half:
+            s.tell(ind.id, analytic_fitness(ind.genome))
+        for _ in range(3):
+            evaluate_all_pending(s)
+    assert a.tournaments == b.tournaments
+    assert all(x.id == y.id and x.genome == y.genome and x.fitness == y.fitness
+               for x, y in zip(a.grid.cells, b.grid.cells))
+    assert a.best.id == b.best.id

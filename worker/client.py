@@ -47,8 +47,10 @@ class Worker:
         once: exit when the farm(s) served report they are done.
     """
 
-    def __init__(self, session: zenoh.Session, worker_id: str, farm: str | None = None, once: bool = False):
+    def __init__(self, session: zenoh.Session, worker_id: str, farm: str | None = None, once: bool = False,
+                 ack_log: str | None = None):
         self.session, self.id, self.only_farm, self.once = session, worker_id, farm, once
+        self.ack_log = ack_log  # a file that gets one line per result the server acknowledged as applied
         self.host = socket.gethostname()
         self.stopping = False
         self.current: tuple[str, int] | None = None  # (farm, task id) being evaluated
@@ -209,6 +211,9 @@ class Worker:
         finally:
             self.current = None
         ack = self._report(farm, report)
+        if ack is not None and ack["status"] == "applied" and self.ack_log:
+            with open(self.ack_log, "a") as f:  # one short line per append: whole lines across processes
+                f.write(f"{farm} {task['individual']} {report['fitness']!r}\n")
         return None if ack is None or self.stopping else ack.get("next")
 
     def _progress(self, frame: int) -> None:

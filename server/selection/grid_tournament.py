@@ -223,3 +223,54 @@ class GridTournament:
         cols = self.grid.cols
         cells = self.grid.cells
         return [[c.fitness for c in cells[r * cols : (r + 1) * cols]] for r in range(self.grid.rows)]
+
+    # ---- state (checkpoints) -----------------------------------------------------------------
+
+    def state_dict(self) -> dict[str, Any]:
+        """The whole population and RNG as plain JSON-able data; individuals out for evaluation
+        count as pending (their leases die with the server that gave them)."""
+        return {
+            "rows": self.grid.rows,
+            "cols": self.grid.cols,
+            "next_id": self.next_id,
+            "tournaments": self.tournaments,
+            "evaluations": self.evaluations,
+            "rng": self.rng.bit_generator.state,
+            "cells": [_individual_state(c) for c in self.grid.cells],
+            "pending": sorted(self._in_flight) + list(self._pending),
+            "best": None if self.best is None else _individual_state(self.best),
+        }
+
+    @classmethod
+    def from_state(cls, template: GenomeTemplate, mutator: Mutator, state: dict[str, Any]) -> GridTournament:
+        """Rebuilds a strategy from `state_dict` output (with the same layout and mutator)."""
+        self = cls.__new__(cls)
+        self.template, self.mutator = template, mutator
+        self.rng = np.random.default_rng()
+        self.rng.bit_generator.state = state["rng"]
+        cells = [_individual_from(template, c) for c in state["cells"]]
+        self.grid = Grid(state["rows"], state["cols"], cells)
+        self.next_id = state["next_id"]
+        self.tournaments = state["tournaments"]
+        self.evaluations = state["evaluations"]
+        self.best = None if state["best"] is None else _individual_from(template, state["best"])
+        self._cell_of = {ind.id: i for i, ind in enumerate(cells)}
+        self._pending = deque(state["pending"])
+        self._in_flight = set()
+        return self
+
+    def requeue_all(self) -> None:
+        """Every individual out for evaluation goes back to the front of the line."""
+        for ind_id in sorted(self._in_flight, reverse=True):
+            self._pending.appendleft(ind_id)
+        self._in_flight.clear()
+
+
+def _individual_state(ind: Individual) -> dict[str, Any]:
+    return {"id": ind.id, "values": [float(v) for v in ind.genome.values], "parents": list(ind.parents),
+            "born": ind.born, "fitness": ind.fitness, "failed": ind.failed, "details": ind.details}
+
+
+def _individual_from(template: GenomeTemplate, s: dict[str, Any]) -> Individual:
+    return Individual(s["id"], template.make(np.asarray(s["values"], dtype=np.float64)), tuple(s["parents"]),
+                      s["born"], s["fitness"], s["failed"], dict(s["details"]))

@@ -1,0 +1,64 @@
+"""Provides a gait analysis of a trace: does the network oscillate, and does the robot walk?
+
+"Oscillating" (the seed's first sign of a gait, 3.6.1, 4.1.1): after the first second, some
+driven leg servo keeps moving periodically: the autocorrelation of its angle has a peak of at
+least 0.5 at a lag between 0.25 s and 2.5 s, with an amplitude (standard deviation) of at
+least 2 degrees, over at least 5 s. "Locomotion": oscillating while the robot's position moves
+at least 0.5 m from the start. Pure numpy over recorded arrays.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+MIN_PEAK = 0.5
+MIN_AMPLITUDE_DEG = 2.0
+MIN_DURATION_S = 5.0
+LAGS_S = (0.25, 2.5)
+MIN_DISTANCE_M = 0.5
+
+
+@dataclass(frozen=True)
+class Gait:
+    oscillating: bool
+    locomotion: bool
+    period_s: float | None  # of the most periodic servo
+    servo: str | None
+    peak: float  # its autocorrelation peak
+    amplitude_deg: float
+    distance_m: float  # |p_N - p_0| on the ground plane
+    duration_s: float
+
+
+def analyse(time_s: np.ndarray, xy: np.ndarray, angles_deg: dict[str, np.ndarray]) -> Gait:
+    """Gait of one evaluation.
+
+    Args:
+        time_s: (N + 1,) frame times.
+        xy: (N + 1, 2) positions on the ground plane.
+        angles_deg: servo name -> (N + 1,) angles in degrees (the network-driven leg servos).
+    """
+    duration = float(time_s[-1] - time_s[0])
+    distance = float(np.hypot(*(xy[-1] - xy[0])))
+    dt = float(time_s[1] - time_s[0]) if len(time_s) > 1 else 1.0
+    skip = int(round(1.0 / dt))
+    best = (0.0, None, None, 0.0)  # peak, servo, period, amplitude
+    if duration - 1.0 >= MIN_DURATION_S:
+        lo, hi = int(LAGS_S[0] / dt), int(LAGS_S[1] / dt)
+        for name, series in angles_deg.items():
+            x = np.asarray(series[skip:], dtype=float)
+            x = x - x.mean()
+            amp = float(x.std())
+            if amp < MIN_AMPLITUDE_DEG or len(x) <= hi + 1:
+                continue
+            ac = np.correlate(x, x, mode="full")[len(x) - 1 :]
+            ac = ac / ac[0] / (1.0 - np.arange(len(x)) / len(x))  # unbiased, normalised
+            lag = lo + int(np.argmax(ac[lo : hi + 1]))
+            if ac[lag] > best[0]:
+                best = (float(ac[lag]), name, lag * dt, amp)
+    peak, servo, period, amp = best
+    oscillating = peak >= MIN_PEAK
+    return Gait(oscillating, oscillating and distance >= MIN_DISTANCE_M, period if oscillating else None,
+                servo if oscillating else None, peak, amp, distance, duration)

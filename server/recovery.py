@@ -1,0 +1,84 @@
+"""Provides the rebuilding of a run's state from its checkpoint and journal (SPEC 6).
+
+The strategy is deterministic given its seed and the sequence of results, so replaying the
+journal's results onto the newest good checkpoint (or onto the seeded initial population)
+gives back exactly the population the dead server had. Every tournament the replay holds is
+compared with the journaled one (same number, same offspring ids and genomes): a mismatch means
+the journal does not belong to this run and stops the resume with a clear error.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from evofarm.common.errors import EvofarmError
+
+from .selection.grid_tournament import GridTournament, ProgressRow
+
+
+class RecoveryError(EvofarmError):
+    """The journal and the checkpoint cannot be made into one consistent run."""
+
+
+@dataclass
+class Replayed:
+    results: int = 0
+    tournaments: int = 0
+    elapsed_s: float = 0.0
+    epoch: int = 0
+    progress: list[ProgressRow] = field(default_factory=list)
+    unjournaled: list = field(default_factory=list)  # tournaments held again that the journal lacks
+
+
+def replay(strategy: GridTournament, records: list[dict[str, Any]], start: int = 0) -> Replayed:
+    """Applies journal records ``records[start:]`` to ``strategy``; returns what was replayed.
+
+    Raises:
+        RecoveryError: a record does not fit the population it is applied to.
+    """
+    out = Replayed()
+    expected = deque()
+    for n, rec in enumerate(records):
+        kind = rec.get("k")
+        if kind == "run":
+            out.epoch = max(out.epoch, int(rec.get("epoch", 0)))
+        if n < start:
+            continue
+        out.elapsed_s = max(out.elapsed_s, float(rec.get("t", 0.0)))
+        try:
+            if kind == "result":
+                told = strategy.tell(int(rec["i"]), float(rec["f"]), rec.get("d") or {})
+            elif kind == "failed":
+                told = strategy.tell_failed(int(rec["i"]), str(rec.get("r", "failed")))
+            elif kind == "tournament":
+                _check_tournament(expected, rec, n)
+                out.tournaments += 1
+                continue
+            else:
+                continue
+        except (KeyError, ValueError) as err:
+            raise RecoveryError(f"journal record {n} ({kind}) does not fit the population: {err}") from None
+        out.results += 1
+        expected.extend(told.tournaments)
+        out.progress.extend(told.progress)
+    # A torn tail can keep a result and lose its tournaments: the replay held them again; the
+    # caller journals them so that the next resume finds them.
+    out.unjournaled = list(expected)
+    out.tournaments += len(expected)
+    return out
+
+
+def _check_tournament(expected: deque, rec: dict[str, Any], n: int) -> None:
+    if not expected:
+        raise RecoveryError(f"journal record {n}: tournament {rec.get('n')} that no result caused")
+    mine = expected.popleft()
+    same = mine.number == rec.get("n") and [
+        [o.id, o.cell, o.parent] for o in mine.offspring] == [o[:3] for o in rec.get("offspring", [])] and all(
+        np.array_equal(o.genome.values, np.asarray(r[3])) for o, r in zip(mine.offspring, rec["offspring"]))
+    if not same:
+        raise RecoveryError(
+            f"journal record {n}: tournament {rec.get('n')} does not replay the same (another run's journal?)")

@@ -1,0 +1,59 @@
+"""Reports what evolution reached in run directories: the best individual re-simulated from the
+run directory alone (fitness, components, distance, termination reason), whether an oscillating
+gait appeared and at which tournament (the first new best that oscillates), evaluations per
+second and wall time.
+
+Run: .venv/bin/python -m tests.benchmarks.science_report runs/RUN [runs/RUN ...]
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import sys
+from pathlib import Path
+
+from evofarm.worker.evaluation import Evaluator
+from evofarm.worker.replay import best_record, gait_of, replay, run_experiment
+
+
+def report(run_dir: Path) -> dict:
+    exp = run_experiment(run_dir)
+    ev = Evaluator(exp)
+    best = best_record(run_dir)
+    result = replay(exp, best, ev)
+    gait = gait_of(exp, result)
+    first_oscillating = first_locomotion = None
+    history = run_dir / "bests.jsonl"
+    if history.is_file():
+        for line in history.read_text().splitlines():
+            rec = json.loads(line)
+            g = gait_of(exp, replay(exp, rec, ev))
+            if g.oscillating and first_oscillating is None:
+                first_oscillating = rec["at_tournament"]
+            if g.locomotion and first_locomotion is None:
+                first_locomotion = rec["at_tournament"]
+    rows = list(csv.DictReader(open(run_dir / "stats.csv")))
+    last = rows[-1] if rows else {}
+    wall = float(last.get("wall_time_s", "nan"))
+    evals = int(last.get("evaluations", 0))
+    ev.close()
+    c = result.components[0]
+    return {
+        "run": str(run_dir), "seed": exp.evolution.seed, "tournaments": int(last.get("tournaments", 0)),
+        "evaluations": evals, "wall_time_s": wall, "evaluations_per_s": evals / wall if wall else None,
+        "best_id": best["id"], "best_fitness_stored": best["fitness"], "best_fitness_replayed": result.fitness,
+        "components": c.to_dict(), "distance_m": gait.distance_m, "duration_s": gait.duration_s,
+        "oscillating": gait.oscillating, "locomotion": gait.locomotion, "period_s": gait.period_s,
+        "first_oscillating_best_at_tournament": first_oscillating,
+        "first_locomotion_best_at_tournament": first_locomotion,
+    }
+
+
+def main(argv: list[str]) -> None:
+    for arg in argv:
+        print(json.dumps(report(Path(arg))))
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])

@@ -1,0 +1,146 @@
+"""Durable runs with real processes and real files: kill -9 of the server at many moments,
+torn and corrupt journals, a corrupt newest checkpoint; resume gives back the exact run."""
+
+from __future__ import annotations
+
+import gzip
+import os
+import random
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+
+from evofarm.robots import catalog
+from evofarm.server import journal as journal_mod
+from evofarm.server.recovery import replay
+from evofarm.server.run_store import RunStore
+from evofarm.server.runner import fresh_strategy, resume_run
+
+from .farm_helpers import EVOFARM, Proc, endpoint, free_port
+
+pytestmark = pytest.mark.farm
+
+
+def run(args, timeout=120):
+    return subprocess.run([EVOFARM, *args], capture_output=True, text=True, timeout=timeout, stdin=subprocess.DEVNULL)
+
+
+def journal_results(run_dir: Path) -> dict[int, float]:
+    found = journal_mod.read(run_dir / "journal.bin")
+    return {r["i"]: r["f"] for r in found.records if r.get("k") == "result"}
+
+
+def test_kill_9_of_the_server_at_many_moments_loses_no_acknowledged_result(tmp_path):
+    port, run_dir, acks = free_port(), tmp_path / "run", tmp_path / "acks.log"
+    rng = random.Random(7)
+    fleet = Proc(["worker", "--connect", endpoint(port), "--procs", "2", "--ack-log", str(acks)], tmp_path, "fleet")
+    try:
+        first = ["darwin-e16", "--run-dir", str(run_dir), "--seed", "3"]
+        for cycle in range(6):
+            srv = Proc(["server", *(first if cycle == 0 else [str(run_dir)]), "--listen", endpoint(port)],
+                       tmp_path, f"server{cycle}")
+            srv.wait_for("run directory")
+            time.sleep(rng.uniform(0.5, 2.5))  # a different moment of the run each time
+            srv.kill()  # SIGKILL: no checkpoint, no flush, mid-write or not
+        last = Proc(["server", str(run_dir), "--listen", endpoint(port), "--max-evaluations", "700"], tmp_path, "last")
+        assert last.wait(120) == 0, last.text()[-2000:]
+    finally:
+        fleet.kill()
+    acked = [line.split() for line in acks.read_text().splitlines()]
+    assert len(acked) > 100
+    results = journal_results(run_dir)
+    missing = [(i, f) for _, i, f in acked if results.get(int(i)) != float(f)]
+    assert not missing, f"{len(missing)} acknowledged results lost, e.g. {missing[:3]}"
+    events = (run_dir / "events.log").read_text()
+    assert events.count("resumed at") == 6
+
+
+@pytest.fixture(scope="module")
+def finished_run(tmp_path_factory):
+    """A run of 300 evaluations, finished, with checkpoints."""
+    tmp = tmp_path_factory.mktemp("finished")
+    run_dir = tmp / "run"
+    done = run(["run", "darwin-e16", "--workers", "2", "--max-evaluations", "300", "--listen", endpoint(free_port()),
+                "--run-dir", str(run_dir), "--seed", "5"])
+    assert done.returncode == 0, done.stderr[-2000:]
+    return run_dir
+
+
+def copy_run(src: Path, dst: Path) -> Path:
+    dst.mkdir()
+    for f in src.iterdir():
+        (dst / f.name).write_bytes(f.read_bytes())
+    return dst
+
+
+def resume_to(run_dir: Path, evaluations: int) -> subprocess.CompletedProcess:
+    return run(["run", str(run_dir), "--workers", "2", "--max-evaluations", str(evaluations),
+                "--listen", endpoint(free_port())])
+
+
+@pytest.mark.parametrize("damage", ["garbage", "truncated"])
+def test_a_damaged_journal_tail_is_reported_cut_off_and_the_run_goes_on(finished_run, tmp_path, damage):
+    run_dir = copy_run(finished_run, tmp_path / "run")
+    path = run_dir / "journal.bin"
+    size = path.stat().st_size
+    with open(path, "r+b") as f:
+        if damage == "garbage":
+            f.seek(0, 2)
+            f.write(os.urandom(777))
+        else:
+            f.truncate(size - 13)  # mid-record: a power cut during a write
+    done = resume_to(run_dir, 400)
+    assert done.returncode == 0, done.stderr[-2000:]
+    lines = [line for line in done.stderr.splitlines() if "cut off" in line]
+    assert len(lines) == 1, done.stderr[-2000:]
+    assert "Traceback" not in done.stderr
+    assert "400 evaluations reached" in done.stdout
+    assert journal_mod.read(path).problem is None
+
+
+def test_a_corrupt_newest_checkpoint_falls_back_and_the_run_goes_on(finished_run, tmp_path):
+    run_dir = copy_run(finished_run, tmp_path / "run")
+    (run_dir / "checkpoint.json.gz").write_bytes(b"\x1f\x8b" + os.urandom(100))
+    done = resume_to(run_dir, 400)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "checkpoint checkpoint.json.gz is unreadable" in done.stderr
+    assert "400 evaluations reached" in done.stdout
+
+
+def test_resume_rebuilds_exactly_what_the_journal_says(finished_run, tmp_path):
+    run_dir = copy_run(finished_run, tmp_path / "run")
+    resumed = resume_run(run_dir)
+    resumed.journal.close()
+    # the same run rebuilt from the seed and the whole journal, without any checkpoint
+    exp = resumed.experiment
+    scratch = fresh_strategy(exp)
+    replay(scratch, journal_mod.read(run_dir / "journal.bin").records)
+    a, b = resumed.scheduler.strategy, scratch
+    assert a.tournaments == b.tournaments and a.evaluations == b.evaluations == 300
+    assert [c.id for c in a.grid.cells] == [c.id for c in b.grid.cells]
+    assert all(x.genome == y.genome and x.fitness == y.fitness for x, y in zip(a.grid.cells, b.grid.cells))
+    assert a.rng.bit_generator.state == b.rng.bit_generator.state
+    assert a.in_flight == 0 and a.pending == b.pending
+
+
+def test_stop_conditions_count_across_resumes(finished_run, tmp_path):
+    run_dir = copy_run(finished_run, tmp_path / "run")
+    done = resume_to(run_dir, 300)  # already reached: the resumed run ends at once
+    assert done.returncode == 0 and "300 evaluations reached" in done.stdout
+    assert 'evaluations = 300' in (run_dir / "experiment.toml").read_text()
+
+
+def test_ctrl_c_writes_a_final_checkpoint_and_exits_130(tmp_path):
+    port, run_dir = free_port(), tmp_path / "run"
+    srv = Proc(["run", "darwin-e16", "--workers", "1", "--listen", endpoint(port), "--run-dir", str(run_dir)],
+               tmp_path, "run")
+    srv.wait_for("joined", timeout=60)
+    time.sleep(1.5)
+    srv.signal(signal.SIGINT)
+    assert srv.wait(60) == 130
+    state = RunStore(run_dir).checkpoints()[0][1]
+    results = journal_results(run_dir)
+    assert state["strategy"]["evaluations"] == len(results) > 0

@@ -1,0 +1,35 @@
+"""The gait analysis on synthetic traces."""
+
+import numpy as np
+
+from evofarm.common.gait import analyse
+
+T = np.arange(641) * 0.032
+
+
+def test_a_periodic_servo_and_a_moving_robot_is_locomotion():
+    xy = np.column_stack([T * 0.1, np.zeros_like(T)])  # 2 m in 20 s
+    g = analyse(T, xy, {"LegUpperR": 15 * np.sin(2 * np.pi * T / 0.8), "AnkleR": np.zeros_like(T)})
+    assert g.oscillating and g.locomotion and g.servo == "LegUpperR"
+    assert abs(g.period_s - 0.8) < 0.05 and g.amplitude_deg > 10
+
+
+def test_oscillating_in_place_is_not_locomotion():
+    g = analyse(T, np.zeros((len(T), 2)), {"LegLowerR": 5 * np.sin(2 * np.pi * T / 0.5)})
+    assert g.oscillating and not g.locomotion
+
+
+def test_a_servo_that_settles_does_not_oscillate():
+    g = analyse(T, np.zeros((len(T), 2)), {"LegLowerR": 20 * np.exp(-T)})
+    assert not g.oscillating
+
+
+def test_a_short_evaluation_does_not_oscillate():
+    t = T[:100]
+    g = analyse(t, np.zeros((len(t), 2)), {"LegLowerR": 15 * np.sin(2 * np.pi * t / 0.5)})
+    assert not g.oscillating and g.duration_s < 5
+
+
+def test_tiny_vibration_does_not_count():
+    g = analyse(T, np.zeros((len(T), 2)), {"LegLowerR": 0.5 * np.sin(2 * np.pi * T / 0.5)})
+    assert not g.oscillating

@@ -1,0 +1,121 @@
+"""The scheduler's lease logic, with a clock in the test's hands (no network)."""
+
+import numpy as np
+import pytest
+
+from evofarm.common.genome import GenomeTemplate
+from evofarm.common.mutation import ConservativeGaussMutator
+from evofarm.server.scheduler import Scheduler, Task
+from evofarm.server.selection import GridTournament
+from evofarm.server.stop import StopCondition
+
+
+def make(stop=StopCondition(), max_attempts=3, timeout=20.0):
+    t = GenomeTemplate(np.full(4, -1.0), np.full(4, 1.0), np.ones(4, bool), "t")
+    strategy = GridTournament(t, ConservativeGaussMutator(), 2, 2, np.random.default_rng(0))
+    return Scheduler(strategy, stop, max_attempts=max_attempts, pong_timeout_s=timeout, started=0.0)
+
+
+def result(task, worker="a", fitness=1.0, **extra):
+    return {"worker": worker, "host": "h", "task_id": task.task_id, "lease": task.token, "outcome": "result",
+            "fitness": fitness, **extra}
+
+
+def test_a_result_is_applied_once_and_only_from_the_lease_holder():
+    s = make()
+    task = s.request("a", "h", 0.0)
+    assert isinstance(task, Task) and len(task.token) == 16
+    forged = dict(result(task), lease="0" * 16)
+    assert s.report(forged, 1.0).status == "forged"
+    assert s.report(dict(result(task), worker="b"), 1.0).status == "forged"
+    assert s.strategy.evaluations == 0
+    assert s.report(result(task), 1.0).status == "applied"
+    assert s.report(result(task), 1.1).status == "duplicate"
+    assert s.strategy.evaluations == 1
+    assert s.counters["forged_results"] == 2 and s.counters["duplicate_results"] == 1
+
+
+def test_a_silent_lease_holder_is_lost_and_its_individual_goes_first_in_line():
+    s = make(timeout=20.0)
+    t1 = s.request("a", "h", 0.0)
+    s.request("b", "h", 0.0)
+    s.pong("b", "h", 2, 0, 15.0)
+    assert s.expire(19.9) == []
+    lost = s.expire(20.5)
+    assert [lease.task_id for lease in lost] == [t1.task_id]
+    assert s.workers["a"].state == "lost"
+    again = s.request("b", "h", 21.0)
+    assert again.individual == t1.individual, "first in line"
+    assert s.report(result(t1), 22.0).status == "late"
+    assert s.counters["late_results"] == 1
+
+
+def test_pongs_keep_a_lease_alive():
+    s = make(timeout=5.0)
+    t = s.request("a", "h", 0.0)
+    for now in (2.0, 4.0, 6.0, 8.0):
+        s.pong("a", "h", t.task_id, int(now * 10), now)
+    assert s.expire(12.0) == []
+    assert s.leases[t.task_id].frame == 80
+
+
+def test_a_closed_session_revokes_its_leases_at_once():
+    s = make()
+    t = s.request("a", "h", 0.0)
+    s.worker_gone("a", 0.5)
+    assert t.task_id not in s.leases and s.workers["a"].state == "lost"
+
+
+def test_a_failure_is_retried_on_another_worker_then_marked_failed():
+    s = make(max_attempts=3)
+    s.seen("b", "h", 0.0)
+    t = s.request("a", "h", 0.0)
+    fail = {"worker": "a", "host": "h", "task_id": t.task_id, "lease": t.token, "outcome": "failed", "reason": "boom"}
+    assert s.report(fail, 1.0).status == "retry"
+    other = s.request("a", "h", 1.0)
+    assert other.individual != t.individual, "a tries something else while b has not tried it"
+    retry = s.request("b", "h", 1.0)
+    assert retry.individual == t.individual
+    fail_b = dict(fail, worker="b", task_id=retry.task_id, lease=retry.token)
+    assert s.report(fail_b, 2.0).status == "retry"
+    third = s.request("a", "h", 2.0)  # both have tried it: whoever asks gets it
+    assert third.individual == t.individual
+    out = s.report(dict(fail, task_id=third.task_id, lease=third.token), 3.0)
+    assert out.status == "failed"
+    assert s.strategy.individual(t.individual).failed
+    assert s.counters["marked_failed"] == 1
+
+
+def test_a_released_task_is_requeued_first():
+    s = make()
+    t = s.request("a", "h", 0.0)
+    rel = {"worker": "a", "host": "h", "task_id": t.task_id, "lease": t.token, "outcome": "released"}
+    assert s.report(rel, 1.0).status == "released"
+    assert s.request("b", "h", 1.0).individual == t.individual
+
+
+def test_stop_condition_ends_the_run_and_later_results_change_nothing():
+    s = make(stop=StopCondition(evaluations=2))
+    tasks = [s.request("a", "h", 0.0) for _ in range(3)]
+    s.report(result(tasks[0]), 1.0)
+    out = s.report(result(tasks[1]), 1.0)
+    assert out.finished == "2 evaluations reached"
+    assert s.request("a", "h", 2.0) == "done"
+    assert s.report(result(tasks[2]), 2.0).status == "finished"
+    assert s.strategy.evaluations == 2
+
+
+def test_paused_hands_out_nothing():
+    s = make()
+    s.paused = True
+    assert s.request("a", "h", 0.0) == "none"
+
+
+def test_status_has_the_spec_fields():
+    s = make()
+    t = s.request("a", "h", 0.0)
+    s.pong("a", "h", t.task_id, 10, 1.0)
+    st = s.status(2.0, "farm", "exp")
+    assert st["in_flight"] == 1 and st["pending"] == 3 and st["grid"] == [[None, None], [None, None]]
+    (w,) = st["workers"]
+    assert w["id"] == "a" and w["state"] == "evaluating" and w["last_pong_s"] == 1.0 and w["frame"] == 10

@@ -1,0 +1,62 @@
+"""The wire format: msgpack maps of plain types, validated before they touch state."""
+
+import msgpack
+import pytest
+
+from evofarm.common import wire
+from evofarm.common.errors import ValidationError
+
+
+def test_round_trip_of_every_message_type():
+    msg = wire.decode(wire.encode("get_task", worker="w", host="h", wait_s=2.5), "get_task")
+    assert msg == {"v": 1, "type": "get_task", "worker": "w", "host": "h", "wait_s": 2.5}
+    report = wire.encode("report", worker="w", host="h", task_id=3, lease="ab", outcome="result", fitness=1.5,
+                         components={"alpha": 0.1, "reason": "time limit"}, next=True)
+    assert wire.decode(report, ("report",))["components"]["reason"] == "time limit"
+
+
+def test_encode_refuses_what_decode_would_refuse():
+    with pytest.raises(ValidationError):
+        wire.encode("get_task", worker="w")  # missing host
+    with pytest.raises(ValidationError):
+        wire.encode("report", worker="w", host="h", task_id=1, lease="x", outcome="result", fitness=float("nan"))
+
+
+@pytest.mark.parametrize("payload, words", [
+    (None, "empty"),
+    (b"", "not a msgpack"),
+    (b"\xc1", "not a msgpack"),
+    (b"\x93\x01\x02", "not a msgpack"),  # truncated array
+    (msgpack.packb([1, 2]), "must be a map"),
+    (msgpack.packb({"type": "none"}), "protocol version"),
+    (msgpack.packb({"v": 2, "type": "none"}), "protocol version"),
+    (msgpack.packb({"v": 1, "type": "boom"}), "unknown message type"),
+    (msgpack.packb({"v": 1, "type": "get_task", "worker": "w"}), "missing field 'host'"),
+    (msgpack.packb({"v": 1, "type": "get_task", "worker": 1, "host": "h"}), "expected str"),
+    (msgpack.packb({"v": 1, "type": "get_task", "worker": "w", "host": "h", "x": 1}), "unknown field"),
+    (msgpack.packb({"v": 1, "type": "ack", "task_id": True, "status": "s"}), "expected int"),
+    (msgpack.packb({"v": 1, "type": "report", "worker": "w", "host": "h", "task_id": 1, "lease": "l",
+                    "outcome": "result", "fitness": float("inf")}), "expected num"),
+    (msgpack.packb({"v": 1, "type": "status", "status": {"deep": [float("nan")]}}), "non-finite"),
+    (msgpack.packb({"v": 1, "type": "status", "status": {"k": b"bytes"}}), "not a msgpack"),
+    (msgpack.packb({"v": 1, "type": "status", "status": {1: 2}}), "not a msgpack"),
+    (msgpack.packb(msgpack.ExtType(1, b"x")), "extension"),
+    (msgpack.packb({"v": 1, "type": "get_task", "worker": "w" * (wire.MAX_TEXT + 1), "host": "h"}), "not a msgpack"),
+    (b"\x00" * (wire.MAX_MESSAGE + 1), "cap"),
+])
+def test_bad_payloads_are_refused_with_a_reason(payload, words):
+    with pytest.raises(ValidationError, match=words):
+        wire.decode(payload)
+
+
+def test_deep_nesting_is_refused():
+    value = 1
+    for _ in range(20):
+        value = [value]
+    with pytest.raises(ValidationError, match="deeply"):
+        wire.decode(msgpack.packb({"v": 1, "type": "status", "status": {"x": value}}))
+
+
+def test_a_message_of_another_type_is_refused_where_it_does_not_belong():
+    with pytest.raises(ValidationError, match="not one of"):
+        wire.decode(wire.encode("none"), "get_task")
