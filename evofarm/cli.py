@@ -61,9 +61,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("name", nargs="?", help="a preset or TOML file to print fully resolved")
     p.set_defaults(func=cmd_presets)
 
-    from .farm_commands import add_parsers
+    from . import farm_commands, run_commands
 
-    add_parsers(sub)
+    farm_commands.add_parsers(sub)
+    run_commands.add_parsers(sub)
     p = sub.add_parser("dashboard", help="the terminal dashboard")
     p.set_defaults(func=cmd_not_built)
     return parser

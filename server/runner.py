@@ -99,39 +99,35 @@ def is_run_dir(path: str | Path) -> bool:
     return (Path(path) / "experiment.toml").is_file()
 
 
-def resume_run(run_dir: Path, farm: str | None = None, max_evaluations: int | None = None,
-               max_tournaments: int | None = None, now: float | None = None) -> Run:
-    """Rebuilds a run from its directory: newest good checkpoint + the journal after it.
+@dataclass
+class Rebuilt:
+    """A run's state rebuilt from its directory (see `rebuild`)."""
 
-    Leases of the dead server are void: its individuals in evaluation are pending again, first
-    in line. A stop flag given here replaces the stored one (stored back into experiment.toml).
-    """
+    experiment: Experiment
+    strategy: object
+    replayed: object  # recovery.Replayed
+    checkpoint: dict | None
+    journal_records: list
+    notes: list
+
+
+def load_run_experiment(store: RunStore) -> Experiment:
     import tomllib
 
     from evofarm.common.experiment import experiment_from_dict
     from evofarm.robots import catalog
 
-    from .journal import Journal
+    if not store.exists():
+        raise ConfigError("RUN_DIR", str(store.path), "a run directory (it holds experiment.toml)")
+    return experiment_from_dict(tomllib.loads(store.experiment_file.read_text()), catalog(), str(store.experiment_file))
+
+
+def rebuild(store: RunStore, exp: Experiment, records: list, notes: list) -> Rebuilt:
+    """The population as the journal says: the newest good checkpoint plus the journal after it
+    (or the seeded initial population plus the whole journal). Writes nothing."""
     from .recovery import replay
-    from .scheduler import tournament_record
     from .selection.grid_tournament import GridTournament
 
-    store = RunStore(run_dir)
-    exp = experiment_from_dict(tomllib.loads(store.experiment_file.read_text()), catalog(), str(store.experiment_file))
-    stop = exp.stop
-    if max_evaluations is not None:
-        stop = replace(stop, evaluations=max_evaluations)
-    if max_tournaments is not None:
-        stop = replace(stop, tournaments=max_tournaments)
-    if stop != exp.stop:
-        exp = replace(exp, stop=stop)
-        from .run_store import write_atomic
-
-        write_atomic(store.experiment_file, exp.to_toml())
-    farm = check_farm_name(farm or Path(run_dir).resolve().name)
-    journal = Journal(store.journal_path)
-    notes = [journal.repaired] if journal.repaired else []
-    records = journal.records_on_open
     strategy, start, checkpoint_state = None, 0, None
     for name, state, problem in store.checkpoints():
         if state is None:
@@ -146,6 +142,45 @@ def resume_run(run_dir: Path, farm: str | None = None, max_evaluations: int | No
     if strategy is None:
         strategy = fresh_strategy(exp)
     done = replay(strategy, records, start)
+    return Rebuilt(exp, strategy, done, checkpoint_state, records, notes)
+
+
+def read_run(run_dir: Path) -> Rebuilt:
+    """A run's state for reading (replay, export, plots): nothing in the directory changes."""
+    from . import journal as journal_mod
+
+    store = RunStore(run_dir)
+    exp = load_run_experiment(store)
+    found = journal_mod.read(store.journal_path)
+    notes = [f"journal: {found.problem}; ignoring {found.bad_tail} byte(s)"] if found.problem else []
+    return rebuild(store, exp, found.records, notes)
+
+
+def resume_run(run_dir: Path, farm: str | None = None, max_evaluations: int | None = None,
+               max_tournaments: int | None = None, now: float | None = None) -> Run:
+    """Rebuilds a run from its directory and prepares it to go on.
+
+    Leases of the dead server are void: its individuals in evaluation are pending again, first
+    in line. A stop flag given here replaces the stored one (stored back into experiment.toml).
+    """
+    from .journal import Journal
+    from .run_store import write_atomic
+    from .scheduler import tournament_record
+
+    store = RunStore(run_dir)
+    exp = load_run_experiment(store)
+    stop = exp.stop
+    if max_evaluations is not None:
+        stop = replace(stop, evaluations=max_evaluations)
+    if max_tournaments is not None:
+        stop = replace(stop, tournaments=max_tournaments)
+    if stop != exp.stop:
+        exp = replace(exp, stop=stop)
+        write_atomic(store.experiment_file, exp.to_toml())
+    farm = check_farm_name(farm or Path(run_dir).resolve().name)
+    journal = Journal(store.journal_path)
+    state = rebuild(store, exp, journal.records_on_open, [journal.repaired] if journal.repaired else [])
+    strategy, done, checkpoint_state = state.strategy, state.replayed, state.checkpoint
     for t in done.unjournaled:
         journal.append(tournament_record(t))
     strategy.requeue_all()
@@ -163,7 +198,7 @@ def resume_run(run_dir: Path, farm: str | None = None, max_evaluations: int | No
             store.progress(row, elapsed)
     if strategy.best is not None:
         store.best(strategy.best, strategy.tournaments, strategy.evaluations)
-    notes.append(f"resumed at {strategy.tournaments} tournaments, {strategy.evaluations} evaluations "
-                 f"({done.results} results replayed from the journal after "
-                 f"{'checkpoint ' + str(start) if checkpoint_state else 'the start'})")
+    notes = state.notes + [
+        f"resumed at {strategy.tournaments} tournaments, {strategy.evaluations} evaluations ({done.results} "
+        f"results replayed from the journal after {'a checkpoint' if checkpoint_state else 'the start'})"]
     return Run(exp, farm, store, scheduler, journal, notes)

@@ -78,12 +78,13 @@ class Evaluator:
         world: a world to reuse; by default one is made (headless).
     """
 
-    def __init__(self, experiment: Experiment, robot: RobotInfo | None = None, world: RobotWorld | None = None):
+    def __init__(self, experiment: Experiment, robot: RobotInfo | None = None, world: RobotWorld | None = None,
+                 gui: bool = False):
         if experiment.robot.name != darwin_op.NAME:
             raise ValueError(f"no simulation for robot {experiment.robot.name!r}")
         self.experiment = experiment
         self.robot = robot or darwin_op.info()
-        self.world = world or RobotWorld(experiment.simulation)
+        self.world = world or RobotWorld(experiment.simulation, gui=gui)
         f, s = experiment.fitness, experiment.simulation
         self.termination = fit.Termination(f.h_min, f.cod_speed, f.cod_start_s, s.frame_s, s.frames)
 

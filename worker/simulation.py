@@ -14,10 +14,26 @@ torso accelerometer (specific force in the torso frame, gravity included, m/s^2)
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
 
 import numpy as np
-import pybullet as p
+
+
+def _import_pybullet_quietly():
+    """PyBullet prints a build banner on stderr at import; keep stderr for our own one-line messages."""
+    saved, devnull = os.dup(2), os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, 2)
+    try:
+        import pybullet
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+        os.close(devnull)
+    return pybullet
+
+
+p = _import_pybullet_quietly()
 
 from evofarm.common.experiment import SimulationSection
 from evofarm.robots import darwin_op

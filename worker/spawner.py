@@ -33,17 +33,8 @@ def child_main(conn: dict[str, Any], worker_id: str, farm: str | None, once: boo
     from .client import Worker
 
     setup_logging(conn.get("log_level", "INFO"))
-    # PyBullet's C code prints to stdout (engine warnings) and stderr (its banner, at import);
-    # a worker's stdout carries nothing of ours, and the banner is noise in every log.
-    devnull = os.open(os.devnull, os.O_WRONLY)
-    os.dup2(devnull, 1)
-    saved_err = os.dup(2)
-    os.dup2(devnull, 2)
-    try:
-        import pybullet  # noqa: F401  (the banner goes to /dev/null)
-    finally:
-        os.dup2(saved_err, 2)
-        os.close(saved_err)
+    # PyBullet's C code prints engine warnings on stdout; a worker's stdout carries nothing of ours.
+    os.dup2(os.open(os.devnull, os.O_WRONLY), 1)
     worker = session = None
 
     def stop(signum, frame):

@@ -1,0 +1,192 @@
+"""Provides the commands that read a run directory: `evofarm replay`, `export` and `plot`."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+from pathlib import Path
+from typing import Any, TextIO
+
+import numpy as np
+
+from evofarm.common.errors import ConfigError
+from evofarm.exit_codes import ExitStatus
+
+
+def add_parsers(sub) -> None:
+    p = sub.add_parser("replay", help="re-simulate an individual of a run")
+    p.add_argument("run_dir", type=Path, metavar="RUN_DIR")
+    which = p.add_mutually_exclusive_group()
+    which.add_argument("--id", type=int, help="the individual's id")
+    which.add_argument("--best", action="store_true", help="the best individual (the default)")
+    p.add_argument("--json", action="store_true", help="print the result as one JSON object")
+    p.add_argument("--trace", type=Path, metavar="FILE.csv", help="write the per-frame trace as CSV")
+    p.add_argument("--gif", type=Path, metavar="FILE", help="render the walk headless as an animated GIF")
+    p.add_argument("--gui", action="store_true", help="watch it in the PyBullet window (needs a display)")
+    p.set_defaults(func=cmd_replay)
+
+    p = sub.add_parser("export", help="write individuals of a run as JSON")
+    p.add_argument("run_dir", type=Path, metavar="RUN_DIR")
+    which = p.add_mutually_exclusive_group()
+    which.add_argument("--best", action="store_true", help="the best individual (the default)")
+    which.add_argument("--id", type=int, help="one individual by id")
+    which.add_argument("--population", action="store_true", help="the whole grid")
+    p.add_argument("--out", type=Path, metavar="FILE", help="write there instead of standard output")
+    p.set_defaults(func=cmd_export)
+
+    p = sub.add_parser("plot", help="fitness curves, the best's path and traces as PNG")
+    p.add_argument("run_dir", type=Path, metavar="RUN_DIR")
+    p.add_argument("--out", type=Path, metavar="DIR", help="where to write the PNGs (default RUN_DIR/plots)")
+    p.set_defaults(func=cmd_plot)
+
+
+def _individual(run_dir: Path, ind_id: int | None):
+    from evofarm.server.run_reader import best_individual, find_individual
+    from evofarm.server.runner import read_run
+
+    run = read_run(run_dir)
+    record = best_individual(run_dir, run) if ind_id is None else find_individual(run, ind_id)
+    return run, record
+
+
+# ---- replay ----------------------------------------------------------------------------------------
+
+
+def cmd_replay(args: argparse.Namespace, out: TextIO) -> int:
+    from evofarm.common.gait import analyse
+    from evofarm.worker.evaluation import Evaluator
+    from evofarm.worker.render import render_gif, replay_gui
+
+    run, record = _individual(args.run_dir, args.id)
+    exp = run.experiment
+    values = exp.template().from_wire(record["genome"]).values
+    if args.gui:
+        result = replay_gui(lambda gui: Evaluator(exp, gui=gui), values)
+    elif args.gif:
+        ev = Evaluator(exp)
+        result = render_gif(ev, values, args.gif)
+        ev.close()
+    else:
+        ev = Evaluator(exp)
+        result = ev.evaluate(values, trace=True)
+        ev.close()
+    if args.trace:
+        result.traces[0].write_csv(str(args.trace))
+    tr = result.traces[0]
+    legs = [n for n in exp.controller.outputs if n.startswith(("Leg", "Ankle", "PelvY"))]
+    gait = analyse(tr.column("time"), tr.rows[:, 2:4], {n: tr.column(n) for n in legs})
+    summary: dict[str, Any] = {"id": record["id"], **result.to_dict(), "stored_fitness": record.get("fitness"),
+                               "distance_m": round(gait.distance_m, 4), "oscillating": gait.oscillating,
+                               "locomotion": gait.locomotion, "period_s": gait.period_s}
+    if args.json:
+        out.write(json.dumps(summary) + "\n")
+    else:
+        c = result.components[0]
+        out.write(f"individual {record['id']}: fitness {result.fitness:.6g} (stored {record.get('fitness')})\n"
+                  f"  alpha {c.alpha:.4g}  beta {c.beta:g}  delta {c.delta:.4g} m  Delta {c.Delta:.4g} m  "
+                  f"tau {c.tau:.4g}  N {c.N}  P {c.P}\n"
+                  f"  ended by: {result.reason}; {gait.distance_m:.3f} m from the start after {gait.duration_s:.2f} s; "
+                  f"{'oscillating' if gait.oscillating else 'not oscillating'}"
+                  f"{f' (period {gait.period_s:.2f} s)' if gait.period_s else ''}\n")
+        for path, what in ((args.trace, "trace"), (args.gif, "GIF")):
+            if path:
+                out.write(f"  {what} written to {path}\n")
+    return ExitStatus.SUCCESS
+
+
+# ---- export ----------------------------------------------------------------------------------------
+
+
+def cmd_export(args: argparse.Namespace, out: TextIO) -> int:
+    from evofarm.server.run_reader import population
+    from evofarm.server.runner import read_run
+
+    if args.population:
+        data = population(read_run(args.run_dir))
+    else:
+        data = _individual(args.run_dir, args.id)[1]
+    text = json.dumps(data, indent=1) + "\n"
+    if args.out:
+        args.out.write_text(text)
+        out.write(f"wrote {args.out}\n")
+    else:
+        out.write(text)
+    return ExitStatus.SUCCESS
+
+
+# ---- plot ------------------------------------------------------------------------------------------
+
+
+def cmd_plot(args: argparse.Namespace, out: TextIO) -> int:
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        raise ConfigError("plot", "matplotlib", "installed: pip install 'evofarm[images]'") from None
+    from evofarm.worker.evaluation import Evaluator
+
+    outdir = args.out or args.run_dir / "plots"
+    outdir.mkdir(parents=True, exist_ok=True)
+    rows = list(csv.DictReader(open(args.run_dir / "stats.csv"))) if (args.run_dir / "stats.csv").is_file() else []
+    written = []
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    if rows:
+        t = [int(r["tournaments"]) for r in rows]
+        ax.plot(t, [float(r["max_fitness"]) for r in rows], label="max fitness")
+        ax.plot(t, [float(r["mean_fitness"]) for r in rows], label="mean fitness")
+    ax.set_xlabel("tournaments")
+    ax.set_ylabel("fitness")
+    ax.set_title(f"{args.run_dir.name}: fitness (one point per {56} tournaments)")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    written.append(_save(fig, outdir / "fitness.png", plt))
+
+    run, record = _individual(args.run_dir, None)
+    exp = run.experiment
+    ev = Evaluator(exp)
+    result = ev.evaluate(exp.template().from_wire(record["genome"]).values, trace=True)
+    ev.close()
+    tr = result.traces[0]
+
+    fig, ax = plt.subplots(figsize=(5, 5))
+    ax.plot(tr.column("x"), tr.column("y"), color="tab:red")
+    ax.plot([0], [0], "o", color="tab:blue", label="start")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title(f"path of individual {record['id']} ({result.reason})")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    written.append(_save(fig, outdir / "best_path.png", plt))
+
+    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+    time_s = tr.column("time")
+    for name in (n for n in exp.controller.outputs if n != "cpg"):
+        axes[0].plot(time_s, tr.column(name), label=name, lw=0.9)
+    axes[0].set_ylabel("servo angle (deg)")
+    axes[0].legend(ncol=5, fontsize=7)
+    for a in "xyz":
+        axes[1].plot(time_s, tr.column(f"accel_{a}"), label=f"accel {a}", lw=0.9)
+        axes[2].plot(time_s, tr.column(f"gyro_{a}"), label=f"gyro {a}", lw=0.9)
+    axes[1].set_ylabel("m/s²")
+    axes[2].set_ylabel("rad/s")
+    axes[2].set_xlabel("time (s)")
+    for a in axes[1:]:
+        a.legend(fontsize=7)
+    axes[0].set_title(f"individual {record['id']}: servos, accelerometer, gyroscope")
+    written.append(_save(fig, outdir / "best_traces.png", plt))
+    for path in written:
+        out.write(f"wrote {path}\n")
+    return ExitStatus.SUCCESS
+
+
+def _save(fig, path: Path, plt) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -1,0 +1,61 @@
+"""Provides lookups in a run directory: any individual by id, the best, the population."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from evofarm.common.errors import ConfigError
+
+from .run_store import individual_record
+from .runner import Rebuilt, fresh_strategy, read_run
+
+
+def find_individual(run: Rebuilt, ind_id: int) -> dict[str, Any]:
+    """The record of an individual, living or not: from the population, the journal's
+    tournaments (offspring genomes) or the seeded initial population.
+
+    Raises:
+        ConfigError: no individual with that id in this run.
+    """
+    strategy = run.strategy
+    if strategy.is_alive(ind_id):
+        return individual_record(strategy.individual(ind_id))
+    results = {r["i"]: r for r in run.journal_records if r.get("k") in ("result", "failed")}
+    told = results.get(ind_id, {})
+    meta = {"fitness": told.get("f"), "failed": told.get("k") == "failed", "details": told.get("d", {})}
+    for rec in run.journal_records:
+        if rec.get("k") == "tournament":
+            for oid, _cell, parent, values in rec["offspring"]:
+                if oid == ind_id:
+                    return {"id": ind_id, "parents": [parent], "born": rec["n"], **meta,
+                            "genome": {"layout": run.experiment.layout, "values": values}}
+    initial = fresh_strategy(run.experiment)
+    if initial.is_alive(ind_id):
+        rec = individual_record(initial.individual(ind_id))
+        return {**rec, **meta}
+    raise ConfigError("--id", ind_id, f"an individual of this run (ids 0 to {strategy.next_id - 1})")
+
+
+def best_individual(run_dir: Path, run: Rebuilt) -> dict[str, Any]:
+    path = Path(run_dir) / "best.json"
+    if path.is_file():
+        return json.loads(path.read_text())
+    if run.strategy.best is not None:
+        return individual_record(run.strategy.best)
+    raise ConfigError("RUN_DIR", str(run_dir), "a run with at least one evaluated individual")
+
+
+def population(run: Rebuilt) -> dict[str, Any]:
+    """{"cells": [...]}: every grid cell with row, col, id, fitness, parents, genome (SPEC 8)."""
+    grid = run.strategy.grid
+    cells = []
+    for index, ind in enumerate(grid.cells):
+        row, col = grid.position(index)
+        cells.append({"row": row, "col": col, "id": ind.id, "fitness": ind.fitness, "failed": ind.failed,
+                      "parents": list(ind.parents), "born": ind.born, "details": ind.details,
+                      "genome": ind.genome.to_wire()})
+    s = run.strategy
+    return {"rows": grid.rows, "cols": grid.cols, "tournaments": s.tournaments, "evaluations": s.evaluations,
+            "cells": cells}
