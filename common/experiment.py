@@ -15,6 +15,7 @@ import json
 import math
 import tomllib
 from dataclasses import asdict, dataclass, field, fields
+from functools import cached_property
 from importlib import resources
 from pathlib import Path
 from typing import Any, Callable, Mapping
@@ -243,12 +244,12 @@ class Experiment:
             out[name] = _plain(asdict(getattr(self, name)))
         return out
 
-    @property
+    @cached_property  # the experiment is frozen; workers ask for it on every task
     def hash(self) -> str:
         text = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
-    @property
+    @cached_property
     def layout(self) -> str:
         """Identity of the genome layout: a hash of the controller section."""
         return layout_id(_plain(asdict(self.controller)))
@@ -259,6 +260,10 @@ class Experiment:
         return CTRNNShape(len(c.inputs), c.hidden, len(c.outputs), c.tau, c.bias, c.weight)
 
     def template(self) -> GenomeTemplate:
+        return self._template
+
+    @cached_property
+    def _template(self) -> GenomeTemplate:
         return self.shape.template(self.layout)
 
     def summary(self) -> str:

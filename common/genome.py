@@ -57,7 +57,7 @@ class Genome:
 
     def to_wire(self) -> dict[str, Any]:
         """Returns plain, msgpack-able data: the layout id and the values as a list of floats."""
-        return {"layout": self.layout, "values": [float(v) for v in self.values]}
+        return {"layout": self.layout, "values": self.values.tolist()}
 
     def __eq__(self, other: object) -> bool:
         return (
@@ -113,7 +113,7 @@ class GenomeTemplate:
             raise ValidationError("genome values must be a list of numbers")
         if len(raw) != len(self):
             raise ValidationError(f"genome has {len(raw)} loci, the layout has {len(self)}")
-        if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in raw):
+        if not set(map(type, raw)) <= {float, int}:  # one C-level pass; bool is not int's type here
             raise ValidationError("genome values must all be numbers")
         values = np.asarray(raw, dtype=np.float64)
         if not np.all(np.isfinite(values)):

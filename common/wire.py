@@ -141,8 +141,17 @@ def _check_plain(v: Any, depth: int) -> None:
     """Nested values: plain types only, finite floats, bounded depth."""
     if depth > 8:
         raise ValidationError("message nests too deeply")
-    if isinstance(v, float) and not math.isfinite(v):
-        raise ValidationError("message holds a non-finite number")
+    t = type(v)
+    if t is float:
+        if not math.isfinite(v):
+            raise ValidationError("message holds a non-finite number")
+        return
+    if t is list and v and set(map(type, v)) == {float}:
+        # A genome: one pass in C. A finite sum proves every element finite; only an infinite
+        # or NaN sum (or an overflow of huge finite values) needs the element-by-element look.
+        if not math.isfinite(math.fsum(v)) and not all(map(math.isfinite, v)):
+            raise ValidationError("message holds a non-finite number")
+        return
     if isinstance(v, dict):
         for k, x in v.items():
             if not isinstance(k, str):

@@ -54,6 +54,8 @@ def add_parsers(sub) -> None:
     p.add_argument("--farm", help="serve only this farm (default: every farm on the router)")
     p.add_argument("--once", action="store_true", help="exit when the farm(s) served are done")
     p.add_argument("--ack-log", metavar="FILE", help="append a line per result the server acknowledged (an audit trail)")
+    p.add_argument("--prefetch", type=int, default=1, metavar="N",
+                   help="tasks each process holds ahead of the one it evaluates (default 1; 0 = none)")
     add_connection_flags(p)
     p.set_defaults(func=cmd_worker)
 
@@ -213,7 +215,10 @@ def cmd_worker(args: argparse.Namespace, out: TextIO) -> int:
     if args.farm is not None:
         check_farm_name(args.farm)
     make_config("client", args.connect, None, args.zenoh_config)  # refuse a bad config before spawning
-    conn = {"connect": args.connect or [DEFAULT_CONNECT], "zenoh_config": args.zenoh_config, "ack_log": args.ack_log}
+    if args.prefetch < 0:
+        raise ConfigError("--prefetch", args.prefetch, "a whole number >= 0")
+    conn = {"connect": args.connect or [DEFAULT_CONNECT], "zenoh_config": args.zenoh_config, "ack_log": args.ack_log,
+            "prefetch": args.prefetch}
     spawner = Spawner(conn, args.procs, args.farm, args.once, id_prefix=f"{socket.gethostname()}-{os.getpid()}")
     return run_spawner(spawner)
 

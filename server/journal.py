@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import os
 import struct
+import threading
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
@@ -71,10 +72,14 @@ def read(path: Path) -> ReadResult:
 
 
 class Journal:
-    """An open journal: `append` buffers records, `sync` writes and fsyncs them.
+    """An open journal: `append` buffers records, a sync makes them durable.
 
     Opening checks the file and cuts off a bad tail; `repaired` says what was cut (the caller
     reports it once), and nothing about a bad tail is fatal.
+
+    With `start_syncing`, a thread writes and fsyncs whatever has accumulated, again and again
+    (group commit): appends never wait for the disk, and `durable` tells how many records are
+    safe; `on_durable` is called after each fsync.
     """
 
     def __init__(self, path: Path):
@@ -91,30 +96,75 @@ class Journal:
                 os.fsync(f.fileno())
         self._file = open(self.path, "ab")
         self._pending: list[bytes] = []
-        self.count = len(found.records)
+        self.count = len(found.records)  # records appended (durable or not)
+        self.durable = self.count  # records on disk
         self.syncs = 0
+        self._cond = threading.Condition()
+        self._thread: threading.Thread | None = None
+        self._closing = False
+        self.on_durable = None
 
     def append(self, record: dict[str, Any]) -> int:
-        """Buffers a record; returns its sequence number. Durable only after `sync`."""
+        """Buffers a record; returns its sequence number (durable once `durable` reaches it)."""
         payload = msgpack.packb(record, use_bin_type=True)
-        self._pending.append(HEADER.pack(len(payload), zlib.crc32(payload)) + payload)
-        self.count += 1
-        return self.count
+        data = HEADER.pack(len(payload), zlib.crc32(payload)) + payload
+        with self._cond:
+            self._pending.append(data)
+            self.count += 1
+            self._cond.notify()
+            return self.count
 
     @property
     def dirty(self) -> bool:
-        return bool(self._pending)
+        return self.durable < self.count
+
+    def _write_pending(self) -> None:
+        """Writes and fsyncs what is buffered now (called with no lock held)."""
+        with self._cond:
+            chunk, upto = b"".join(self._pending), self.count
+            self._pending.clear()
+        if chunk:
+            self._file.write(chunk)
+            self._file.flush()
+            os.fsync(self._file.fileno())
+            self.syncs += 1
+        with self._cond:
+            self.durable = max(self.durable, upto)
+            self._cond.notify_all()
+
+    def start_syncing(self, on_durable=None) -> None:
+        self.on_durable = on_durable
+        self._thread = threading.Thread(target=self._run, name="journal-sync", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while True:
+            with self._cond:
+                while not self._pending and not self._closing:
+                    self._cond.wait()
+                if self._closing and not self._pending:
+                    return
+            self._write_pending()
+            if self.on_durable is not None:
+                self.on_durable()
 
     def sync(self) -> None:
-        """Writes the buffered records and fsyncs: after this they survive a crash."""
-        if not self._pending:
+        """Returns once every record appended so far is on disk."""
+        if self._thread is None:
+            self._write_pending()
             return
-        self._file.write(b"".join(self._pending))
-        self._file.flush()
-        os.fsync(self._file.fileno())
-        self._pending.clear()
-        self.syncs += 1
+        with self._cond:
+            target = self.count
+            self._cond.notify()
+            while self.durable < target:
+                self._cond.wait(1.0)
 
     def close(self) -> None:
         self.sync()
+        if self._thread is not None:
+            with self._cond:
+                self._closing = True
+                self._cond.notify_all()
+            self._thread.join(5)
+            self._thread = None
         self._file.close()

@@ -252,12 +252,15 @@ class Scheduler:
     # ---- liveness --------------------------------------------------------------------------
 
     def pong(self, worker: str, host: str, task_id: int | None, frame: int, now: float) -> None:
+        """A worker answered a ping: every lease it holds is alive (a worker may hold a task
+        ahead of the one it evaluates); the frame is that of ``task_id``."""
         info = self.seen(worker, host, now)
         info.last_pong = now
-        lease = self.leases.get(task_id) if task_id is not None else None
-        if lease is not None and lease.worker == worker:
-            lease.last_pong, lease.frame = now, frame
-            info.frame = frame
+        for lease in self.leases.values():
+            if lease.worker == worker:
+                lease.last_pong = now
+                if lease.task_id == task_id:
+                    lease.frame = info.frame = frame
 
     def to_ping(self) -> list[tuple[str, int]]:
         """(worker, task id) of every lease holder."""
@@ -332,5 +335,5 @@ def tournament_record(t: TournamentRecord) -> dict[str, Any]:
     """A tournament as a journal record: the window, winners, losers and the offspring's genomes."""
     return {
         "k": "tournament", "n": t.number, "anchor": t.anchor, "winners": list(t.winners), "losers": list(t.losers),
-        "offspring": [[o.id, o.cell, o.parent, [float(v) for v in o.genome.values]] for o in t.offspring],
+        "offspring": [[o.id, o.cell, o.parent, o.genome.values.tolist()] for o in t.offspring],
     }

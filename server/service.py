@@ -67,7 +67,7 @@ class FarmService:
                  store: RunStore, journal, settings: ServiceSettings = ServiceSettings(),
                  clock: Callable[[], float] = time.monotonic):
         self.session, self.farm, self.experiment, self.journal = session, farm, experiment, journal
-        self.deferred: list[tuple[zenoh.Query, dict[str, Any]]] = []  # acks waiting for the fsync
+        self.deferred: list[tuple[int, zenoh.Query, dict[str, Any]]] = []  # (journal seq, query, ack) waiting for the disk
         self._last_checkpoint = scheduler.strategy.tournaments
         self.scheduler, self.store, self.settings, self.clock = scheduler, store, settings, clock
         self.keys = keys(farm)
@@ -78,6 +78,7 @@ class FarmService:
         self.host = socket.gethostname()
         self._entities: list[Any] = []
         self._last_ping = 0.0
+        self._last_deadline_check = 0.0
         self._events_seen = 0
         self.started_wall = time.time()
 
@@ -85,6 +86,7 @@ class FarmService:
 
     def start(self) -> None:
         s, k = self.session, self.keys
+        self.journal.start_syncing(on_durable=lambda: self.inbox.put(("durable", None)))
         for name in ("task", "result", "experiment", "status"):
             self._entities.append(s.declare_queryable(k[name], lambda q, n=name: self.inbox.put((n, q))))
         self._entities.append(
@@ -93,16 +95,26 @@ class FarmService:
         self._entities.append(s.liveliness().declare_token(k["server"]))
         log.info("farm %s serving %s (%s)", self.farm, self.experiment.source or "experiment", self.experiment.summary())
 
-    def _make_durable(self, now: float) -> None:
-        """Journals what was told, fsyncs once, then sends the acknowledgements that waited for it."""
+    def _journal_told(self) -> int:
+        """Hands what the scheduler told to the journal; returns the last record's sequence number."""
         for record in self.scheduler.journal_out:
             self.journal.append(record)
         self.scheduler.journal_out.clear()
-        self.journal.sync()
-        for query, fields in self.deferred:
-            self._reply(query, "ack", **fields)
-            query.drop()
-        self.deferred.clear()
+        return self.journal.count
+
+    def _make_durable(self, now: float) -> None:
+        """Sends the acknowledgements whose records the journal thread has put on disk."""
+        self._journal_told()
+        if self.deferred:
+            durable = self.journal.durable
+            still = []
+            for seq, query, fields in self.deferred:
+                if seq <= durable:
+                    self._reply(query, "ack", **fields)
+                    query.drop()
+                else:
+                    still.append((seq, query, fields))
+            self.deferred = still
         if self.scheduler.strategy.tournaments - self._last_checkpoint >= self.settings.checkpoint_every:
             self.checkpoint(now)
 
@@ -123,6 +135,8 @@ class FarmService:
     def close(self) -> None:
         """Makes everything durable, writes a final checkpoint and leaves the key space."""
         now = self.clock()
+        self._journal_told()
+        self.journal.sync()
         self._make_durable(now)
         self.checkpoint(now)
         for q in [q for _, q, _ in self.waiting]:
@@ -166,10 +180,12 @@ class FarmService:
         return self.scheduler.finished or "stopped"
 
     def _handle(self, kind: str, item: Any, now: float) -> None:
-        is_query = kind not in ("alive", "pong")
+        is_query = kind not in ("alive", "pong", "durable")
         keep = False
         try:
-            if kind == "alive":
+            if kind == "durable":  # the journal thread finished an fsync: acks go out below
+                pass
+            elif kind == "alive":
                 self._on_alive(item, now)
             elif kind == "pong":
                 self._on_pong(item, now)
@@ -220,12 +236,13 @@ class FarmService:
             raise ValidationError(f"report.outcome: expected one of {', '.join(wire.REPORT_OUTCOMES)}")
         outcome = self.scheduler.report(msg, now)
         self._record(outcome, now)
-        fields: dict[str, Any] = {"task_id": msg["task_id"], "status": outcome.status}
         if msg.get("next") and outcome.status != "forged" and msg["outcome"] != "released":
             answer = self.scheduler.request(msg["worker"], msg["host"], now)
             if isinstance(answer, Task):
-                fields["next"] = self._task_fields(answer)
-        self.deferred.append((query, fields))  # acknowledged once the journal is on disk
+                # First reply, at once: the worker starts its next evaluation while the fsync runs.
+                self._reply(query, "task", **self._task_fields(answer))
+        # Second reply: the acknowledgement, once the journal holding the result is on disk.
+        self.deferred.append((self._journal_told(), query, {"task_id": msg["task_id"], "status": outcome.status}))
         self._serve_waiting(now)
         return True
 
@@ -257,8 +274,9 @@ class FarmService:
             self._ping_all()
             if self.scheduler.expire(now):
                 self._serve_waiting(now)
-        if self.waiting:
-            self._serve_waiting(now)
+        if self.waiting and now - self._last_deadline_check >= 0.05:
+            self._last_deadline_check = now
+            self._serve_waiting(now, deadlines=True)
         self._flush_events()
 
     def _ping_all(self) -> None:
@@ -276,14 +294,27 @@ class FarmService:
         if reply.ok is not None:  # an error reply (timeout) is just a missing pong
             self.inbox.put(("pong", reply.ok.payload.to_bytes()))
 
-    def _serve_waiting(self, now: float) -> None:
+    def _serve_waiting(self, now: float, deadlines: bool = False) -> None:
+        """Answers held task queries: with work while there is some pending, "none" when their wait
+        ends (checked on the periodic tick: with hundreds of idle workers a pass per message would
+        cost more than the messages)."""
+        if not self.waiting:
+            return
+        sched = self.scheduler
+        if not (sched.finished or (sched.strategy.pending and not sched.paused) or deadlines):
+            return
         still = []
         for deadline, query, msg in self.waiting:
-            answer = self.scheduler.request(msg["worker"], msg["host"], now) if not self.scheduler.finished else "done"
+            if sched.finished:
+                answer = "done"
+            elif sched.strategy.pending and not sched.paused:
+                answer = sched.request(msg["worker"], msg["host"], now)
+            else:
+                answer = "none"
             if isinstance(answer, Task):
                 self._reply(query, "task", **self._task_fields(answer))
             elif answer == "done":
-                self._reply(query, "done", reason=self.scheduler.finished or "")
+                self._reply(query, "done", reason=sched.finished or "")
             elif now >= deadline:
                 self._reply(query, "none")
             else:

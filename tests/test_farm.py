@@ -253,10 +253,10 @@ def test_sigterm_hands_the_task_back(procs, tmp_path):
     fleet = workers(procs, tmp_path, port, 1)
     probe = Probe(port)
     try:
-        probe.wait_status("term", lambda s: s["in_flight"] == 1, what="a task in flight")
+        probe.wait_status("term", lambda s: s["in_flight"] == 2, what="a task in flight and one held ahead")
         fleet.signal(signal.SIGTERM)
-        status = probe.wait_status("term", lambda s: s["counters"].get("released", 0) == 1, timeout=10,
-                                   what="the task handed back")
+        status = probe.wait_status("term", lambda s: s["counters"].get("released", 0) == 2, timeout=10,
+                                   what="both tasks handed back")
         assert status["in_flight"] == 0 and status["counters"].get("lost_leases", 0) == 0
         assert fleet.wait(30) == 0
     finally:

@@ -13,8 +13,10 @@ from __future__ import annotations
 import logging
 import os
 import socket
+import threading
 import time
 import tomllib
+from collections import deque
 from typing import Any, Callable
 
 import zenoh
@@ -31,6 +33,7 @@ log = logging.getLogger("evofarm.worker")
 GET_TIMEOUT_S = 10.0  # above the server's longest long poll
 REPORT_GIVE_UP_S = 600.0
 FARM_GONE_S = 15.0  # with --once, a farm gone from the router this long counts as over
+STOP_REPORT_S = 10.0  # a stopping worker waits this long for its last acknowledgements
 
 
 class Interrupted(Exception):
@@ -48,9 +51,10 @@ class Worker:
     """
 
     def __init__(self, session: zenoh.Session, worker_id: str, farm: str | None = None, once: bool = False,
-                 ack_log: str | None = None):
+                 ack_log: str | None = None, prefetch: int = 1):
         self.session, self.id, self.only_farm, self.once = session, worker_id, farm, once
         self.ack_log = ack_log  # a file that gets one line per result the server acknowledged as applied
+        self.prefetch = prefetch  # tasks held ahead of the one being evaluated
         self.host = socket.gethostname()
         self.stopping = False
         self.current: tuple[str, int] | None = None  # (farm, task id) being evaluated
@@ -62,6 +66,7 @@ class Worker:
         self.evaluators: dict[str, Evaluator] = {}
         self.tokens: dict[str, Any] = {}
         self.evaluations = 0
+        self.unacked: dict[int, _Pending] = {}  # task id -> report not yet acknowledged
         self._turn = 0
         self._pinger = session.declare_queryable(f"evofarm/*/ping/{worker_id}", self._on_ping)
 
@@ -155,6 +160,7 @@ class Worker:
                 time.sleep(0.05)
             if worked:
                 idle_since = time.monotonic()
+        self._settle()
         return 0
 
     def _query(self, key: str, payload: bytes, timeout: float = GET_TIMEOUT_S) -> dict[str, Any] | None:
@@ -186,11 +192,48 @@ class Worker:
             return None
         return answer
 
-    def _work(self, farm: str, task: dict[str, Any] | None) -> None:
-        while task is not None:
-            task = self._evaluate_and_report(farm, task)
+    def _work(self, farm: str, task: dict[str, Any]) -> None:
+        """Evaluates tasks of one farm while the server keeps sending them.
 
-    def _evaluate_and_report(self, farm: str, task: dict[str, Any]) -> dict[str, Any] | None:
+        With ``prefetch`` the worker holds that many tasks ahead: while it evaluates one, the
+        reply carrying the next is on its way, so it never waits for a round trip.
+        """
+        ready = deque([task])
+        for _ in range(self.prefetch):
+            extra = self._get_task(farm, 0.0)
+            if extra is not None and extra["type"] == "task":
+                ready.append(extra)
+        waiting: list[_Pending] = []
+        while not self.stopping:
+            for p in [p for p in waiting if p.answered.is_set()]:
+                waiting.remove(p)
+                if p.next is not None:
+                    ready.append(p.next)
+            if not ready:
+                if not waiting:
+                    break
+                waiting[0].answered.wait(GET_TIMEOUT_S)
+                continue
+            pending = self._evaluate_and_report(farm, ready.popleft())
+            if pending.report["next"]:
+                waiting.append(pending)
+        for p in waiting:  # stopping: tasks still coming are handed back like the ones held
+            p.answered.wait(GET_TIMEOUT_S)
+            if p.next is not None:
+                ready.append(p.next)
+        for t in ready:
+            self._release(farm, t)
+        self._settle(farm)
+
+    def _release(self, farm: str, task: dict[str, Any]) -> None:
+        report = {"worker": self.id, "host": self.host, "task_id": task["task_id"], "lease": task["lease"],
+                  "outcome": "released", "next": False}
+        pending = _Pending(farm, task["individual"], report)
+        self.unacked[task["task_id"]] = pending
+        self._send(pending)
+
+    def _evaluate_and_report(self, farm: str, task: dict[str, Any]) -> "_Pending":
+        """Evaluates a task and sends its report; the next task arrives on the returned report."""
         report: dict[str, Any] = {"worker": self.id, "host": self.host, "task_id": task["task_id"],
                                   "lease": task["lease"], "next": not self.stopping}
         self.current, self.frame = (farm, task["task_id"]), 0
@@ -210,34 +253,86 @@ class Worker:
             report.update(outcome="failed", reason=reason)
         finally:
             self.current = None
-        ack = self._report(farm, report)
-        if ack is not None and ack["status"] == "applied" and self.ack_log:
+        pending = _Pending(farm, task["individual"], report)
+        self.unacked[report["task_id"]] = pending
+        self._send(pending)
+        return pending
+
+    def _send(self, pending: "_Pending") -> None:
+        """Sends a report without waiting. Replies (Zenoh threads): the next task at once, then the
+        acknowledgement once the result is on the server's disk. A report whose query ends
+        without an acknowledgement is sent again by `_settle`."""
+        payload = wire.encode("report", **pending.report)
+        pending.sent = time.monotonic()
+        pending.answered.clear()
+        pending.done.clear()
+
+        def on_reply(reply: zenoh.Reply) -> None:
+            if reply.ok is None:
+                return
+            try:
+                msg = wire.decode(reply.ok.payload.to_bytes(), ("task", "ack", "error"))
+            except ValidationError as err:
+                log.warning("worker %s: invalid reply to a report ignored: %s", self.id, err)
+                return
+            if msg["type"] == "task":
+                pending.next = msg
+            elif msg["type"] == "ack":
+                self._acked(pending, msg)
+            else:
+                log.warning("worker %s: server refused a report: %s", self.id, msg["error"])
+                self._acked(pending, {"status": "refused"})  # retrying the same bytes cannot help
+            pending.answered.set()
+
+        def on_done() -> None:
+            pending.answered.set()
+            pending.done.set()
+
+        try:
+            self.session.get(f"evofarm/{pending.farm}/result", zenoh.handlers.Callback(on_reply, on_done),
+                             payload=payload, timeout=GET_TIMEOUT_S, consolidation=zenoh.ConsolidationMode.NONE)
+        except Exception as err:
+            log.debug("report failed to send: %s", err)
+            on_done()
+
+    def _acked(self, pending: "_Pending", ack: dict[str, Any]) -> None:
+        self.unacked.pop(pending.report["task_id"], None)
+        pending.acked = True
+        status = ack["status"]
+        if status == "finished":
+            self.done_farms.add(pending.farm)
+        if status == "applied" and self.ack_log:
             with open(self.ack_log, "a") as f:  # one short line per append: whole lines across processes
-                f.write(f"{farm} {task['individual']} {report['fitness']!r}\n")
-        return None if ack is None or self.stopping else ack.get("next")
+                f.write(f"{pending.farm} {pending.individual} {pending.report['fitness']!r}\n")
+        if status not in ("applied", "failed", "retry", "released"):
+            log.info("worker %s: task %d acknowledged as %s", self.id, pending.report["task_id"], status)
+
+    def _settle(self, farm: str | None = None) -> None:
+        """Waits until every report (of ``farm``, or all) is acknowledged, re-sending those whose
+        query ended without one; gives up after REPORT_GIVE_UP_S (the server is gone for good)."""
+        patience = STOP_REPORT_S if self.stopping else REPORT_GIVE_UP_S
+        deadline, delay = time.monotonic() + patience, 0.1
+        while True:
+            waiting = [q for q in list(self.unacked.values()) if farm is None or q.farm == farm]
+            if not waiting:
+                return
+            if time.monotonic() > deadline:
+                for q in waiting:
+                    log.warning("worker %s: gave up reporting task %d", self.id, q.report["task_id"])
+                    self.unacked.pop(q.report["task_id"], None)
+                return
+            for q in waiting:
+                q.done.wait(GET_TIMEOUT_S)  # let a query in flight end (ack, or no answer)
+                if not q.acked and q.report["task_id"] in self.unacked:
+                    time.sleep(delay)  # the server is away: back off before asking again
+                    delay = min(delay * 2, 2.0)
+                    q.report["next"] = False
+                    self._send(q)
 
     def _progress(self, frame: int) -> None:
         self.frame = frame
         if self.stopping:
             raise Interrupted()
-
-    def _report(self, farm: str, report: dict[str, Any]) -> dict[str, Any] | None:
-        """Sends a report until it is acknowledged (or the server stays away too long)."""
-        payload = wire.encode("report", **report)
-        deadline, delay = time.monotonic() + REPORT_GIVE_UP_S, 0.1
-        while True:
-            ack = self._query(f"evofarm/{farm}/result", payload)
-            if ack is not None and ack["type"] == "ack":
-                if ack["status"] == "finished":
-                    self.done_farms.add(farm)
-                if ack["status"] not in ("applied", "failed", "retry", "released"):
-                    log.info("worker %s: task %d acknowledged as %s", self.id, report["task_id"], ack["status"])
-                return ack
-            if time.monotonic() > deadline or (self.stopping and report["outcome"] != "released"):
-                log.warning("worker %s: gave up reporting task %d", self.id, report["task_id"])
-                return None
-            time.sleep(delay)
-            delay = min(delay * 2, 2.0)
 
     # ---- experiments -----------------------------------------------------------------------
 
@@ -259,6 +354,18 @@ class Worker:
         if ev is None:
             ev = self.evaluators[exp.hash] = Evaluator(exp)
         return ev
+
+
+class _Pending:
+    """A report in flight: its replies arrive on Zenoh threads."""
+
+    def __init__(self, farm: str, individual: int, report: dict[str, Any]):
+        self.farm, self.individual, self.report = farm, individual, report
+        self.next: dict[str, Any] | None = None
+        self.acked = False
+        self.sent = 0.0
+        self.answered = threading.Event()  # the next task, an ack, or the end of the query
+        self.done = threading.Event()  # the end of the query
 
 
 def _plain(d: dict[str, Any]) -> dict[str, Any]:

@@ -47,7 +47,7 @@ def child_main(conn: dict[str, Any], worker_id: str, farm: str | None, once: boo
     try:
         conf = make_config("client", conn.get("connect"), None, conn.get("zenoh_config"))
         session = open_session(conf, "worker")
-        worker = Worker(session, worker_id, farm, once, ack_log=conn.get("ack_log"))
+        worker = Worker(session, worker_id, farm, once, ack_log=conn.get("ack_log"), prefetch=conn.get("prefetch", 1))
         status = worker.run(registered=registered.set)
     except Exception as err:
         log.error("worker %s stopped: %s", worker_id, err)

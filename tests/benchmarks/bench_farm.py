@@ -85,14 +85,15 @@ def _pool_eval(args):
 
 
 def ideal(spec: str, n: int, evaluations: int) -> float:
-    """Evaluations per second of n independent loops, evaluations/n each."""
+    """Evaluations per second of n independent loops, each the first `evaluations` of its own
+    population (the same phase of evolution the farm and the pool are measured in)."""
     ctx = mp.get_context("spawn")
     with cf.ProcessPoolExecutor(n, mp_context=ctx) as pool:
         list(pool.map(_loop, [spec] * n, [0] * n, [1] * n))  # warm up: import, load the robot
         t0 = time.perf_counter()
-        list(pool.map(_loop, [spec] * n, list(range(1, n + 1)), [evaluations // n] * n))
+        list(pool.map(_loop, [spec] * n, [1] * n, [evaluations] * n))  # seed 1, as the farm and the pool
         wall = time.perf_counter() - t0
-    return (evaluations // n) * n / wall
+    return evaluations * n / wall
 
 
 def generational(spec: str, n: int, evaluations: int) -> float:
@@ -153,7 +154,7 @@ def farm_rate(spec: str, n: int, evaluations: int, worker_cmd: list[str] | None 
                 s = _status(session, "bench")
                 if s is not None and s["evaluations"] >= count:
                     return time.perf_counter(), s["evaluations"]
-                time.sleep(0.05)
+                time.sleep(0.5)  # a status costs the server a little: do not measure our own polling
         t1, e1 = wait_for(warmup)
         t2, e2 = wait_for(warmup + evaluations)
         return {"rate": (e2 - e1) / (t2 - t1)}
@@ -175,7 +176,7 @@ def farm_rate(spec: str, n: int, evaluations: int, worker_cmd: list[str] | None 
 def cmd_efficiency(args) -> None:
     for spec in args.experiments:
         ideal_rate = ideal(spec, args.workers, args.evaluations)
-        farm = farm_rate(spec, args.workers, args.evaluations)["rate"]
+        farm = farm_rate(spec, args.workers, args.evaluations, warmup=args.workers * 2)["rate"]
         pool = generational(spec, args.workers, args.evaluations)
         print(json.dumps({
             "experiment": spec, "workers": args.workers, "evaluations": args.evaluations,
@@ -233,18 +234,19 @@ def _synthetic_fleet_cmd(n: int, eval_ms: float) -> list[str]:
     return ["bash", "-c", f'trap "kill 0" TERM; for i in $(seq {n}); do {one} "$@" & done; wait', "fleet"]
 
 
-def _synthetic_ideal(n: int, eval_ms: float, seconds: float = 5.0) -> float:
-    def loop(_):
-        count, end = 0, time.perf_counter() + seconds
-        while time.perf_counter() < end:
-            stop = time.perf_counter() + eval_ms / 1000.0
-            while time.perf_counter() < stop:
-                pass
-            count += 1
-        return count
+def _busy_loop(eval_ms: float, seconds: float) -> int:
+    count, end = 0, time.perf_counter() + seconds
+    while time.perf_counter() < end:
+        stop = time.perf_counter() + eval_ms / 1000.0
+        while time.perf_counter() < stop:
+            pass
+        count += 1
+    return count
 
+
+def _synthetic_ideal(n: int, eval_ms: float, seconds: float = 5.0) -> float:
     with cf.ProcessPoolExecutor(n, mp_context=mp.get_context("spawn")) as pool:
-        return sum(pool.map(loop, range(n))) / seconds
+        return sum(pool.map(_busy_loop, [eval_ms] * n, [seconds] * n)) / seconds
 
 
 def cmd_synthetic(args) -> None:
@@ -280,10 +282,10 @@ def _capacity_process(port: int, farm: str, n: int, seconds: float, out) -> None
                 task = msg
             report = wire.encode("report", worker=wid, host="bench", task_id=task["task_id"], lease=task["lease"],
                                  outcome="result", fitness=1.0, next=True)
-            msg = _ask(session, f"evofarm/{farm}/result", report)
+            # Dispatch latency: report sent -> next task received (the first of the report's two replies).
+            task = _first_task(session, f"evofarm/{farm}/result", report)
             latencies.append(time.perf_counter() - t0)
             counts[i] += 1
-            task = msg.get("next") if msg is not None and msg["type"] == "ack" else None
 
     threads = [threading.Thread(target=one, args=(i,)) for i in range(n)]
     for t in threads:
@@ -292,6 +294,26 @@ def _capacity_process(port: int, farm: str, n: int, seconds: float, out) -> None
         t.join()
     session.close()
     out.put((sum(counts), latencies))
+
+
+def _first_task(session, key, payload):
+    import zenoh
+
+    from evofarm.common import wire
+
+    got, done = {}, threading.Event()
+
+    def on_reply(reply):
+        if reply.ok is not None:
+            msg = wire.decode(reply.ok.payload.to_bytes())
+            if msg["type"] == "task" and "task" not in got:
+                got["task"] = msg
+                done.set()
+
+    session.get(key, zenoh.handlers.Callback(on_reply, done.set), payload=payload, timeout=5.0,
+                consolidation=zenoh.ConsolidationMode.NONE)
+    done.wait(6.0)
+    return got.get("task")
 
 
 def _ask(session, key, payload):
@@ -307,7 +329,7 @@ def cmd_capacity(args) -> None:
     port = free_port()
     tmp = Path(tempfile.mkdtemp(prefix="bench-cap-"))
     server = subprocess.Popen(
-        [EVOFARM, "server", "darwin-e16", "--listen", f"tcp/127.0.0.1:{port}", "--run-dir", str(tmp / "run"),
+        [EVOFARM, "server", args.experiment, "--listen", f"tcp/127.0.0.1:{port}", "--run-dir", str(tmp / "run"),
          "--farm", "cap", "--seed", "1"], stdout=subprocess.DEVNULL, stderr=open(tmp / "server.err", "w"),
         start_new_session=True)
     time.sleep(2.0)
@@ -350,6 +372,7 @@ def main(argv=None) -> None:
     p.add_argument("--workers", type=int, default=500)
     p.add_argument("--processes", type=int, default=4)
     p.add_argument("--seconds", type=float, default=10.0)
+    p.add_argument("--experiment", default=str(Path(__file__).with_name("capacity.toml")))
     p.set_defaults(func=cmd_capacity)
     p = sub.add_parser("synthetic-worker")
     p.set_defaults(func=None)
