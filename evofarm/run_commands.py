@@ -129,6 +129,8 @@ def cmd_plot(args: argparse.Namespace, out: TextIO) -> int:
         raise ConfigError("plot", "matplotlib", "installed: pip install 'evofarm[images]'") from None
     from evofarm.worker.evaluation import Evaluator
 
+    run, record = _individual(args.run_dir, None)
+    exp = run.experiment
     outdir = args.out or args.run_dir / "plots"
     outdir.mkdir(parents=True, exist_ok=True)
     rows = list(csv.DictReader(open(args.run_dir / "stats.csv"))) if (args.run_dir / "stats.csv").is_file() else []
@@ -141,13 +143,12 @@ def cmd_plot(args: argparse.Namespace, out: TextIO) -> int:
         ax.plot(t, [float(r["mean_fitness"]) for r in rows], label="mean fitness")
     ax.set_xlabel("tournaments")
     ax.set_ylabel("fitness")
-    ax.set_title(f"{args.run_dir.name}: fitness (one point per {56} tournaments)")
+    per = exp.evolution.rows * exp.evolution.cols
+    ax.set_title(f"{args.run_dir.name}: fitness (one point per {per} tournaments)")
     ax.legend()
     ax.grid(alpha=0.3)
     written.append(_save(fig, outdir / "fitness.png", plt))
 
-    run, record = _individual(args.run_dir, None)
-    exp = run.experiment
     ev = Evaluator(exp)
     result = ev.evaluate(exp.template().from_wire(record["genome"]).values, trace=True)
     ev.close()
