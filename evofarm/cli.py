@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import argparse
 import sys
-from typing import Callable, Sequence, TextIO
+from typing import Sequence, TextIO
 
 from .exit_codes import ExitStatus
 

@@ -5,11 +5,9 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import sys
 from pathlib import Path
 from typing import Any, TextIO
 
-import numpy as np
 
 from evofarm.common.errors import ConfigError
 from evofarm.exit_codes import ExitStatus

@@ -9,7 +9,7 @@ from typing import Any
 from evofarm.common.errors import ConfigError
 
 from .run_store import individual_record
-from .runner import Rebuilt, fresh_strategy, read_run
+from .runner import Rebuilt, fresh_strategy
 
 
 def find_individual(run: Rebuilt, ind_id: int) -> dict[str, Any]:

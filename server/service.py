@@ -69,6 +69,7 @@ class FarmService:
         self.session, self.farm, self.experiment, self.journal = session, farm, experiment, journal
         self.deferred: list[tuple[int, zenoh.Query, dict[str, Any]]] = []  # (journal seq, query, ack) waiting for the disk
         self._last_checkpoint = scheduler.strategy.tournaments
+        self._journal_at_start = journal.count
         self.scheduler, self.store, self.settings, self.clock = scheduler, store, settings, clock
         self.keys = keys(farm)
         self.inbox: queue.SimpleQueue = queue.SimpleQueue()
@@ -138,6 +139,8 @@ class FarmService:
         self._journal_told()
         self.journal.sync()
         self._make_durable(now)
+        appended = self.journal.count - self._journal_at_start
+        self.scheduler.event(now, f"journal: {appended} records in {self.journal.syncs} fsyncs this session")
         self.checkpoint(now)
         for q in [q for _, q, _ in self.waiting]:
             self._reply(q, "done", reason=self.scheduler.finished or "server stopped")

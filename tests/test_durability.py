@@ -3,7 +3,6 @@ torn and corrupt journals, a corrupt newest checkpoint; resume gives back the ex
 
 from __future__ import annotations
 
-import gzip
 import os
 import random
 import signal
@@ -13,7 +12,6 @@ from pathlib import Path
 
 import pytest
 
-from evofarm.robots import catalog
 from evofarm.server import journal as journal_mod
 from evofarm.server.recovery import replay
 from evofarm.server.run_store import RunStore

@@ -96,13 +96,18 @@ def _evaluating_child(probe, farm, spawner):
     return wid, child
 
 
-def test_killed_worker_is_lost_and_its_individual_evaluated_by_another(procs, tmp_path):
+def _farm_with_a_victim(procs, tmp_path, farm, pong_timeout, evaluations):
+    """A server on full-length evaluations and two one-process worker fleets, one to be harmed."""
     port = free_port()
-    exp = experiment_file(tmp_path, "slow", SLOW.format(timeout=5))
-    srv = server(procs, tmp_path, exp, "kill", port, "--max-evaluations", "12")
+    exp = experiment_file(tmp_path, "slow", SLOW.format(timeout=pong_timeout))
+    srv = server(procs, tmp_path, exp, farm, port, "--max-evaluations", str(evaluations))
     victim = workers(procs, tmp_path, port, 1, name="victim")
     workers(procs, tmp_path, port, 1, name="other")
-    probe = Probe(port)
+    return srv, victim, Probe(port)
+
+
+def test_killed_worker_is_lost_and_its_individual_evaluated_by_another(procs, tmp_path):
+    srv, victim, probe = _farm_with_a_victim(procs, tmp_path, "kill", pong_timeout=5, evaluations=12)
     try:
         wid, child = _evaluating_child(probe, "kill", victim)
         t0 = time.monotonic()
@@ -123,12 +128,7 @@ def test_killed_worker_is_lost_and_its_individual_evaluated_by_another(procs, tm
 
 
 def test_hung_worker_is_lost_after_the_pong_timeout(procs, tmp_path):
-    port = free_port()
-    exp = experiment_file(tmp_path, "slow", SLOW.format(timeout=3))
-    srv = server(procs, tmp_path, exp, "hung", port, "--max-evaluations", "10")
-    victim = workers(procs, tmp_path, port, 1, name="victim")
-    workers(procs, tmp_path, port, 1, name="other")
-    probe = Probe(port)
+    srv, victim, probe = _farm_with_a_victim(procs, tmp_path, "hung", pong_timeout=3, evaluations=10)
     try:
         wid, child = _evaluating_child(probe, "hung", victim)
         os.kill(child, signal.SIGSTOP)  # what a network cut or a stuck simulator looks like

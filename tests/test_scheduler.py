@@ -1,7 +1,6 @@
 """The scheduler's lease logic, with a clock in the test's hands (no network)."""
 
 import numpy as np
-import pytest
 
 from evofarm.common.genome import GenomeTemplate
 from evofarm.common.mutation import ConservativeGaussMutator
