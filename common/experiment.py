@@ -194,6 +194,8 @@ class SimulationSection:
     substeps: int = spec(3, integer(1, 100), "physics steps per frame")
     solver_iterations: int = spec(15, integer(1, 1000), "constraint-solver iterations per step")
     friction: float = spec(1.0, number(0.0, 10.0), "foot-ground friction coefficient")
+    hold: str = spec("fixed", choice("fixed", "servo"),
+                     "servos the network does not drive: rigid at their pose (fast) or position servos")
 
 
 @dataclass(frozen=True)

@@ -163,3 +163,22 @@ def test_servos_respect_the_mx28_speed(robots, evaluators):
     tr = evaluators(exp).evaluate(random_genome(exp, 11), trace=True).traces[0]
     speeds = np.abs(np.diff(np.radians(tr.rows[:, 5:25]), axis=0)) / exp.simulation.frame_s
     assert np.percentile(speeds, 99) <= 5.76 * 1.05
+
+
+def test_hold_servo_keeps_every_servo_a_joint_and_stands(robots, evaluators):
+    exp = experiment(robots, version="F2")
+    exp = replace(exp, simulation=replace(exp.simulation, hold="servo"))
+    ev = evaluators(exp)
+    assert len(ev.world.joints) == 20
+    c = ev.evaluate(still_genome(exp)).components[0]
+    assert (c.reason, c.N) == (fit.TIME_LIMIT, 640)
+
+
+def test_rigid_servos_read_their_initial_pose(robots, evaluators):
+    exp = experiment(robots)
+    ev = evaluators(exp)
+    assert len(ev.world.joints) == 10  # the ten driven servos of Table 4.2
+    tr = ev.evaluate(random_genome(exp), trace=True).traces[0]
+    pose = robots["darwin-op"].initial_pose("walk-ready", "straight")
+    for name in ("ArmLowerR", "PelvR", "Head"):
+        assert np.allclose(tr.column(name), math.degrees(pose[name]))

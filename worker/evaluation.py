@@ -84,9 +84,19 @@ class Evaluator:
             raise ValueError(f"no simulation for robot {experiment.robot.name!r}")
         self.experiment = experiment
         self.robot = robot or darwin_op.info()
-        self.world = world or RobotWorld(experiment.simulation, gui=gui)
+        self._world_args = (experiment.simulation, gui, self.rigid_servos(experiment, self.robot))
+        self.world = world or RobotWorld(*self._world_args)
         f, s = experiment.fitness, experiment.simulation
         self.termination = fit.Termination(f.h_min, f.cod_speed, f.cod_start_s, s.frame_s, s.frames)
+
+    @staticmethod
+    def rigid_servos(experiment: Experiment, robot: RobotInfo) -> dict[str, float] | None:
+        """With ``simulation.hold = "fixed"``, the servos the network does not drive are rigid at
+        their initial angle: they would only hold it, and half the joints simulate in half the time."""
+        if experiment.simulation.hold != "fixed":
+            return None
+        pose = robot.initial_pose(experiment.robot.legs, experiment.robot.arms)
+        return {n: pose[n] for n in robot.servos if n not in experiment.controller.outputs}
 
     def close(self) -> None:
         self.world.close()
@@ -122,7 +132,7 @@ class Evaluator:
             # A blown-up simulation leaves state behind that restoreState does not clear
             # (measured: the next genome collapsed at frame 3); start a clean world.
             self.world.close()
-            self.world = RobotWorld(self.experiment.simulation)
+            self.world = RobotWorld(*self._world_args)
             raise
         total = fit.aggregate(results, self.experiment.fitness.slope_aggregate)
         return Evaluation(total, results, slopes, traces)

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import os
+import tempfile
 from dataclasses import dataclass
 
 import numpy as np
@@ -65,7 +66,7 @@ class RobotWorld:
         gui: open the PyBullet window instead of running headless.
     """
 
-    def __init__(self, settings: SimulationSection, gui: bool = False):
+    def __init__(self, settings: SimulationSection, gui: bool = False, fixed: dict[str, float] | None = None):
         self.settings = settings
         self.cid = p.connect(p.GUI if gui else p.DIRECT)
         if self.cid < 0:
@@ -81,36 +82,34 @@ class RobotWorld:
         plane_shape = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=self.cid)
         self.plane = p.createMultiBody(0, plane_shape, physicsClientId=self.cid)
         p.changeDynamics(self.plane, -1, lateralFriction=settings.friction, physicsClientId=self.cid)
-        self.robot = p.loadURDF(
-            str(darwin_op.urdf_path()),
-            flags=p.URDF_USE_INERTIA_FROM_FILE,
-            physicsClientId=self.cid,
-        )
+        self.robot = self._load(fixed or {})
         info = darwin_op.info()
-        names = {
-            p.getJointInfo(self.robot, j, physicsClientId=self.cid)[1].decode(): j
-            for j in range(p.getNumJoints(self.robot, physicsClientId=self.cid))
-        }
-        self.servos = info.servos
-        self.joints = [names[n] for n in self.servos]
+        n_links = p.getNumJoints(self.robot, physicsClientId=self.cid)
+        self.link_of = {p.getJointInfo(self.robot, j, physicsClientId=self.cid)[1].decode(): j for j in range(n_links)}
+        self.servos = info.servos  # readings always cover every servo, in model order
         self._index = {n: i for i, n in enumerate(self.servos)}
+        self.fixed = dict(fixed or {})
+        # Servos that are joints in this model (the others are rigid at their pose).
+        self.movable = np.array([i for i, n in enumerate(self.servos) if n not in self.fixed], dtype=np.intp)
+        self.joints = [self.link_of[self.servos[i]] for i in self.movable]
+        self._angles = np.array([self.fixed.get(n, 0.0) for n in self.servos])
         self.knees = np.array([self._index[n] for n in darwin_op.KNEES], dtype=np.intp)
         fig = darwin_op.figures()
-        self.max_torque = [fig["joints"][n]["max_torque"] for n in self.servos]
+        self.max_torque = [fig["joints"][self.servos[i]]["max_torque"] for i in self.movable]
         self.gains = [SERVO_RATE * self.dt] * len(self.joints)
         # Drag off (it is not the robot's), links' friction 1 so the contact's is the plane's.
         p.changeDynamics(self.robot, -1, linearDamping=0.0, angularDamping=0.0, physicsClientId=self.cid)
         # Friction anchors stop the soles creeping under a standing robot (without them a still
         # robot rocked on its soles for the whole evaluation).
-        for link in range(-1, len(self.joints)):
+        for link in range(-1, n_links):
             p.changeDynamics(self.robot, link, lateralFriction=1.0, frictionAnchor=1, physicsClientId=self.cid)
-        for j, n in zip(self.joints, self.servos):
+        for j, i in zip(self.joints, self.movable):
             # maxVelocity survives later array commands and restores (pybullet-notes.md).
+            n = self.servos[i]
             p.setJointMotorControl2(
-                self.robot, j, p.POSITION_CONTROL, targetPosition=0.0, force=self.max_torque[self._index[n]],
+                self.robot, j, p.POSITION_CONTROL, targetPosition=0.0, force=fig["joints"][n]["max_torque"],
                 maxVelocity=fig["joints"][n]["max_velocity"], physicsClientId=self.cid,
             )
-        # Base frame = inertial frame (COM, principal axes); the link frame is offset from it.
         # Link frame = base frame * inverse(local inertial frame).
         ip, io = p.getDynamicsInfo(self.robot, -1, physicsClientId=self.cid)[3:5]
         inv_pos, inv_orn = p.invertTransform(ip, io)
@@ -118,10 +117,24 @@ class RobotWorld:
         self._inertial_pos = tuple(ip)
         acc = fig["sensors"]["accelerometer"]["xyz"]
         self._acc_from_com = tuple(a - b for a, b in zip(acc, ip))  # accelerometer - COM, link frame
-        self.n = len(self.joints)
         self._states: dict[tuple[tuple[str, float], ...], int] = {}
         self._gravity = (0.0, 0.0, -GRAVITY)
         self._v_prev = (0.0, 0.0, 0.0)
+
+    def _load(self, fixed: dict[str, float]) -> int:
+        """Loads the committed URDF, or one generated with rigid joints for the servos in ``fixed``."""
+        flags = p.URDF_USE_INERTIA_FROM_FILE
+        if not fixed:
+            return p.loadURDF(str(darwin_op.urdf_path()), flags=flags, physicsClientId=self.cid)
+        from evofarm.robots.urdf_gen import generate
+
+        fd, path = tempfile.mkstemp(suffix=".urdf", prefix="evofarm-")
+        try:
+            with os.fdopen(fd, "w") as f:
+                f.write(generate(fixed=fixed))
+            return p.loadURDF(path, flags=flags, physicsClientId=self.cid)
+        finally:
+            os.remove(path)
 
     def close(self) -> None:
         if self.cid >= 0:
@@ -158,14 +171,14 @@ class RobotWorld:
 
     def _place(self, pose: dict[str, float]) -> None:
         cid, r = self.cid, self.robot
-        for j, n in zip(self.joints, self.servos):
-            p.resetJointState(r, j, pose[n], 0.0, physicsClientId=cid)
+        for j, i in zip(self.joints, self.movable):
+            p.resetJointState(r, j, pose[self.servos[i]], 0.0, physicsClientId=cid)
         p.resetBasePositionAndOrientation(r, [0, 0, 1.0], [0, 0, 0, 1], physicsClientId=cid)
         # Pitch the torso so that the soles are level (the walk-ready pose leans it forward). Only
         # the feet's mean pitch: their small rolls are mirrored, so levelling one would tilt the other.
         pitch = np.mean([
             p.getEulerFromQuaternion(
-                p.getLinkState(r, self.joints[self._index[f]], computeForwardKinematics=True, physicsClientId=cid)[5]
+                p.getLinkState(r, self.link_of[f], computeForwardKinematics=True, physicsClientId=cid)[5]
             )[1]
             for f in darwin_op.FEET
         ])
@@ -191,9 +204,9 @@ class RobotWorld:
     # ---- running ---------------------------------------------------------------------------
 
     def command(self, targets) -> None:
-        """Position targets (rad) for every servo, in model order."""
+        """Position targets (rad) for every servo, in model order (rigid ones are ignored)."""
         p.setJointMotorControlArray(
-            self.robot, self.joints, p.POSITION_CONTROL, targetPositions=targets,
+            self.robot, self.joints, p.POSITION_CONTROL, targetPositions=np.asarray(targets)[self.movable],
             forces=self.max_torque, positionGains=self.gains, physicsClientId=self.cid,
         )
 
@@ -212,7 +225,8 @@ class RobotWorld:
         overhead (this runs 640 times per evaluation, next to the physics).
         """
         cid, r = self.cid, self.robot
-        angles = np.fromiter((s[0] for s in p.getJointStates(r, self.joints, physicsClientId=cid)), float, self.n)
+        angles = self._angles.copy()
+        angles[self.movable] = [s[0] for s in p.getJointStates(r, self.joints, physicsClientId=cid)]
         (cx, cy, cz), orn = p.getBasePositionAndOrientation(r, physicsClientId=cid)
         (lx, ly, lz), (wx, wy, wz) = p.getBaseVelocity(r, physicsClientId=cid)
         m = p.getMatrixFromQuaternion(orn)
