@@ -53,9 +53,9 @@ def _individual(run_dir: Path, ind_id: int | None):
 
 
 def cmd_replay(args: argparse.Namespace, out: TextIO) -> int:
-    from evofarm.common.gait import analyse
     from evofarm.worker.evaluation import Evaluator
     from evofarm.worker.render import render_gif, replay_gui
+    from evofarm.worker.replay import gait_of
 
     run, record = _individual(args.run_dir, args.id)
     exp = run.experiment
@@ -72,9 +72,7 @@ def cmd_replay(args: argparse.Namespace, out: TextIO) -> int:
         ev.close()
     if args.trace:
         result.traces[0].write_csv(str(args.trace))
-    tr = result.traces[0]
-    legs = [n for n in exp.controller.outputs if n.startswith(("Leg", "Ankle", "PelvY"))]
-    gait = analyse(tr.column("time"), tr.rows[:, 2:4], {n: tr.column(n) for n in legs})
+    gait = gait_of(exp, result)
     summary: dict[str, Any] = {"id": record["id"], **result.to_dict(), "stored_fitness": record.get("fitness"),
                                "distance_m": round(gait.distance_m, 4), "oscillating": gait.oscillating,
                                "locomotion": gait.locomotion, "period_s": gait.period_s}

@@ -13,14 +13,17 @@ import json
 import sys
 from pathlib import Path
 
+from evofarm.server.run_reader import best_individual
+from evofarm.server.runner import read_run
 from evofarm.worker.evaluation import Evaluator
-from evofarm.worker.replay import best_record, gait_of, replay, run_experiment
+from evofarm.worker.replay import gait_of, replay
 
 
 def report(run_dir: Path) -> dict:
-    exp = run_experiment(run_dir)
+    run = read_run(run_dir)
+    exp = run.experiment
     ev = Evaluator(exp)
-    best = best_record(run_dir)
+    best = best_individual(run_dir, run)
     result = replay(exp, best, ev)
     gait = gait_of(exp, result)
     first_oscillating = first_locomotion = None
