@@ -1,8 +1,9 @@
 """Benchmarks of the farm (SPEC 10), measured side by side in one run.
 
-  efficiency  real DARwIn-OP evaluations: the farm with N local workers against N independent
-              in-process evolution loops (the ideal) and against a concurrent.futures process
-              pool evaluating generation by generation (what a user would write instead)
+  efficiency  real DARwIn-OP evaluations: the farm with N local workers; then the very genomes
+              it evaluated (read from its journal) evaluated by N in-process loops (the ideal)
+              and by a concurrent.futures process pool, generation by generation of grid-size
+              batches (what a user would write instead)
   synthetic   10 ms and no-op evaluations through the real server and Zenoh: efficiency and
               task round trips per second
   capacity    hundreds of simulated workers whose evaluation returns at once: round trips per
@@ -50,27 +51,6 @@ def _load(spec: str):
     return load_experiment(spec, catalog())
 
 
-def _strategy(exp, seed: int):
-    from evofarm.server.runner import mutator_of
-    from evofarm.server.selection import GridTournament
-
-    e = exp.evolution
-    return GridTournament(exp.template(), mutator_of(exp), e.rows, e.cols, np.random.default_rng(seed))
-
-
-def _loop(spec: str, seed: int, evaluations: int) -> float:
-    """One in-process evolution loop: ask, evaluate, tell. Returns its wall time."""
-    from evofarm.worker.evaluation import Evaluator
-
-    exp = _load(spec)
-    ev, strategy = Evaluator(exp), _strategy(exp, seed)
-    t0 = time.perf_counter()
-    for _ in range(evaluations):
-        ind = strategy.ask()
-        strategy.tell(ind.id, ev.evaluate(ind.genome.values).fitness)
-    return time.perf_counter() - t0
-
-
 _POOL_EV = {}
 
 
@@ -82,36 +62,6 @@ def _pool_eval(args):
 
         ev = _POOL_EV[spec] = Evaluator(_load(spec))
     return ev.evaluate(values).fitness
-
-
-def ideal(spec: str, n: int, evaluations: int) -> float:
-    """Evaluations per second of n independent loops, each the first `evaluations` of its own
-    population (the same phase of evolution the farm and the pool are measured in)."""
-    ctx = mp.get_context("spawn")
-    with cf.ProcessPoolExecutor(n, mp_context=ctx) as pool:
-        list(pool.map(_loop, [spec] * n, [0] * n, [1] * n))  # warm up: import, load the robot
-        t0 = time.perf_counter()
-        list(pool.map(_loop, [spec] * n, [1] * n, [evaluations] * n))  # seed 1, as the farm and the pool
-        wall = time.perf_counter() - t0
-    return evaluations * n / wall
-
-
-def generational(spec: str, n: int, evaluations: int) -> float:
-    """Evaluations per second of a process pool that evaluates every pending individual, then tells."""
-    exp = _load(spec)
-    strategy = _strategy(exp, 1)
-    ctx = mp.get_context("spawn")
-    with cf.ProcessPoolExecutor(n, mp_context=ctx) as pool:
-        list(pool.map(_pool_eval, [(spec, exp.template().random(np.random.default_rng(0)).values)] * n * 2))
-        done, t0 = 0, time.perf_counter()
-        while done < evaluations:
-            batch = [strategy.ask() for _ in range(strategy.pending)]
-            results = list(pool.map(_pool_eval, [(spec, ind.genome.values) for ind in batch]))
-            for ind, fitness in zip(batch, results):
-                strategy.tell(ind.id, fitness)
-            done += len(batch)
-        wall = time.perf_counter() - t0
-    return done / wall
 
 
 # ---- the farm -------------------------------------------------------------------------------------
@@ -135,10 +85,12 @@ def _probe(port: int):
 
 
 def farm_rate(spec: str, n: int, evaluations: int, worker_cmd: list[str] | None = None,
-              warmup: int | None = None) -> dict:
-    """Evaluations per second through `evofarm server` + N worker processes, from status samples."""
+              warmup: int | None = None, keep: Path | None = None) -> dict:
+    """Evaluations per second through `evofarm server` + N worker processes, from status samples.
+
+    With ``keep``, the run directory is left there (to read what was evaluated)."""
     port = free_port()
-    tmp = Path(tempfile.mkdtemp(prefix="bench-farm-"))
+    tmp = Path(tempfile.mkdtemp(prefix="bench-farm-")) if keep is None else keep
     warmup = warmup if warmup is not None else max(n * 4, evaluations // 10)
     server = subprocess.Popen(
         [EVOFARM, "server", spec, "--listen", f"tcp/127.0.0.1:{port}", "--run-dir", str(tmp / "run"),
@@ -157,7 +109,7 @@ def farm_rate(spec: str, n: int, evaluations: int, worker_cmd: list[str] | None 
                 time.sleep(0.5)  # a status costs the server a little: do not measure our own polling
         t1, e1 = wait_for(warmup)
         t2, e2 = wait_for(warmup + evaluations)
-        return {"rate": (e2 - e1) / (t2 - t1)}
+        return {"rate": (e2 - e1) / (t2 - t1), "window": (e1, e2), "run_dir": tmp / "run"}
     finally:
         session.close()
         for p in (workers, server):
@@ -170,16 +122,63 @@ def farm_rate(spec: str, n: int, evaluations: int, worker_cmd: list[str] | None 
                 p.wait(20)
             except subprocess.TimeoutExpired:
                 os.killpg(p.pid, signal.SIGKILL)
-        shutil.rmtree(tmp, ignore_errors=True)
+        if keep is None:
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+def evaluated_genomes(run_dir: Path, window: tuple[int, int]) -> list[list[float]]:
+    """The genomes a farm run evaluated, in the order its results were applied, within a window."""
+    from evofarm.server import journal
+    from evofarm.server.runner import fresh_strategy, load_run_experiment
+    from evofarm.server.run_store import RunStore
+
+    exp = load_run_experiment(RunStore(run_dir))
+    genomes = {c.id: c.genome.values.tolist() for c in fresh_strategy(exp).grid.cells}
+    order = []
+    for rec in journal.read(run_dir / "journal.bin").records:
+        if rec.get("k") == "tournament":
+            genomes.update({o[0]: o[3] for o in rec["offspring"]})
+        elif rec.get("k") == "result":
+            order.append(rec["i"])
+    return [genomes[i] for i in order[window[0] : window[1]]]
+
+
+def ideal_on(spec: str, n: int, genomes) -> float:
+    """The limit: n processes evaluating the same genomes the farm did, each taking the next one
+    as soon as it is free (no network, no generations, perfect balance)."""
+    with cf.ProcessPoolExecutor(n, mp_context=mp.get_context("spawn")) as pool:
+        list(pool.map(_pool_eval, [(spec, np.asarray(genomes[0]))] * n * 2))  # warm up
+        t0 = time.perf_counter()
+        list(pool.map(_pool_eval, [(spec, np.asarray(g)) for g in genomes]))
+        return len(genomes) / (time.perf_counter() - t0)
+
+
+def pool_on(spec: str, n: int, genomes, generation: int) -> float:
+    """A process pool evaluating the same genomes generation by generation (waits for each)."""
+    with cf.ProcessPoolExecutor(n, mp_context=mp.get_context("spawn")) as pool:
+        list(pool.map(_pool_eval, [(spec, np.asarray(genomes[0]))] * n * 2))
+        t0 = time.perf_counter()
+        for k in range(0, len(genomes), generation):
+            list(pool.map(_pool_eval, [(spec, np.asarray(g)) for g in genomes[k : k + generation]]))
+        return len(genomes) / (time.perf_counter() - t0)
 
 
 def cmd_efficiency(args) -> None:
     for spec in args.experiments:
-        ideal_rate = ideal(spec, args.workers, args.evaluations)
-        farm = farm_rate(spec, args.workers, args.evaluations, warmup=args.workers * 2)["rate"]
-        pool = generational(spec, args.workers, args.evaluations)
+        keep = Path(tempfile.mkdtemp(prefix="bench-eff-"))
+        try:
+            got = farm_rate(spec, args.workers, args.evaluations, warmup=args.workers * 2, keep=keep)
+            genomes = evaluated_genomes(got["run_dir"], got["window"])
+        finally:
+            shutil.rmtree(keep, ignore_errors=True)
+        exp = _load(spec)
+        ideal_rate = pool = 0.0
+        for _ in range(args.rounds):  # alternate, keep the best: this machine's speed drifts
+            ideal_rate = max(ideal_rate, ideal_on(spec, args.workers, genomes))
+            pool = max(pool, pool_on(spec, args.workers, genomes, exp.evolution.rows * exp.evolution.cols))
+        farm = got["rate"]
         print(json.dumps({
-            "experiment": spec, "workers": args.workers, "evaluations": args.evaluations,
+            "experiment": spec, "workers": args.workers, "evaluations": len(genomes),
             "ideal_per_s": round(ideal_rate, 2), "farm_per_s": round(farm, 2), "pool_per_s": round(pool, 2),
             "farm_over_ideal": round(farm / ideal_rate, 3), "farm_over_pool": round(farm / pool, 3),
         }), flush=True)
@@ -364,6 +363,7 @@ def main(argv=None) -> None:
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--evaluations", type=int, default=600)
     p.add_argument("--experiments", nargs="+", default=["darwin-e16"])
+    p.add_argument("--rounds", type=int, default=3, help="alternating runs of the ideal and the pool")
     p.set_defaults(func=cmd_efficiency)
     p = sub.add_parser("synthetic")
     p.add_argument("--workers", type=int, default=2)
