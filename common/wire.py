@@ -39,9 +39,9 @@ SCHEMAS: dict[str, dict[str, tuple[str, bool]]] = {
         "worker": ("str", True), "host": ("str", True), "task_id": ("int", True), "lease": ("str", True),
         "outcome": ("str", True),  # "result", "failed" or "released"
         "fitness": ("num", False), "components": ("map", False), "reason": ("str", False),
-        "eval_s": ("num", False), "next": ("bool", False), "wait_s": ("num", False),
+        "eval_s": ("num", False), "next": ("bool", False),
     },
-    "ack": {"task_id": ("int", True), "status": ("str", True), "next": ("map", False)},
+    "ack": {"task_id": ("int", True), "status": ("str", True)},
     # server -> worker on evofarm/<farm>/ping/<worker>, and its reply
     "ping": {"farm": ("str", True)},
     "pong": {

@@ -135,9 +135,14 @@ def _serve(args: argparse.Namespace, out: TextIO, mode: str, listen, connect, sp
     from evofarm.server.service import FarmService, ServiceSettings
 
     setup_logging()
-    run = _prepare(args)
     conf = make_config(mode, connect, listen, args.zenoh_config)
+    # The session first: a port in use must not leave a run directory that holds no run.
     session = open_session(conf, "server")
+    try:
+        run = _prepare(args)
+    except BaseException:
+        session.close()
+        raise
     f = run.experiment.farm
     service = FarmService(session, run.farm, run.experiment, run.scheduler, run.store, run.journal,
                           ServiceSettings(ping_interval_s=f.ping_interval_s, long_poll_s=f.long_poll_s))

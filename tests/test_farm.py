@@ -276,3 +276,15 @@ def test_bad_arguments_are_one_line_and_status_2(args, needle):
     assert done.returncode == 2, (done.stdout, done.stderr)
     assert needle in done.stderr and "Traceback" not in done.stderr
     assert done.stderr.strip().count("\n") == 0
+
+
+def test_a_port_in_use_is_one_line_and_leaves_no_run_directory(procs, tmp_path):
+    port = free_port()
+    router = Proc(["router", "--listen", endpoint(port)], tmp_path, "router")
+    procs.append(router)
+    router.wait_for("router listening")
+    done = subprocess.run([EVOFARM, "server", "darwin-e16", "--listen", endpoint(port), "--run-dir", str(tmp_path / "r")],
+                          capture_output=True, text=True, timeout=60, stdin=subprocess.DEVNULL)
+    assert done.returncode == 1 and "Address already in use" in done.stderr
+    assert done.stderr.count("\n") == 1 and "Traceback" not in done.stderr
+    assert not (tmp_path / "r").exists(), "a run directory that holds no run would block the next start"

@@ -263,7 +263,6 @@ class Worker:
         acknowledgement once the result is on the server's disk. A report whose query ends
         without an acknowledgement is sent again by `_settle`."""
         payload = wire.encode("report", **pending.report)
-        pending.sent = time.monotonic()
         pending.answered.clear()
         pending.done.clear()
 
@@ -363,7 +362,6 @@ class _Pending:
         self.farm, self.individual, self.report = farm, individual, report
         self.next: dict[str, Any] | None = None
         self.acked = False
-        self.sent = 0.0
         self.answered = threading.Event()  # the next task, an ack, or the end of the query
         self.done = threading.Event()  # the end of the query
 

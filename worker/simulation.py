@@ -186,10 +186,6 @@ class RobotWorld:
         p.resetBasePositionAndOrientation(r, [0, 0, 1.0], level, physicsClientId=cid)
         gap = min(c[8] for c in p.getClosestPoints(r, self.plane, 2.0, physicsClientId=cid))
         p.resetBasePositionAndOrientation(r, [0, 0, 1.0 - gap], level, physicsClientId=cid)
-        # Put the origin of the torso link frame at x = y = 0.
-        origin = self.read(first=True).origin
-        com, orn = p.getBasePositionAndOrientation(r, physicsClientId=cid)
-        p.resetBasePositionAndOrientation(r, [com[0] - origin[0], com[1] - origin[1], com[2]], orn, physicsClientId=cid)
         p.resetBaseVelocity(r, [0, 0, 0], [0, 0, 0], physicsClientId=cid)
         # Let it settle under gravity with the servos holding the pose, then start from there:
         # a robot at rest, its servos loaded, its soles in contact.
@@ -197,6 +193,7 @@ class RobotWorld:
         p.setGravity(0, 0, -GRAVITY, physicsClientId=cid)
         for _ in range(int(round(SETTLE_S / self.settings.frame_s))):
             self.step_frame()
+        # Put the settled robot's position (the torso link frame's origin) at x = y = 0.
         origin = self.read(first=True).origin
         com, orn = p.getBasePositionAndOrientation(r, physicsClientId=cid)
         p.resetBasePositionAndOrientation(r, [com[0] - origin[0], com[1] - origin[1], com[2]], orn, physicsClientId=cid)
