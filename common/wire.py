@@ -51,9 +51,14 @@ SCHEMAS: dict[str, dict[str, tuple[str, bool]]] = {
     # anyone -> server
     "get_experiment": {"hash": ("str", True)},
     "experiment": {"hash": ("str", True), "toml": ("str", True)},
-    "get_status": {},
+    "get_status": {"events_after": ("int", False)},
+    # server -> anyone: the status reply, and the state feed on evofarm/<farm>/state
     "status": {"status": ("map", True)},
+    # operator -> server, on evofarm/<farm>/control
+    "control": {"action": ("str", True), "token": ("str", True), "host": ("str", False)},
+    "control_ok": {"action": ("str", True), "message": ("str", True)},
 }
+CONTROL_ACTIONS = ("pause", "resume", "drain", "undrain", "checkpoint", "stop")
 REPORT_OUTCOMES = ("result", "failed", "released")
 
 

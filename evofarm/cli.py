@@ -39,13 +39,6 @@ def cmd_presets(args: argparse.Namespace, out: TextIO) -> int:
     return ExitStatus.SUCCESS
 
 
-def cmd_not_built(args: argparse.Namespace, out: TextIO) -> int:
-    if getattr(args, "experiment", None):
-        load(args.experiment)  # a bad experiment is still reported as such
-    sys.stderr.write(f"evofarm {args.command}: not built yet (see the README's status section)\n")
-    return ExitStatus.ERROR
-
-
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str):  # one line and status 2, as for every other user mistake
         raise UsageError(f"{self.prog}: {message}")
@@ -61,12 +54,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("name", nargs="?", help="a preset or TOML file to print fully resolved")
     p.set_defaults(func=cmd_presets)
 
-    from . import farm_commands, run_commands
+    from . import dashboard_commands, farm_commands, run_commands
 
     farm_commands.add_parsers(sub)
     run_commands.add_parsers(sub)
-    p = sub.add_parser("dashboard", help="the terminal dashboard")
-    p.set_defaults(func=cmd_not_built)
+    dashboard_commands.add_parsers(sub)
     return parser
 
 

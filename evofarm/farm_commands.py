@@ -7,12 +7,13 @@ import json
 import os
 import signal
 import socket
+import sys
+import threading
 import time
 from pathlib import Path
 from typing import Any, TextIO
 
-from evofarm.common import wire
-from evofarm.common.errors import ConfigError, EvofarmError
+from evofarm.common.errors import ConfigError
 from evofarm.exit_codes import ExitStatus
 from evofarm.zenoh_session import (
     DEFAULT_CONNECT,
@@ -43,7 +44,7 @@ def add_parsers(sub) -> None:
     add_run_flags(p)
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1, metavar="N",
                    help="local worker processes (default: the number of cores)")
-    p.add_argument("--no-dashboard", action="store_true", help="plain progress lines (the dashboard is not built yet)")
+    p.add_argument("--no-dashboard", action="store_true", help="plain progress lines, even in a terminal")
     add_connection_flags(p, listen_default=DEFAULT_LISTEN)
     p.set_defaults(func=cmd_run)
 
@@ -130,9 +131,11 @@ class Progress:
             self.out.write("\n")
 
 
-def _serve(args: argparse.Namespace, out: TextIO, mode: str, listen, connect, spawner=None) -> int:
+def _serve(args: argparse.Namespace, out: TextIO, mode: str, listen, connect, spawner=None,
+           dashboard: bool = False) -> int:
     from evofarm.logs import setup_logging
     from evofarm.server.service import FarmService, ServiceSettings
+    from evofarm.worker.spawner import STOP_WAIT_S
 
     setup_logging()
     conf = make_config(mode, connect, listen, args.zenoh_config)
@@ -144,8 +147,10 @@ def _serve(args: argparse.Namespace, out: TextIO, mode: str, listen, connect, sp
         session.close()
         raise
     f = run.experiment.farm
+    token = run.store.control_token()
     service = FarmService(session, run.farm, run.experiment, run.scheduler, run.store, run.journal,
-                          ServiceSettings(ping_interval_s=f.ping_interval_s, long_poll_s=f.long_poll_s))
+                          ServiceSettings(ping_interval_s=f.ping_interval_s, long_poll_s=f.long_poll_s),
+                          control_token=token)
     for note in run.notes or []:
         run.scheduler.event(time.monotonic(), note)
     interrupted = {}
@@ -158,26 +163,56 @@ def _serve(args: argparse.Namespace, out: TextIO, mode: str, listen, connect, sp
     progress = Progress(out)
     where = ", ".join(listen or connect or [])
     out.write(f"farm {run.farm}: {run.experiment.summary()}\nrun directory {run.store.path}; "
-              f"{'listening on' if mode == 'router' else 'connected to'} {where}\n")
+              f"{'listening on' if mode == 'router' else 'connected to'} {where}\n"
+              f"control token in {run.store.token_file}\n")
     out.flush()
     last_check = 0.0
+    app = None
 
     def tick() -> None:
         nonlocal last_check
-        progress.tick(run.scheduler)
+        if app is None:
+            progress.tick(run.scheduler)
         if spawner is not None and time.monotonic() - last_check > 0.5:
             last_check = time.monotonic()
             spawner.check()
 
+    ended: dict[str, str] = {}
+    thread = None
     try:
+        if dashboard:  # a dashboard owns the terminal: logs go to the run directory
+            setup_logging(file=str(run.store.path / "server.log"))
+            if spawner is not None:
+                spawner.conn["log_file"] = str(run.store.path / "workers.log")
         service.start()
         if spawner is not None:
             spawner.start()
-        reason = service.serve(on_tick=tick)
+        if dashboard:
+            thread = threading.Thread(target=lambda: ended.update(reason=service.serve(on_tick=tick)),
+                                      name="farm-service", daemon=True)
+            thread.start()
+            app = _embedded_dashboard(args, run, token, listen, thread)
+            app.run()
+            if app.interrupted:
+                interrupted["sig"] = signal.SIGINT
+                service.stop_requested.set()
+            elif thread.is_alive():
+                out.write(f"dashboard closed; the run goes on (Ctrl-C stops it; logs in {run.store.path})\n")
+            app = None
+            while thread.is_alive():
+                thread.join(0.2)  # the main thread stays free for signal handlers
+            reason = ended.get("reason", "stopped")
+        else:
+            reason = service.serve(on_tick=tick)
     finally:
+        if thread is not None and thread.is_alive():  # the dashboard failed: one thread serves from here
+            service.stop_requested.set()
+            thread.join()
         progress.tick(run.scheduler, force=True)
         progress.done()
-        if spawner is not None:
+        if spawner is not None:  # local workers hand their tasks back while the server still answers
+            spawner.terminate()
+            service.serve_while(spawner.any_alive, STOP_WAIT_S)
             spawner.stop()
         service.close()  # final checkpoint
         run.journal.close()
@@ -189,6 +224,18 @@ def _serve(args: argparse.Namespace, out: TextIO, mode: str, listen, connect, sp
         return ExitStatus.CTRL_C
     out.write(f"farm {run.farm} finished: {reason}; run directory {run.store.path}\n")
     return ExitStatus.SUCCESS
+
+
+def _embedded_dashboard(args, run, token: str, listen, thread):
+    """The dashboard of `evofarm run`: a client of the run's own router, like any other."""
+    from evofarm.server.dashboard.app import DashboardApp
+    from evofarm.server.dashboard.link import FarmLink
+
+    endpoints = client_endpoints(listen)
+    link = FarmLink(make_config("client", endpoints, None, args.zenoh_config), token)
+    app = DashboardApp(link, run.farm, where=", ".join(endpoints))
+    app.ends_with = thread
+    return app
 
 
 def cmd_server(args: argparse.Namespace, out: TextIO) -> int:
@@ -203,7 +250,8 @@ def cmd_run(args: argparse.Namespace, out: TextIO) -> int:
     listen = args.listen or [DEFAULT_LISTEN]
     conn = {"connect": client_endpoints(listen), "zenoh_config": args.zenoh_config}
     spawner = Spawner(conn, args.workers, farm=None, id_prefix=f"{socket.gethostname()}-{os.getpid()}")
-    return _serve(args, out, "router", listen, args.connect, spawner=spawner)
+    dashboard = not args.no_dashboard and out.isatty() and sys.stdin.isatty()
+    return _serve(args, out, "router", listen, args.connect, spawner=spawner, dashboard=dashboard)
 
 
 # ---- worker ----------------------------------------------------------------------------------
@@ -258,35 +306,21 @@ def cmd_router(args: argparse.Namespace, out: TextIO) -> int:
 
 
 def cmd_status(args: argparse.Namespace, out: TextIO) -> int:
-    conf = make_config("client", args.connect or [DEFAULT_CONNECT], None, args.zenoh_config)
-    conf.insert_json5("connect/timeout_ms", "3000")  # a status query should not wait forever
-    conf.insert_json5("connect/exit_on_failure", "true")
-    session = open_session(conf, "status")
+    from evofarm.dashboard_commands import client_config, one_farm
+    from evofarm.server.dashboard.link import FarmLink
+
+    link = FarmLink(client_config(args, wait=False))
+    link.open()
     try:
-        farm = args.farm or _only_farm(session)
-        status = None
-        for reply in session.get(f"evofarm/{farm}/status", payload=wire.encode("get_status"), timeout=5.0):
-            if reply.ok is not None:
-                status = wire.decode(reply.ok.payload.to_bytes(), "status")["status"]
-        if status is None:
-            raise EvofarmError(f"no server answered for farm {farm!r}")
+        link.farm = one_farm(link, args.farm)
+        status = link.status()
     finally:
-        session.close()
+        link.close()
     if args.json:
         out.write(json.dumps(status) + "\n")
     else:
         out.write(_format_status(status))
     return ExitStatus.SUCCESS
-
-
-def _only_farm(session) -> str:
-    farms = sorted({str(r.ok.key_expr).split("/")[1]
-                    for r in session.liveliness().get("evofarm/*/server", timeout=2.0) if r.ok is not None})
-    if not farms:
-        raise EvofarmError("no farm found on the router")
-    if len(farms) > 1:
-        raise ConfigError("--farm", None, "one of " + ", ".join(farms) + " (several farms share this router)")
-    return farms[0]
 
 
 def _format_status(s: dict[str, Any]) -> str:

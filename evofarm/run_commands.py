@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 from pathlib import Path
 from typing import Any, TextIO
@@ -129,14 +128,16 @@ def cmd_plot(args: argparse.Namespace, out: TextIO) -> int:
     exp = run.experiment
     outdir = args.out or args.run_dir / "plots"
     outdir.mkdir(parents=True, exist_ok=True)
-    rows = list(csv.DictReader(open(args.run_dir / "stats.csv"))) if (args.run_dir / "stats.csv").is_file() else []
+    from evofarm.server.run_store import RunStore
+
+    rows = RunStore(args.run_dir).progress_rows()
     written = []
 
     fig, ax = plt.subplots(figsize=(7, 4))
     if rows:
-        t = [int(r["tournaments"]) for r in rows]
-        ax.plot(t, [float(r["max_fitness"]) for r in rows], label="max fitness")
-        ax.plot(t, [float(r["mean_fitness"]) for r in rows], label="mean fitness")
+        t = [r.tournaments for r in rows]
+        ax.plot(t, [r.max_fitness for r in rows], label="max fitness")
+        ax.plot(t, [r.mean_fitness for r in rows], label="mean fitness")
     ax.set_xlabel("tournaments")
     ax.set_ylabel("fitness")
     per = exp.evolution.rows * exp.evolution.cols

@@ -3,7 +3,7 @@
 ``experiment.toml`` (the experiment as run, seed included), ``stats.csv`` (one progress row every
 grid-size tournaments: tournaments, evaluations, max and mean fitness, wall time), ``best.json``
 (the best individual so far, with its genome), ``bests.jsonl`` (every new best, in order) and
-``events.log`` (one line per event).
+``events.log`` (one line per event) and ``control.token`` (the run's control token, mode 0600).
 """
 
 from __future__ import annotations
@@ -12,6 +12,7 @@ import csv
 import gzip
 import json
 import os
+import secrets
 import time
 from pathlib import Path
 from typing import Any
@@ -26,6 +27,7 @@ STATS_COLUMNS = ["tournaments", "evaluations", "max_fitness", "mean_fitness", "w
 CHECKPOINT = "checkpoint.json.gz"
 PREVIOUS_CHECKPOINT = "checkpoint.prev.json.gz"
 CHECKPOINT_VERSION = 1
+CONTROL_TOKEN = "control.token"
 
 
 def write_atomic(path: Path, text: str) -> None:
@@ -66,11 +68,26 @@ class RunStore:
 
     def last_progress(self) -> int:
         """Tournaments of the last progress row (0 if none)."""
+        rows = self.progress_rows()
+        return rows[-1].tournaments if rows else 0
+
+    def progress_rows(self) -> list[ProgressRow]:
+        """The rows of stats.csv (a torn last line, from a crash mid-write, is left out)."""
+        def num(text: str) -> float | None:
+            return float(text) if text else None
+
+        rows = []
         try:
-            lines = (self.path / "stats.csv").read_text().strip().splitlines()
-            return int(lines[-1].split(",")[0]) if len(lines) > 1 else 0
-        except (OSError, ValueError):
-            return 0
+            with open(self.path / "stats.csv", newline="") as f:
+                for r in csv.DictReader(f):
+                    try:
+                        rows.append(ProgressRow(int(r["tournaments"]), int(r["evaluations"]),
+                                                num(r["max_fitness"]), num(r["mean_fitness"])))
+                    except (TypeError, ValueError, KeyError):
+                        continue
+        except OSError:
+            pass
+        return rows
 
     def progress(self, row: ProgressRow, wall_time_s: float) -> None:
         with open(self.path / "stats.csv", "a", newline="") as f:
@@ -87,6 +104,28 @@ class RunStore:
         write_atomic(self.path / "best.json", json.dumps(record, indent=1) + "\n")
         with open(self.path / "bests.jsonl", "a") as f:
             f.write(json.dumps(record) + "\n")
+
+    @property
+    def token_file(self) -> Path:
+        return self.path / CONTROL_TOKEN
+
+    def control_token(self) -> str:
+        """The run's control token (pause, resume, drain, checkpoint, stop), made on first use and
+        readable by the run's owner only: who may read the run directory may steer the run."""
+        path = self.token_file
+        if path.is_file():
+            token = path.read_text().strip()
+            if token:
+                os.chmod(path, 0o600)
+                return token
+        token = secrets.token_urlsafe(24)
+        fd = os.open(path.with_name(path.name + ".tmp"), os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+        with os.fdopen(fd, "w") as f:
+            f.write(token + "\n")
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(path.with_name(path.name + ".tmp"), path)
+        return token
 
     def write_checkpoint(self, state: dict) -> None:
         """Writes the state compressed and atomically; the previous checkpoint is kept as a fallback."""

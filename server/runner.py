@@ -74,7 +74,8 @@ def new_run(exp: Experiment, run_dir: Path | None = None, farm: str | None = Non
     journal = Journal(store.journal_path)
     journal.append({"k": "run", "epoch": 0, "t": 0.0, "seed": seed})
     journal.sync()
-    return Run(exp, farm, store, _scheduler(exp, fresh_strategy(exp), now), journal, [])
+    return Run(exp, farm, store, _scheduler(exp, fresh_strategy(exp), now), journal,
+               [f"new run of {exp.source or 'an experiment'} with seed {seed}"])
 
 
 def _scheduler(exp: Experiment, strategy, now: float | None, elapsed_before: float = 0.0, epoch: int = 0) -> Scheduler:
@@ -196,6 +197,7 @@ def resume_run(run_dir: Path, farm: str | None = None, max_evaluations: int | No
     for row in done.progress:
         if row.tournaments > last_row:
             store.progress(row, elapsed)
+    scheduler.history = store.progress_rows()
     if strategy.best is not None:
         store.best(strategy.best, strategy.tournaments, strategy.evaluations)
     notes = state.notes + [

@@ -17,12 +17,16 @@ Pure and single-threaded: the service calls it from one thread with the current 
 from __future__ import annotations
 
 import secrets
-from collections import Counter
+import time
+from collections import Counter, deque
 from dataclasses import dataclass, field
 from typing import Any
 
-from .selection.grid_tournament import GridTournament, TellOutcome, TournamentRecord
+from .selection.grid_tournament import GridTournament, ProgressRow, TellOutcome, TournamentRecord
 from .stop import StopCondition
+
+RECENT_EVENTS = 200  # events the status carries (the run directory's events.log has them all)
+HISTORY_POINTS = 400  # points of the progress curve the status carries (evenly thinned)
 
 
 @dataclass
@@ -93,6 +97,11 @@ class Scheduler:
     events: list[tuple[float, str]] = field(default_factory=list)
     finished: str | None = None
     paused: bool = False
+    drained: set[str] = field(default_factory=set)  # hosts whose workers get no new tasks
+    history: list[ProgressRow] = field(default_factory=list)  # the progress curve (stats.csv rows)
+    last_window: int | None = None  # anchor cell of the latest tournament
+    recent_events: deque = field(default_factory=lambda: deque(maxlen=RECENT_EVENTS))  # (seq, wall time, text)
+    event_count: int = 0
     next_task_id: int = 1
     journal_out: list[dict[str, Any]] = field(default_factory=list)  # records for the journal, in order
     _attempts: Counter = field(default_factory=Counter)
@@ -116,6 +125,26 @@ class Scheduler:
 
     def event(self, now: float, text: str) -> None:
         self.events.append((now, text))
+        self.event_count += 1
+        self.recent_events.append((self.event_count, time.time(), text))
+
+    # ---- controls (the dashboard's keys, `evofarm control`) ------------------------------
+
+    def pause(self, now: float, paused: bool) -> str:
+        if paused != self.paused:
+            self.paused = paused
+            self.event(now, "dispatch paused" if paused else "dispatch resumed")
+        return "paused" if paused else "resumed"
+
+    def drain(self, host: str, now: float, drained: bool) -> str:
+        """Stops (or restarts) handing tasks to the workers of one machine; their current tasks finish."""
+        if drained and host not in self.drained:
+            self.drained.add(host)
+            self.event(now, f"machine {host} drained: its workers get no new tasks")
+        elif not drained and host in self.drained:
+            self.drained.discard(host)
+            self.event(now, f"machine {host} undrained")
+        return f"{host} {'drained' if drained else 'undrained'}"
 
     # ---- handing out -----------------------------------------------------------------------
 
@@ -124,7 +153,7 @@ class Scheduler:
         info = self.seen(worker, host, now)
         if self.finished:
             return "done"
-        if self.paused:
+        if self.paused or info.host in self.drained:
             return "none"
         ind = self._ask_for(worker)
         if ind is None:
@@ -138,7 +167,8 @@ class Scheduler:
 
     def _ask_for(self, worker: str):
         """Next individual, skipping retries already tried on this worker while others can take them."""
-        live = [w.id for w in self.workers.values() if w.state not in ("lost", "gone") and w.id != worker]
+        live = [w.id for w in self.workers.values()
+                if w.state not in ("lost", "gone") and w.id != worker and w.host not in self.drained]
         skipped, chosen = [], None
         while (ind := self.strategy.ask()) is not None:
             tried = self._tried_on.get(ind.id, ())
@@ -226,7 +256,11 @@ class Scheduler:
         return ReportOutcome("retry")
 
     def _journal(self, record: dict[str, Any], tell: TellOutcome, now: float) -> None:
-        """Queues what one tell did: the result, then each tournament with its offspring."""
+        """Queues what one tell did: the result, then each tournament with its offspring
+        (and keeps the progress rows and the latest window for the dashboard)."""
+        self.history.extend(tell.progress)
+        if tell.tournaments:
+            self.last_window = tell.tournaments[-1].anchor
         record["t"] = round(self.elapsed(now), 3)
         self.journal_out.append(record)
         self.journal_out.extend(tournament_record(t) for t in tell.tournaments)
@@ -302,10 +336,22 @@ class Scheduler:
     def elapsed(self, now: float) -> float:
         return self.elapsed_before + now - self.started
 
-    def status(self, now: float, farm: str, experiment: str) -> dict[str, Any]:
-        """The fields `evofarm status --json` prints (SPEC 8)."""
+    def status(self, now: float, farm: str, experiment: str, events_after: int = 0) -> dict[str, Any]:
+        """The farm's state: the fields `evofarm status --json` prints (SPEC 8) and the
+        dashboard's feed shows (SPEC 7). Events are those numbered above ``events_after``."""
         s = self.strategy
         best = s.best
+        leased = {lease.individual for lease in self.leases.values()}
+        states = s.cell_states()
+        cells = []
+        for ind, state in zip(s.grid.cells, states):
+            if state == "out":
+                state = "evaluating" if ind.id in leased else "pending"
+            cells.append({"id": ind.id, "state": state, "fitness": ind.fitness, "parents": list(ind.parents),
+                          "born": ind.born, "details": ind.details})
+        stride = max(1, -(-len(self.history) // HISTORY_POINTS))
+        history = self.history[::-1][::stride][::-1]  # thinned, always ending at the latest row
+        st = self.stop
         return {
             "farm": farm,
             "experiment": experiment,
@@ -314,8 +360,11 @@ class Scheduler:
             "pending": s.pending,
             "in_flight": len(self.leases),
             "paused": self.paused,
+            "drained": sorted(self.drained),
             "finished": self.finished,
             "elapsed_s": round(self.elapsed(now), 3),
+            "stop": {"tournaments": st.tournaments, "evaluations": st.evaluations,
+                     "wall_time_s": st.wall_time_s, "fitness": st.fitness},
             "workers": [
                 {
                     "id": w.id, "host": w.host, "state": w.state,
@@ -327,6 +376,13 @@ class Scheduler:
             ],
             "best": None if best is None else {"id": best.id, "fitness": best.fitness},
             "grid": s.fitness_grid(),
+            "rows": s.grid.rows,
+            "cols": s.grid.cols,
+            "cells": cells,
+            "last_window": None if self.last_window is None else list(s.grid.window(self.last_window)),
+            "history": [[r.tournaments, r.evaluations, r.max_fitness, r.mean_fitness] for r in history],
+            "events": [[n, round(t, 3), text] for n, t, text in self.recent_events if n > events_after],
+            "event_count": self.event_count,
             "counters": dict(self.counters),
         }
 

@@ -2,8 +2,11 @@
 
 Keys under ``evofarm/<farm>/``: ``task`` and ``result`` (queryables: workers pull tasks and
 report results), ``experiment`` (queryable: the experiment by hash), ``status`` (queryable),
-``server`` (liveliness token: the farm exists), ``alive/<worker>`` (workers' liveliness tokens,
-watched) and ``ping/<worker>`` (the server pings lease holders there).
+``control`` (queryable: pause, resume, drain, checkpoint, stop with the run's control token),
+``state`` (the state feed the server publishes for dashboards, at most every
+``feed_interval_s`` and only while someone listens), ``server`` (liveliness token: the farm
+exists), ``alive/<worker>`` (workers' liveliness tokens, watched) and ``ping/<worker>`` (the
+server pings lease holders there).
 
 Zenoh callbacks only put what arrived on one queue; one thread takes it from there, so the
 scheduler and the run directory are touched by one thread only. A task query that finds nothing
@@ -14,6 +17,7 @@ from __future__ import annotations
 
 import logging
 import queue
+import secrets
 import socket
 import threading
 import time
@@ -39,6 +43,8 @@ class ServiceSettings:
     finish_grace_s: float = 1.0  # keep answering "done" this long after the stop condition
     checkpoint_every: int = 560  # tournaments (ten progress rows of a 7x8 grid)
     batch: int = 64  # messages handled per journal fsync, at most
+    feed_interval_s: float = 0.5  # the state feed's period (bounded whatever the number of dashboards)
+    feed_events: int = 20  # events carried by each feed message (a dashboard that misses more asks)
 
 
 def keys(farm: str) -> dict[str, str]:
@@ -46,7 +52,7 @@ def keys(farm: str) -> dict[str, str]:
     return {
         "task": f"{base}/task", "result": f"{base}/result", "experiment": f"{base}/experiment",
         "status": f"{base}/status", "server": f"{base}/server", "alive": f"{base}/alive/*",
-        "ping": f"{base}/ping",
+        "ping": f"{base}/ping", "control": f"{base}/control", "state": f"{base}/state",
     }
 
 
@@ -59,13 +65,15 @@ class FarmService:
         experiment: the run's experiment.
         scheduler: the run's scheduler.
         store: the run directory.
+        journal: the run's journal.
         settings: timings.
+        control_token: the secret a control message must carry (None: controls refused).
         clock: monotonic seconds (tests may pass another).
     """
 
     def __init__(self, session: zenoh.Session, farm: str, experiment: Experiment, scheduler: Scheduler,
                  store: RunStore, journal, settings: ServiceSettings = ServiceSettings(),
-                 clock: Callable[[], float] = time.monotonic):
+                 clock: Callable[[], float] = time.monotonic, control_token: str | None = None):
         self.session, self.farm, self.experiment, self.journal = session, farm, experiment, journal
         self.deferred: list[tuple[int, zenoh.Query, dict[str, Any]]] = []  # (journal seq, query, ack) waiting for the disk
         self._last_checkpoint = scheduler.strategy.tournaments
@@ -82,14 +90,21 @@ class FarmService:
         self._last_deadline_check = 0.0
         self._events_seen = 0
         self.started_wall = time.time()
+        self.control_token = control_token
+        self.stop_reason: str | None = None  # set by a "stop" control
+        self._feed = None
+        self._last_feed = 0.0
 
     # ---- Zenoh edges: enqueue only --------------------------------------------------------
 
     def start(self) -> None:
         s, k = self.session, self.keys
         self.journal.start_syncing(on_durable=lambda: self.inbox.put(("durable", None)))
-        for name in ("task", "result", "experiment", "status"):
+        for name in ("task", "result", "experiment", "status", "control"):
             self._entities.append(s.declare_queryable(k[name], lambda q, n=name: self.inbox.put((n, q))))
+        # DROP: a feed message lost under load is replaced by the next one.
+        self._feed = s.declare_publisher(k["state"], congestion_control=zenoh.CongestionControl.DROP)
+        self._entities.append(self._feed)
         self._entities.append(
             s.liveliness().declare_subscriber(k["alive"], lambda sample: self.inbox.put(("alive", sample)), history=True)
         )
@@ -162,25 +177,36 @@ class FarmService:
         """
         finished_at = None
         while not self.stop_requested.is_set():
-            batch = []
-            try:
-                batch.append(self.inbox.get(timeout=0.05))
-                while len(batch) < self.settings.batch:
-                    batch.append(self.inbox.get_nowait())
-            except queue.Empty:
-                pass
-            now = self.clock()
-            for kind, item in batch:
-                self._handle(kind, item, now)
-            self._periodic(now)
-            self._make_durable(now)
+            now = self._step()
             if on_tick is not None:
                 on_tick()
             if self.scheduler.finished:
                 finished_at = finished_at or now
                 if now - finished_at >= self.settings.finish_grace_s and self.inbox.empty():
                     return self.scheduler.finished
-        return self.scheduler.finished or "stopped"
+        return self.stop_reason or self.scheduler.finished or "stopped"
+
+    def _step(self) -> float:
+        """Handles what arrived (up to a batch), the periodic work and the acknowledgements."""
+        batch = []
+        try:
+            batch.append(self.inbox.get(timeout=0.05))
+            while len(batch) < self.settings.batch:
+                batch.append(self.inbox.get_nowait())
+        except queue.Empty:
+            pass
+        now = self.clock()
+        for kind, item in batch:
+            self._handle(kind, item, now)
+        self._periodic(now)
+        self._make_durable(now)
+        return now
+
+    def serve_while(self, busy: Callable[[], bool], limit_s: float) -> None:
+        """Keeps answering while ``busy()`` (local workers handing their tasks back as they stop)."""
+        end = time.monotonic() + limit_s
+        while busy() and time.monotonic() < end:
+            self._step()
 
     def _handle(self, kind: str, item: Any, now: float) -> None:
         is_query = kind not in ("alive", "pong", "durable")
@@ -255,9 +281,42 @@ class FarmService:
             raise ValidationError(f"no experiment {msg['hash']!r} here (this farm runs {self.experiment.hash})")
         self._reply(query, "experiment", hash=self.experiment.hash, toml=self.experiment_toml)
 
+    def _status(self, now: float, events_after: int = 0) -> dict[str, Any]:
+        return self.scheduler.status(now, self.farm, self.experiment.source, events_after)
+
     def _on_status(self, query: zenoh.Query, now: float) -> None:
-        wire.decode(self._payload(query), "get_status")
-        self._reply(query, "status", status=self.scheduler.status(now, self.farm, self.experiment.source))
+        msg = wire.decode(self._payload(query), "get_status")
+        self._reply(query, "status", status=self._status(now, msg.get("events_after", 0)))
+
+    def _on_control(self, query: zenoh.Query, now: float) -> None:
+        msg = wire.decode(self._payload(query), "control")
+        action, host = msg["action"], msg.get("host", "")
+        if action not in wire.CONTROL_ACTIONS:
+            raise ValidationError(f"control.action: {action!r} is not one of {', '.join(wire.CONTROL_ACTIONS)}")
+        if self.control_token is None or not secrets.compare_digest(msg["token"].encode(), self.control_token.encode()):
+            self.scheduler.counters["refused_controls"] += 1
+            log.warning("control %r refused: wrong control token", action)
+            self._reply(query, "error", error="refused: wrong control token (see the run directory's control.token)")
+            return
+        if action in ("drain", "undrain") and not host:
+            raise ValidationError(f"control.host: {action} needs the machine's host name")
+        sched = self.scheduler
+        if action in ("pause", "resume"):
+            message = sched.pause(now, action == "pause")
+        elif action in ("drain", "undrain"):
+            message = sched.drain(host, now, action == "drain")
+        elif action == "checkpoint":
+            self._journal_told()
+            self.checkpoint(now)
+            message = f"checkpoint written at {sched.strategy.tournaments} tournaments"
+        else:
+            self.stop_reason = "stopped on request"
+            sched.event(now, "stop requested by a control message")
+            self.stop_requested.set()
+            message = "the server is stopping (checkpoint, then exit)"
+        sched.counters["controls"] += 1
+        self._reply(query, "control_ok", action=action, message=message)
+        self._serve_waiting(now)
 
     def _on_alive(self, sample: zenoh.Sample, now: float) -> None:
         worker = str(sample.key_expr).rsplit("/", 1)[-1]
@@ -277,10 +336,25 @@ class FarmService:
             self._ping_all()
             if self.scheduler.expire(now):
                 self._serve_waiting(now)
+        if now - self._last_feed >= self.settings.feed_interval_s:
+            self._last_feed = now
+            self._publish_state(now)
         if self.waiting and now - self._last_deadline_check >= 0.05:
             self._last_deadline_check = now
             self._serve_waiting(now, deadlines=True)
         self._flush_events()
+
+    def _publish_state(self, now: float) -> None:
+        """One feed message, if a dashboard listens (no listener, no cost)."""
+        feed = self._feed
+        if feed is None or not feed.matching_status.matching:
+            return
+        after = max(0, self.scheduler.event_count - self.settings.feed_events)
+        try:
+            feed.put(wire.encode("status", status=self._status(now, after)))
+            self.scheduler.counters["feed_messages"] += 1
+        except Exception as err:  # the session is closing
+            log.debug("state feed put failed: %s", err)
 
     def _ping_all(self) -> None:
         ping = wire.encode("ping", farm=self.farm)

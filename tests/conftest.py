@@ -14,3 +14,12 @@ def robots():
 @pytest.fixture
 def rng():
     return np.random.default_rng(12345)
+
+
+@pytest.fixture
+def procs():
+    """Processes a test started (`farm_helpers.Proc`); all killed at its end."""
+    started = []
+    yield started
+    for p in started:
+        p.kill()

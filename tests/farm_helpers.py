@@ -147,3 +147,17 @@ class Probe:
                 return last
             time.sleep(0.2)
         raise AssertionError(f"farm {farm}: no {what} within {timeout} s; last status: {json.dumps(last)[:2000]}")
+
+
+def server(procs, tmp_path, experiment, farm, port, *extra, connect=False, name="server"):
+    flag = ["--connect", endpoint(port)] if connect else ["--listen", endpoint(port)]
+    p = Proc(["server", experiment, "--farm", farm, "--run-dir", str(tmp_path / farm), *flag, *extra], tmp_path, name)
+    procs.append(p)
+    p.wait_for("run directory")
+    return p
+
+
+def workers(procs, tmp_path, port, n=1, *extra, name="workers"):
+    p = Proc(["worker", "--connect", endpoint(port), "--procs", str(n), *extra], tmp_path, name)
+    procs.append(p)
+    return p

@@ -15,31 +15,9 @@ import pytest
 
 from evofarm.common import wire
 
-from .farm_helpers import EVOFARM, SLOW, Probe, Proc, children, endpoint, experiment_file, free_port
+from .farm_helpers import EVOFARM, SLOW, Probe, Proc, children, endpoint, experiment_file, free_port, server, workers
 
 pytestmark = pytest.mark.farm
-
-
-@pytest.fixture
-def procs():
-    started: list[Proc] = []
-    yield started
-    for p in started:
-        p.kill()
-
-
-def server(procs, tmp_path, experiment, farm, port, *extra, connect=False, name="server"):
-    flag = ["--connect", endpoint(port)] if connect else ["--listen", endpoint(port)]
-    p = Proc(["server", experiment, "--farm", farm, "--run-dir", str(tmp_path / farm), *flag, *extra], tmp_path, name)
-    procs.append(p)
-    p.wait_for("run directory")
-    return p
-
-
-def workers(procs, tmp_path, port, n=1, *extra, name="workers"):
-    p = Proc(["worker", "--connect", endpoint(port), "--procs", str(n), *extra], tmp_path, name)
-    procs.append(p)
-    return p
 
 
 def test_run_finishes_by_itself_and_leaves_progress_rows(tmp_path):

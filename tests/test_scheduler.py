@@ -118,3 +118,42 @@ def test_status_has_the_spec_fields():
     assert st["in_flight"] == 1 and st["pending"] == 3 and st["grid"] == [[None, None], [None, None]]
     (w,) = st["workers"]
     assert w["id"] == "a" and w["state"] == "evaluating" and w["last_pong_s"] == 1.0 and w["frame"] == 10
+
+
+def test_a_drained_machine_gets_no_new_tasks_until_undrained():
+    s = make()
+    s.request("a", "h", 0.0)
+    s.drain("h", 1.0, True)
+    assert s.request("a", "h", 1.1) == "none"
+    assert isinstance(s.request("b", "other", 1.2), Task), "other machines still get work"
+    s.drain("h", 2.0, False)
+    assert isinstance(s.request("a", "h", 2.1), Task)
+    assert any("drained" in text for _, text in s.events) and any("undrained" in text for _, text in s.events)
+
+
+def test_pause_stops_dispatch_and_resume_restarts_it():
+    s = make()
+    s.pause(0.0, True)
+    assert s.request("a", "h", 0.1) == "none"
+    s.pause(0.2, False)
+    assert isinstance(s.request("a", "h", 0.3), Task)
+
+
+def test_status_marks_cells_and_numbers_events():
+    s = make()
+    t = s.request("a", "h", 0.0)
+    status = s.status(0.5, "f", "e")
+    states = [c["state"] for c in status["cells"]]
+    assert states.count("evaluating") == 1 and states.count("pending") == 3
+    assert status["cells"][[c["id"] for c in status["cells"]].index(t.individual)]["state"] == "evaluating"
+    s.report(result(t), 1.0)
+    while s.strategy.tournaments < 4:
+        task = s.request("b", "h", 1.0)
+        s.report(result(task, worker="b", fitness=float(task.individual)), 1.0)
+    status = s.status(2.0, "f", "e")
+    assert status["last_window"] is not None and len(status["last_window"]) == 4, "a tournament was held"
+    assert status["history"], "a 2x2 grid writes a progress row every 4 tournaments"
+    numbers = [n for n, _, _ in status["events"]]
+    assert numbers == list(range(1, status["event_count"] + 1))
+    later = s.status(2.0, "f", "e", events_after=numbers[-2])
+    assert [n for n, _, _ in later["events"]] == numbers[-1:]

@@ -32,6 +32,8 @@ def child_main(conn: dict[str, Any], worker_id: str, farm: str | None, once: boo
 
     from .client import Worker
 
+    if conn.get("log_file"):  # a dashboard owns the terminal: everything this process says goes there
+        os.dup2(os.open(conn["log_file"], os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644), 2)
     setup_logging(conn.get("log_level", "INFO"))
     # PyBullet's C code prints engine warnings on stdout; a worker's stdout carries nothing of ours.
     os.dup2(os.open(os.devnull, os.O_WRONLY), 1)
@@ -130,12 +132,19 @@ class Spawner:
             time.sleep(min(5.0, 0.5 * slot.restarts))  # a crash loop should not spin
         self._start(slot)
 
-    def stop(self) -> None:
-        """Asks every child to hand back its task and exit; kills what does not."""
+    def terminate(self) -> None:
+        """Asks every child to hand back its task and exit (SIGTERM)."""
         self.stopping = True
         for slot in self.slots:
             if slot.proc is not None and slot.proc.is_alive():
-                slot.proc.terminate()  # SIGTERM: the child hands its task back
+                slot.proc.terminate()
+
+    def any_alive(self) -> bool:
+        return any(s.proc is not None and s.proc.is_alive() for s in self.slots)
+
+    def stop(self) -> None:
+        """Asks every child to hand back its task and exit; kills what does not."""
+        self.terminate()
         deadline = time.monotonic() + STOP_WAIT_S
         for slot in self.slots:
             if slot.proc is not None:

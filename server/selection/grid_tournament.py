@@ -224,6 +224,12 @@ class GridTournament:
         cells = self.grid.cells
         return [[c.fitness for c in cells[r * cols : (r + 1) * cols]] for r in range(self.grid.rows)]
 
+    def cell_states(self) -> list[str]:
+        """Each cell's state, row-major: "pending", "out" (handed out), "done" or "failed"."""
+        pending, out = set(self._pending), self._in_flight
+        return ["failed" if c.failed else "done" if c.fitness is not None else
+                "out" if c.id in out else "pending" if c.id in pending else "done" for c in self.grid.cells]
+
     # ---- state (checkpoints) -----------------------------------------------------------------
 
     def state_dict(self) -> dict[str, Any]:

@@ -1,0 +1,1 @@
+"""The terminal dashboard (SPEC 7)."""

@@ -1,0 +1,293 @@
+"""Provides the evofarm dashboard (SPEC 7): a Textual app watching one farm.
+
+It shows the population grid, the workers, the fitness curves, the counts and the event log of
+the farm it follows, from the server's state feed (see `link`). Keys pause and resume dispatch,
+drain and undrain the machine of the selected worker, write a checkpoint and stop the run (after
+a confirmation); quitting never stops the run. When the server goes away the app says so and
+picks the farm up again when it comes back (Zenoh reconnects the session by itself).
+"""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+from typing import Any
+
+from rich.text import Text
+from textual import work
+from textual.app import App, ComposeResult
+from textual.binding import Binding
+from textual.containers import Horizontal, Vertical
+from textual.message import Message
+from textual.screen import ModalScreen
+from textual.widgets import Button, Footer, Header, Label, OptionList, RichLog
+
+from evofarm.common.errors import EvofarmError
+
+from .widgets import CellDetails, FitnessCurves, PopulationGrid, Summary, WorkersTable
+
+STALE_S = 3.0  # no feed message for this long (6 periods) means the server is unreachable
+RATE_WINDOW_S = 10.0  # evaluations per second are averaged over this window
+
+
+class StatusArrived(Message):
+    def __init__(self, status: dict[str, Any]) -> None:
+        super().__init__()
+        self.status = status
+
+
+class Presence(Message):
+    def __init__(self, up: bool) -> None:
+        super().__init__()
+        self.up = up
+
+
+class ConfirmStop(ModalScreen[bool]):
+    """Asks before stopping the run."""
+
+    BINDINGS = [Binding("y", "answer(True)", "yes"), Binding("n,escape", "answer(False)", "no")]
+
+    def __init__(self, farm: str) -> None:
+        super().__init__()
+        self.farm = farm
+
+    def compose(self) -> ComposeResult:
+        with Vertical(id="dialog"):
+            yield Label(f"Stop the run of farm {self.farm}? The server writes a checkpoint and exits; "
+                        "starting it again on its run directory resumes the run.")
+            with Horizontal():
+                yield Button("Stop the run (y)", variant="error", id="yes")
+                yield Button("Cancel (n)", variant="primary", id="no")
+
+    def on_button_pressed(self, event: Button.Pressed) -> None:
+        self.dismiss(event.button.id == "yes")
+
+    def action_answer(self, yes: bool) -> None:
+        self.dismiss(yes)
+
+
+class FarmPicker(ModalScreen[str]):
+    """Lets the user choose one of several farms on the router."""
+
+    def __init__(self, farms: list[str]) -> None:
+        super().__init__()
+        self.farms = farms
+
+    def compose(self) -> ComposeResult:
+        with Vertical(id="dialog"):
+            yield Label("Several farms share this router; choose one (Enter):")
+            yield OptionList(*self.farms, id="farms")
+
+    def on_option_list_option_selected(self, event: OptionList.OptionSelected) -> None:
+        self.dismiss(self.farms[event.option_index])
+
+
+class DashboardApp(App):
+    """The dashboard.
+
+    Args:
+        link: the farm link (None: the state is fed by `apply_status`, as tests and snapshots do).
+        farm: the farm to follow (None: the only one on the router, or the user picks).
+        where: the endpoint shown while connecting.
+    """
+
+    CSS_PATH = "app.tcss"
+    TITLE = "evofarm"
+    BINDINGS = [
+        Binding("p", "pause", "pause/resume"),
+        Binding("d", "drain(True)", "drain machine"),
+        Binding("u", "drain(False)", "undrain"),
+        Binding("c", "checkpoint", "checkpoint"),
+        Binding("s", "stop", "stop run"),
+        Binding("q", "quit", "quit"),
+        Binding("ctrl+c", "interrupt", "quit", show=False, priority=True),
+    ]
+
+    def __init__(self, link=None, farm: str | None = None, where: str = "") -> None:
+        super().__init__()
+        self.link, self.farm, self.where = link, farm, where
+        self.status: dict[str, Any] | None = None
+        self.last_feed: float | None = None
+        self.last_event = 0  # number of the last event shown
+        self.samples: deque = deque()  # (monotonic time, evaluations) for the rate
+        self.rates: deque = deque(maxlen=120)
+        self.updates = 0
+        self.update_s = 0.0  # time spent applying states (the benchmark reads it)
+        self.interrupted = False  # left with Ctrl-C (`evofarm run` then stops the run too)
+        self.ends_with = None  # a thread whose end closes the app (`evofarm run`: the server's)
+
+    # ---- layout ------------------------------------------------------------------------------
+
+    def compose(self) -> ComposeResult:
+        yield Header(show_clock=False)
+        with Horizontal(id="main"):
+            with Vertical(id="left"):
+                yield Summary(id="summary")
+                yield PopulationGrid(id="grid")
+                yield CellDetails(id="details")
+            with Vertical(id="right"):
+                yield FitnessCurves(id="curves")
+                yield WorkersTable(id="workers")
+                yield RichLog(id="events", wrap=False, markup=False, max_lines=2000)
+        yield Footer()
+
+    def on_mount(self) -> None:
+        self.query_one("#events", RichLog).border_title = "events"
+        self.query_one("#workers", WorkersTable).border_title = "workers"
+        self.query_one("#grid", PopulationGrid).border_title = "population"
+        self.query_one("#details", CellDetails).show(0, None)
+        self.query_one("#grid", PopulationGrid).focus()
+        if self.link is not None:
+            self.query_one("#summary", Summary).connection = f"connecting to {self.where}".strip()
+            self.set_interval(1.0, self._check_stale)
+            self.connect()
+        if self.ends_with is not None:
+            self.set_interval(0.2, lambda: self.ends_with.is_alive() or self.exit())
+
+    # ---- the link (blocking calls on worker threads) ------------------------------------------
+
+    @work(thread=True, exclusive=True, group="connect")
+    def connect(self) -> None:
+        link = self.link
+        link.open()
+        farm = self.farm
+        while farm is None:
+            farms = link.farms()
+            if len(farms) == 1:
+                farm = farms[0]
+            elif farms:
+                self.call_from_thread(self.push_screen, FarmPicker(farms), self._picked)
+                return
+            else:
+                self.call_from_thread(self._set_connection, "no farm on the router yet (waiting)")
+                time.sleep(2.0)
+        self._follow(farm)
+
+    def _picked(self, farm: str) -> None:
+        self._start_following(farm)
+
+    @work(thread=True, exclusive=True, group="connect")
+    def _start_following(self, farm: str) -> None:
+        self._follow(farm)
+
+    def _follow(self, farm: str) -> None:
+        self.farm = farm
+        self.call_from_thread(self._set_title, farm)
+        self.link.watch(farm, lambda s: self.post_message(StatusArrived(s)), lambda up: self.post_message(Presence(up)))
+
+    @work(thread=True, exclusive=True, group="full")
+    def fetch_full(self) -> None:
+        """The status with the recent events (after a (re)connection or a gap in the feed)."""
+        try:
+            status = self.link.status(events_after=self.last_event)
+        except EvofarmError:
+            return
+        if status is not None:
+            self.post_message(StatusArrived(status))
+
+    @work(thread=True, group="control")
+    def send_control(self, action: str, host: str | None = None) -> None:
+        try:
+            message = self.link.control(action, host)
+            self.call_from_thread(self.notify, f"{action}: {message}")
+        except EvofarmError as err:
+            self.call_from_thread(self.notify, f"{action} refused: {err}", severity="error")
+
+    # ---- state -------------------------------------------------------------------------------
+
+    def on_status_arrived(self, message: StatusArrived) -> None:
+        if self.farm is None or message.status.get("farm") == self.farm:
+            self.apply_status(message.status)
+
+    def on_presence(self, message: Presence) -> None:
+        if message.up:
+            self._set_connection("connected")
+            self.fetch_full()
+        else:
+            self._set_connection("disconnected: the server is gone (waiting for it to come back)")
+
+    def _set_connection(self, text: str) -> None:
+        self.query_one("#summary", Summary).connection = text
+
+    def _set_title(self, farm: str) -> None:
+        self.sub_title = f"farm {farm}"
+
+    def _check_stale(self) -> None:
+        if self.last_feed is not None and time.monotonic() - self.last_feed > STALE_S:
+            summary = self.query_one("#summary", Summary)
+            if summary.connection == "connected":
+                summary.connection = (f"disconnected: no state from the server for "
+                                      f"{time.monotonic() - self.last_feed:.0f} s (reconnecting)")
+
+    def apply_status(self, status: dict[str, Any], now: float | None = None) -> None:
+        """Shows one state of the farm."""
+        t0 = time.perf_counter()
+        now = time.monotonic() if now is None else now
+        self.status, self.last_feed = status, now
+        summary = self.query_one("#summary", Summary)
+        if summary.connection != "connected":
+            summary.connection = "connected"
+        self.samples.append((now, status["evaluations"]))
+        while len(self.samples) > 2 and now - self.samples[0][0] > RATE_WINDOW_S:
+            self.samples.popleft()
+        (t_a, e_a), (t_b, e_b) = self.samples[0], self.samples[-1]
+        rate = (e_b - e_a) / (t_b - t_a) if t_b > t_a else 0.0
+        self.rates.append(rate)
+        summary.update_state(status, rate)
+        grid = self.query_one("#grid", PopulationGrid)
+        grid.update_state(status)
+        self.query_one("#details", CellDetails).show(grid.selected, status)
+        self.query_one("#curves", FitnessCurves).update_state(status, list(self.rates))
+        self.query_one("#workers", WorkersTable).update_state(status)
+        self._show_events(status)
+        self.updates += 1
+        self.update_s += time.perf_counter() - t0
+
+    def _show_events(self, status: dict[str, Any]) -> None:
+        events = status.get("events") or []
+        log = self.query_one("#events", RichLog)
+        if events and events[0][0] > self.last_event + 1 and self.last_event and self.link is not None:
+            self.fetch_full()  # the feed skipped some: ask for them
+        for number, wall, text in events:
+            if number > self.last_event:
+                log.write(Text(f"{time.strftime('%H:%M:%S', time.localtime(wall))} {text}"))
+                self.last_event = number
+
+    def on_population_grid_selected(self, message: PopulationGrid.Selected) -> None:
+        self.query_one("#details", CellDetails).show(message.index, self.status)
+
+    # ---- controls ----------------------------------------------------------------------------
+
+    def _can_control(self) -> bool:
+        if self.link is None or self.farm is None:
+            self.notify("not connected to a farm", severity="warning")
+            return False
+        return True
+
+    def action_pause(self) -> None:
+        if self._can_control():
+            paused = bool(self.status and self.status.get("paused"))
+            self.send_control("resume" if paused else "pause")
+
+    def action_drain(self, drain: bool) -> None:
+        host = self.query_one("#workers", WorkersTable).selected_host()
+        if host is None:
+            self.notify("select a worker of the machine first (its row in the workers table)", severity="warning")
+        elif self._can_control():
+            self.send_control("drain" if drain else "undrain", host)
+
+    def action_checkpoint(self) -> None:
+        if self._can_control():
+            self.send_control("checkpoint")
+
+    def action_interrupt(self) -> None:
+        self.interrupted = True
+        self.exit()
+
+    def action_stop(self) -> None:
+        if self._can_control():
+            self.push_screen(ConfirmStop(self.farm), lambda yes: yes and self.send_control("stop"))
+
+    def on_unmount(self) -> None:
+        if self.link is not None:
+            self.link.close()

@@ -1,0 +1,106 @@
+"""Provides the dashboard's link to a farm: one Zenoh client session, the state feed, controls.
+
+The server publishes its state on ``evofarm/<farm>/state`` at a bounded rate (SPEC 7), so any
+number of dashboards cost it one message per period, never a poll each. The link subscribes to
+that feed and to the server's liveliness token (presence), asks the ``status`` queryable once
+after each (re)connection for the fuller event list, and sends controls with the run's token.
+Zenoh callbacks only decode and hand over (``on_status``/``on_presence`` must be quick and
+thread-safe: the app posts a message); the blocking calls run on the app's worker threads.
+"""
+
+from __future__ import annotations
+
+import logging
+from typing import Any, Callable
+
+import zenoh
+
+from evofarm.common import wire
+from evofarm.common.errors import EvofarmError, ValidationError
+
+log = logging.getLogger("evofarm.dashboard")
+
+QUERY_TIMEOUT_S = 5.0
+
+
+class FarmLink:
+    """A client session watching one farm.
+
+    Args:
+        conf: a client configuration (the connection flags' `make_config`).
+        token: the run's control token (None: the dashboard only watches).
+    """
+
+    def __init__(self, conf: zenoh.Config, token: str | None = None):
+        self.conf, self.token = conf, token
+        self.session: zenoh.Session | None = None
+        self.farm: str | None = None
+        self._entities: list[Any] = []
+        self.invalid = 0  # feed messages refused by validation
+
+    def open(self) -> None:
+        """Opens the session (waits for the router: clients retry until it is there)."""
+        from evofarm.zenoh_session import open_session
+
+        self.session = open_session(self.conf, "dashboard")
+
+    def farms(self) -> list[str]:
+        """Farms whose server is on the router now."""
+        replies = self.session.liveliness().get("evofarm/*/server", timeout=2.0)
+        return sorted({str(r.ok.key_expr).split("/")[1] for r in replies if r.ok is not None})
+
+    def watch(self, farm: str, on_status: Callable[[dict], None], on_presence: Callable[[bool], None]) -> None:
+        """Follows one farm: its state feed and its server's presence."""
+        self.farm = farm
+
+        def feed(sample: zenoh.Sample) -> None:
+            try:
+                on_status(wire.decode(sample.payload.to_bytes(), "status")["status"])
+            except ValidationError as err:
+                self.invalid += 1
+                log.warning("invalid state feed message ignored: %s", err)
+
+        def presence(sample: zenoh.Sample) -> None:
+            on_presence(sample.kind == zenoh.SampleKind.PUT)
+
+        s = self.session
+        self._entities.append(s.declare_subscriber(f"evofarm/{farm}/state", feed))
+        self._entities.append(s.liveliness().declare_subscriber(f"evofarm/{farm}/server", presence, history=True))
+
+    def status(self, events_after: int = 0) -> dict[str, Any] | None:
+        """The server's full status (None if no server answered)."""
+        return self._ask("status", wire.encode("get_status", events_after=events_after), "status").get("status")
+
+    def control(self, action: str, host: str | None = None) -> str:
+        """Sends one control; returns the server's answer.
+
+        Raises:
+            EvofarmError: no token, no server, or the server refused (its reason).
+        """
+        if not self.token:
+            raise EvofarmError("no control token: pass --token or --run-dir (the run directory holds control.token)")
+        fields = {"action": action, "token": self.token}
+        if host:
+            fields["host"] = host
+        return self._ask("control", wire.encode("control", **fields), "control_ok")["message"]
+
+    def _ask(self, key: str, payload: bytes, expect: str) -> dict[str, Any]:
+        for reply in self.session.get(f"evofarm/{self.farm}/{key}", payload=payload, timeout=QUERY_TIMEOUT_S):
+            if reply.ok is None:
+                continue
+            msg = wire.decode(reply.ok.payload.to_bytes(), (expect, "error"))
+            if msg["type"] == "error":
+                raise EvofarmError(msg["error"])
+            return msg
+        raise EvofarmError(f"no server answered on evofarm/{self.farm}/{key}")
+
+    def close(self) -> None:
+        for entity in self._entities:
+            try:
+                entity.undeclare()
+            except Exception:
+                pass
+        self._entities.clear()
+        if self.session is not None:
+            self.session.close()
+            self.session = None

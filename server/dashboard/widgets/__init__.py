@@ -1,0 +1,9 @@
+"""The dashboard's widgets, one per module."""
+
+from ._curves import FitnessCurves
+from ._details import CellDetails
+from ._grid import PopulationGrid
+from ._summary import Summary
+from ._workers import WorkersTable
+
+__all__ = ["CellDetails", "FitnessCurves", "PopulationGrid", "Summary", "WorkersTable"]

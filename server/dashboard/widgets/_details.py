@@ -1,0 +1,36 @@
+"""Provides the selected cell's details: individual, state, fitness and its components,
+parents and age (tournaments since its birth)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from rich.text import Text
+from textual.widgets import Static
+
+
+def describe_cell(index: int, status: dict[str, Any]) -> Text:
+    cols = status["cols"]
+    cell = status["cells"][index]
+    r, c = divmod(index, cols)
+    text = Text()
+    text.append(f"cell ({r}, {c})  individual {cell['id']}\n", style="bold")
+    fitness = cell["fitness"]
+    text.append(f"state {cell['state']}   fitness {'-' if fitness is None else f'{fitness:.4f}'}\n")
+    parents = ", ".join(map(str, cell["parents"])) or "none (initial population)"
+    text.append(f"parents {parents}\n")
+    text.append(f"born at tournament {cell['born']}, age {status['tournaments'] - cell['born']} tournaments\n")
+    for key, value in sorted((cell.get("details") or {}).items()):
+        shown = f"{value:.4g}" if isinstance(value, float) else str(value)
+        text.append(f"  {key} = {shown}\n", style="dim" if key.startswith("_") else "")
+    return text
+
+
+class CellDetails(Static):
+    """Details of the grid's selected cell."""
+
+    def show(self, index: int, status: dict[str, Any] | None) -> None:
+        if status is None or index >= len(status.get("cells") or ()):
+            self.update(Text("select a cell (arrows in the grid)", style="dim"))
+        else:
+            self.update(describe_cell(index, status))

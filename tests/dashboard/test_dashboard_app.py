@@ -1,0 +1,95 @@
+"""The dashboard app fed a fixed farm state (made by the real scheduler): what it shows, the
+grid's selection, and SVG snapshots that catch layout regressions."""
+
+from __future__ import annotations
+
+import asyncio
+import time
+
+import pytest
+
+from evofarm.server.dashboard.app import DashboardApp
+from evofarm.server.dashboard.widgets import CellDetails, PopulationGrid, Summary, WorkersTable
+
+from .farm_state import farm_state
+
+
+@pytest.fixture
+def utc(monkeypatch):
+    monkeypatch.setenv("TZ", "UTC")
+    time.tzset()
+    yield
+    monkeypatch.undo()
+    time.tzset()
+
+
+def shown(widget) -> str:
+    return str(widget.render())
+
+
+def test_the_app_shows_the_grid_workers_counts_and_the_selected_cell():
+    status = farm_state(workers=6)
+
+    async def scenario():
+        app = DashboardApp()
+        async with app.run_test(size=(160, 50)) as pilot:
+            app.apply_status(status, now=10.0)
+            await pilot.pause()
+            grid = app.query_one(PopulationGrid)
+            assert len(grid.cells) == 56
+            text = shown(grid)
+            assert text.count("eval") >= 3, "the busy workers' cells are marked"
+            assert "[" in text, "the latest tournament window is outlined"
+            summary = shown(app.query_one(Summary))
+            assert f"tournaments {status['tournaments']}" in summary and "drained: lab00" in summary
+            assert "3000 tournaments" in summary, "the stop condition and its progress"
+            assert app.query_one(WorkersTable).row_count == 6
+            await pilot.press("right", "down")
+            assert grid.selected == 9
+            details = shown(app.query_one(CellDetails))
+            cell = status["cells"][9]
+            assert f"individual {cell['id']}" in details and "age" in details
+            # A second state with a worker gone from the server's table: its row goes too.
+            smaller = dict(status, workers=status["workers"][:4])
+            app.apply_status(smaller, now=11.0)
+            await pilot.pause()
+            assert app.query_one(WorkersTable).row_count == 4
+
+    asyncio.run(scenario())
+
+
+def test_controls_without_a_farm_link_only_warn():
+    async def scenario():
+        app = DashboardApp()
+        async with app.run_test(size=(160, 50)) as pilot:
+            app.apply_status(farm_state(), now=1.0)
+            await pilot.press("p", "c", "s")
+            await pilot.pause()
+            assert not app.screen_stack[-1].__class__.__name__ == "ConfirmStop"
+            assert app.is_running
+
+    asyncio.run(scenario())
+
+
+def _fed(state):
+    async def run_before(pilot):
+        pilot.app.apply_status(state, now=5.0)
+        await pilot.pause()
+    return run_before
+
+
+def test_snapshot_of_a_small_farm(snap_compare, utc):
+    assert snap_compare(DashboardApp(), terminal_size=(160, 50), run_before=_fed(farm_state(workers=6)))
+
+
+def test_snapshot_of_the_stop_confirmation(snap_compare, utc):
+    state = farm_state(workers=6)
+
+    async def run_before(pilot):
+        await _fed(state)(pilot)
+        from evofarm.server.dashboard.app import ConfirmStop
+
+        pilot.app.push_screen(ConfirmStop("demo-farm"))
+        await pilot.pause()
+
+    assert snap_compare(DashboardApp(), terminal_size=(160, 50), run_before=run_before)

@@ -1,0 +1,97 @@
+"""The dashboard against real farms on loopback, driven by Textual's pilot: it follows the
+farm, pauses and resumes dispatch, says when the server is gone and reconnects by itself,
+lets the user pick one of several farms, and quitting it leaves the server running."""
+
+from __future__ import annotations
+
+import asyncio
+import time
+
+import pytest
+
+from evofarm.server.dashboard.app import DashboardApp, FarmPicker
+from evofarm.server.dashboard.link import FarmLink
+from evofarm.server.dashboard.widgets import PopulationGrid, Summary, WorkersTable
+from evofarm.zenoh_session import make_config
+
+from ..farm_helpers import SLOW, Proc, endpoint, experiment_file, free_port, server, workers
+
+pytestmark = pytest.mark.farm
+
+
+async def until(pilot, check, timeout: float, what: str) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if check():
+            return
+        await pilot.pause(0.2)
+    app = pilot.app
+    raise AssertionError(f"no {what} within {timeout} s; connection "
+                         f"{app.query_one(Summary).connection!r}; status {str(app.status)[:600]}")
+
+
+def dashboard(port: int, farm: str | None = None, token: str | None = None) -> DashboardApp:
+    return DashboardApp(FarmLink(make_config("client", [endpoint(port)]), token), farm, where=endpoint(port))
+
+
+def test_dashboard_follows_pauses_resumes_and_survives_a_server_restart(tmp_path, procs):
+    port = free_port()
+    exp = experiment_file(tmp_path, "slow", SLOW.format(timeout=5))
+    srv = server(procs, tmp_path, exp, "dash", port)
+    workers(procs, tmp_path, port, 1)
+    token = (tmp_path / "dash" / "control.token").read_text().strip()
+    app = dashboard(port, token=token)  # no --farm: the only farm on the router
+    state = {}
+
+    async def scenario():
+        async with app.run_test(size=(160, 50)) as pilot:
+            await until(pilot, lambda: app.status and app.status["evaluations"] >= 2, 90, "evaluations")
+            assert app.farm == "dash"
+            assert len(app.query_one(PopulationGrid).cells) == 56
+            await until(pilot, lambda: app.query_one(WorkersTable).row_count == 1, 10, "worker row")
+            assert f"tournaments {app.status['tournaments']}" in str(app.query_one(Summary).render())
+
+            await pilot.press("p")
+            await until(pilot, lambda: app.status["paused"], 10, "pause")
+            await until(pilot, lambda: app.status["in_flight"] == 0, 30, "in-flight tasks finished")
+            frozen = app.status["evaluations"]
+            await pilot.pause(2.5)
+            assert app.status["evaluations"] == frozen and app.status["in_flight"] == 0, "paused: no dispatch"
+            await pilot.press("p")
+            await until(pilot, lambda: not app.status["paused"] and app.status["evaluations"] > frozen, 60,
+                        "evaluations after resume")
+
+            srv.kill()
+            await until(pilot, lambda: "disconnected" in app.query_one(Summary).connection, 15, "disconnected")
+            state["before"] = app.status["evaluations"]
+            again = Proc(["server", str(tmp_path / "dash"), "--listen", endpoint(port)], tmp_path, "server2")
+            procs.append(again)
+            state["server"] = again
+            await until(pilot, lambda: app.query_one(Summary).connection == "connected"
+                        and "resumed at" in str(app.status.get("events")), 60, "reconnection")
+            await pilot.press("q")
+
+    asyncio.run(scenario())
+    assert not app.is_running
+    time.sleep(1.0)
+    assert state["server"].proc.poll() is None, "quitting the dashboard leaves the server running"
+
+
+def test_with_several_farms_and_no_farm_given_the_user_picks_one(tmp_path, procs):
+    port = free_port()
+    exp = experiment_file(tmp_path, "slow", SLOW.format(timeout=5))
+    server(procs, tmp_path, exp, "alpha", port)
+    server(procs, tmp_path, exp, "beta", port, connect=True, name="server-b")
+    app = dashboard(port)
+
+    async def scenario():
+        async with app.run_test(size=(160, 50)) as pilot:
+            await until(pilot, lambda: isinstance(app.screen, FarmPicker), 20, "farm picker")
+            await pilot.press("down", "enter")
+            await until(pilot, lambda: app.status is not None, 20, "state of the chosen farm")
+            assert app.farm == "beta" and app.status["farm"] == "beta"
+            await pilot.press("p")  # no token: refused, the farm goes on
+            await pilot.pause(1.0)
+            assert not app.status["paused"]
+
+    asyncio.run(scenario())
