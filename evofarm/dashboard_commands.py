@@ -4,7 +4,6 @@ controls from a shell: pause, resume, drain, undrain, checkpoint, stop)."""
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from pathlib import Path
 from typing import TextIO
@@ -12,7 +11,7 @@ from typing import TextIO
 from evofarm.common import wire
 from evofarm.common.errors import ConfigError, EvofarmError
 from evofarm.exit_codes import ExitStatus
-from evofarm.zenoh_session import DEFAULT_CONNECT, add_connection_flags, make_config
+from evofarm.zenoh_session import DEFAULT_CONNECT, add_connection_flags, endpoints_of, make_config
 
 
 def add_token_flags(p: argparse.ArgumentParser) -> None:
@@ -56,7 +55,7 @@ def resolve_token(args: argparse.Namespace, farm: str | None) -> str | None:
 
 def client_config(args: argparse.Namespace, wait: bool):
     """A client configuration; ``wait=False`` fails at once when the router is not there."""
-    conf = make_config("client", args.connect or [DEFAULT_CONNECT], None, args.zenoh_config)
+    conf = make_config("client", args.connect, None, args.zenoh_config, default_connect=[DEFAULT_CONNECT])
     if not wait:
         conf.insert_json5("connect/timeout_ms", "3000")
         conf.insert_json5("connect/exit_on_failure", "true")
@@ -82,11 +81,12 @@ def cmd_dashboard(args: argparse.Namespace, out: TextIO) -> int:
 
     if args.farm is not None:
         check_farm_name(args.farm)
-    if not (out.isatty() and sys.stdin.isatty()) and not os.environ.get("EVOFARM_DASHBOARD_ANY_TERMINAL"):
+    if not (out.isatty() and sys.stdin.isatty()):
         raise EvofarmError("the dashboard needs a terminal (use `evofarm status` in scripts)")
     token = resolve_token(args, args.farm)
-    link = FarmLink(client_config(args, wait=True), token)
-    app = DashboardApp(link, args.farm, where=", ".join(args.connect or [DEFAULT_CONNECT]))
+    conf = client_config(args, wait=True)
+    link = FarmLink(conf, token)
+    app = DashboardApp(link, args.farm, where=", ".join(endpoints_of(conf, "connect")))
     app.run()
     return ExitStatus.SUCCESS
 

@@ -16,10 +16,10 @@ from typing import Any, TextIO
 from evofarm.common.errors import ConfigError
 from evofarm.exit_codes import ExitStatus
 from evofarm.zenoh_session import (
-    DEFAULT_CONNECT,
     DEFAULT_LISTEN,
     add_connection_flags,
     client_endpoints,
+    endpoints_of,
     make_config,
     open_session,
 )
@@ -133,12 +133,15 @@ class Progress:
 
 def _serve(args: argparse.Namespace, out: TextIO, mode: str, listen, connect, spawner=None,
            dashboard: bool = False) -> int:
+    """Serves a run. ``listen``/``connect`` are the flags (None: the configuration file's, or the defaults)."""
     from evofarm.logs import setup_logging
     from evofarm.server.service import FarmService, ServiceSettings
     from evofarm.worker.spawner import STOP_WAIT_S
 
     setup_logging()
-    conf = make_config(mode, connect, listen, args.zenoh_config)
+    conf = make_config(mode, connect, listen, args.zenoh_config,
+                       default_listen=[DEFAULT_LISTEN] if mode == "router" else None)
+    listen, connect = endpoints_of(conf, "listen"), endpoints_of(conf, "connect")
     # The session first: a port in use must not leave a run directory that holds no run.
     session = open_session(conf, "server")
     try:
@@ -240,8 +243,7 @@ def _embedded_dashboard(args, run, token: str, listen, thread):
 
 def cmd_server(args: argparse.Namespace, out: TextIO) -> int:
     mode = "client" if args.connect and not args.listen else "router"
-    listen = args.listen or ([DEFAULT_LISTEN] if mode == "router" else None)
-    return _serve(args, out, mode, listen, args.connect)
+    return _serve(args, out, mode, args.listen, args.connect)
 
 
 def cmd_run(args: argparse.Namespace, out: TextIO) -> int:
@@ -269,7 +271,7 @@ def cmd_worker(args: argparse.Namespace, out: TextIO) -> int:
     make_config("client", args.connect, None, args.zenoh_config)  # refuse a bad config before spawning
     if args.prefetch < 0:
         raise ConfigError("--prefetch", args.prefetch, "a whole number >= 0")
-    conn = {"connect": args.connect or [DEFAULT_CONNECT], "zenoh_config": args.zenoh_config, "ack_log": args.ack_log,
+    conn = {"connect": args.connect, "zenoh_config": args.zenoh_config, "ack_log": args.ack_log,
             "prefetch": args.prefetch}
     spawner = Spawner(conn, args.procs, args.farm, args.once, id_prefix=f"{socket.gethostname()}-{os.getpid()}")
     return run_spawner(spawner)
@@ -282,8 +284,9 @@ def cmd_router(args: argparse.Namespace, out: TextIO) -> int:
     from evofarm.logs import setup_logging
 
     setup_logging()
-    listen = args.listen or [DEFAULT_LISTEN]
-    conf = make_config("router", args.connect, listen, args.zenoh_config or args.zenoh_config_alias)
+    conf = make_config("router", args.connect, args.listen, args.zenoh_config or args.zenoh_config_alias,
+                       default_listen=[DEFAULT_LISTEN])
+    listen = endpoints_of(conf, "listen")
     session = open_session(conf, "router")
     stop = {"sig": None}
 

@@ -32,8 +32,12 @@ def add_connection_flags(parser: argparse.ArgumentParser, listen_default: str | 
 
 
 def make_config(mode: str, connect: list[str] | None = None, listen: list[str] | None = None,
-                config_file: Path | None = None) -> zenoh.Config:
+                config_file: Path | None = None, default_connect: list[str] | None = None,
+                default_listen: list[str] | None = None) -> zenoh.Config:
     """A Zenoh configuration for a router or a client.
+
+    Endpoints come from the flags (``connect``, ``listen``), else from the configuration file,
+    else from the defaults given (so a TLS file that names its ``tls/…`` endpoints is enough).
 
     Raises:
         ConfigError: the configuration file is missing or not valid JSON5, or an endpoint is bad.
@@ -59,6 +63,11 @@ def make_config(mode: str, connect: list[str] | None = None, listen: list[str] |
         settings["connect/retry"] = {"period_init_ms": 250, "period_max_ms": 1000, "period_increase_factor": 2}
     for key, value in settings.items():
         conf.insert_json5(key, json.dumps(value))
+    if config_file is not None:
+        connect = connect or ([] if _has_endpoints(conf, "connect/endpoints") else None)
+        listen = listen or ([] if _has_endpoints(conf, "listen/endpoints") else None)
+    connect = default_connect if connect is None else connect
+    listen = default_listen if listen is None else listen
     for key, endpoints in (("connect/endpoints", connect), ("listen/endpoints", listen)):
         if endpoints:
             for ep in endpoints:
@@ -66,6 +75,17 @@ def make_config(mode: str, connect: list[str] | None = None, listen: list[str] |
                     raise ConfigError("--" + key.split("/")[0], ep, "an endpoint such as tcp/HOST:PORT or tls/HOST:PORT")
             conf.insert_json5(key, json.dumps(list(endpoints)))
     return conf
+
+
+def endpoints_of(conf: zenoh.Config, what: str) -> list[str]:
+    """The ``connect`` or ``listen`` endpoints a configuration names (for messages to people)."""
+    value = json.loads(conf.get_json(f"{what}/endpoints"))
+    return value if isinstance(value, list) else []
+
+
+def _has_endpoints(conf: zenoh.Config, key: str) -> bool:
+    """Whether a loaded configuration names endpoints of its own (not Zenoh's built-in default)."""
+    return json.loads(conf.get_json(key)) != json.loads(zenoh.Config().get_json(key))
 
 
 def client_endpoints(listen: list[str] | None) -> list[str]:

@@ -68,7 +68,8 @@ class Worker:
         self.evaluations = 0
         self.unacked: dict[int, _Pending] = {}  # task id -> report not yet acknowledged
         self._turn = 0
-        self._pinger = session.declare_queryable(f"evofarm/*/ping/{worker_id}", self._on_ping)
+        # With --farm, only that farm's keys (an access-control list may allow no others).
+        self._pinger = session.declare_queryable(f"evofarm/{farm or '*'}/ping/{worker_id}", self._on_ping)
 
     # ---- liveness --------------------------------------------------------------------------
 

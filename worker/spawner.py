@@ -28,7 +28,7 @@ def child_main(conn: dict[str, Any], worker_id: str, farm: str | None, once: boo
     import sys
 
     from evofarm.logs import setup_logging
-    from evofarm.zenoh_session import make_config, open_session
+    from evofarm.zenoh_session import DEFAULT_CONNECT, make_config, open_session
 
     from .client import Worker
 
@@ -47,7 +47,7 @@ def child_main(conn: dict[str, Any], worker_id: str, farm: str | None, once: boo
     signal.signal(signal.SIGINT, stop)
     status = 1
     try:
-        conf = make_config("client", conn.get("connect"), None, conn.get("zenoh_config"))
+        conf = make_config("client", conn.get("connect"), None, conn.get("zenoh_config"), default_connect=[DEFAULT_CONNECT])
         session = open_session(conf, "worker")
         worker = Worker(session, worker_id, farm, once, ack_log=conn.get("ack_log"), prefetch=conn.get("prefetch", 1))
         status = worker.run(registered=registered.set)

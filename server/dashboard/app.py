@@ -22,8 +22,6 @@ from textual.message import Message
 from textual.screen import ModalScreen
 from textual.widgets import Button, Footer, Header, Label, OptionList, RichLog
 
-from evofarm.common.errors import EvofarmError
-
 from .widgets import CellDetails, FitnessCurves, PopulationGrid, Summary, WorkersTable
 
 STALE_S = 3.0  # no feed message for this long (6 periods) means the server is unreachable
@@ -148,6 +146,12 @@ class DashboardApp(App):
 
     @work(thread=True, exclusive=True, group="connect")
     def connect(self) -> None:
+        try:
+            self._connect()
+        except Exception as err:  # a bad configuration, a closed session: say it, never a traceback
+            self.call_from_thread(self._set_connection, f"cannot connect: {err}")
+
+    def _connect(self) -> None:
         link = self.link
         link.open()
         farm = self.farm
@@ -168,7 +172,10 @@ class DashboardApp(App):
 
     @work(thread=True, exclusive=True, group="connect")
     def _start_following(self, farm: str) -> None:
-        self._follow(farm)
+        try:
+            self._follow(farm)
+        except Exception as err:
+            self.call_from_thread(self._set_connection, f"cannot follow farm {farm}: {err}")
 
     def _follow(self, farm: str) -> None:
         self.farm = farm
@@ -180,7 +187,7 @@ class DashboardApp(App):
         """The status with the recent events (after a (re)connection or a gap in the feed)."""
         try:
             status = self.link.status(events_after=self.last_event)
-        except EvofarmError:
+        except Exception:  # no server right now, or the session is closing: the feed goes on
             return
         if status is not None:
             self.post_message(StatusArrived(status))
@@ -190,7 +197,7 @@ class DashboardApp(App):
         try:
             message = self.link.control(action, host)
             self.call_from_thread(self.notify, f"{action}: {message}")
-        except EvofarmError as err:
+        except Exception as err:  # refused, no server, or a closed session
             self.call_from_thread(self.notify, f"{action} refused: {err}", severity="error")
 
     # ---- state -------------------------------------------------------------------------------

@@ -85,10 +85,11 @@ def _probe(port: int):
 
 
 def farm_rate(spec: str, n: int, evaluations: int, worker_cmd: list[str] | None = None,
-              warmup: int | None = None, keep: Path | None = None) -> dict:
+              warmup: int | None = None, keep: Path | None = None, observers: list[list[str]] = ()) -> dict:
     """Evaluations per second through `evofarm server` + N worker processes, from status samples.
 
-    With ``keep``, the run directory is left there (to read what was evaluated)."""
+    With ``keep``, the run directory is left there (to read what was evaluated). ``observers``
+    are more commands (given ``--connect EP --farm bench``) that run meanwhile: dashboards."""
     port = free_port()
     tmp = Path(tempfile.mkdtemp(prefix="bench-farm-")) if keep is None else keep
     warmup = warmup if warmup is not None else max(n * 4, evaluations // 10)
@@ -99,6 +100,9 @@ def farm_rate(spec: str, n: int, evaluations: int, worker_cmd: list[str] | None 
     cmd = worker_cmd or [EVOFARM, "worker", "--procs", str(n)]
     workers = subprocess.Popen(cmd + ["--connect", f"tcp/127.0.0.1:{port}", "--farm", "bench"],
                                stdout=subprocess.DEVNULL, stderr=open(tmp / "workers.err", "w"), start_new_session=True)
+    watchers = [subprocess.Popen(cmd + ["--connect", f"tcp/127.0.0.1:{port}", "--farm", "bench"],
+                                 stdout=subprocess.DEVNULL, stderr=open(tmp / f"observer{i}.err", "w"),
+                                 start_new_session=True) for i, cmd in enumerate(observers)]
     session = _probe(port)
     try:
         def wait_for(count):
@@ -112,12 +116,12 @@ def farm_rate(spec: str, n: int, evaluations: int, worker_cmd: list[str] | None 
         return {"rate": (e2 - e1) / (t2 - t1), "window": (e1, e2), "run_dir": tmp / "run"}
     finally:
         session.close()
-        for p in (workers, server):
+        for p in (*watchers, workers, server):
             try:
                 os.killpg(p.pid, signal.SIGTERM)
             except ProcessLookupError:
                 pass
-        for p in (workers, server):
+        for p in (*watchers, workers, server):
             try:
                 p.wait(20)
             except subprocess.TimeoutExpired:

@@ -16,7 +16,7 @@ class FitnessCurves(Vertical):
     DEFAULT_CSS = """
     FitnessCurves { height: auto; }
     FitnessCurves Sparkline { height: 3; margin-bottom: 1; }
-    FitnessCurves Label { height: 1; }
+    FitnessCurves Label { height: 1; width: 1fr; }
     """
 
     def compose(self) -> ComposeResult:
@@ -35,9 +35,11 @@ class FitnessCurves(Vertical):
         self.query_one("#max", Sparkline).data = maxs
         self.query_one("#mean", Sparkline).data = means
         self.query_one("#rate", Sparkline).data = list(rates)
+        # Fixed-size labels: new text needs a redraw, not a layout pass.
         self.query_one("#max-label", Label).update(
-            f"max fitness over {last_t} tournaments: {maxs[-1]:.3f}" if maxs else "max fitness: no progress row yet")
+            f"max fitness over {last_t} tournaments: {maxs[-1]:.3f}" if maxs else "max fitness: no progress row yet",
+            layout=False)
         self.query_one("#mean-label", Label).update(
-            f"mean fitness: {means[-1]:.3f}" if means else "mean fitness")
+            f"mean fitness: {means[-1]:.3f}" if means else "mean fitness", layout=False)
         self.query_one("#rate-label", Label).update(
-            f"evaluations/s: {rates[-1]:.1f}" if rates else "evaluations/s")
+            f"evaluations/s: {rates[-1]:.1f}" if rates else "evaluations/s", layout=False)

@@ -31,6 +31,6 @@ class CellDetails(Static):
 
     def show(self, index: int, status: dict[str, Any] | None) -> None:
         if status is None or index >= len(status.get("cells") or ()):
-            self.update(Text("select a cell (arrows in the grid)", style="dim"))
+            self.update(Text("select a cell (arrows in the grid)", style="dim"), layout=False)
         else:
-            self.update(describe_cell(index, status))
+            self.update(describe_cell(index, status), layout=False)

@@ -52,7 +52,7 @@ class PopulationGrid(Widget, can_focus=True):
         Binding("left", "move(0, -1)", "left", show=False), Binding("right", "move(0, 1)", "right", show=False),
     ]
 
-    cells: reactive[list] = reactive(list, always_update=True, layout=True)
+    cells: reactive[list] = reactive(list, always_update=True)  # a redraw; the size follows `shape`
     """Each cell's status entry (id, state, fitness, parents, born, details), row-major."""
     shape: reactive[tuple] = reactive((7, 8), layout=True)
     """(rows, cols)."""

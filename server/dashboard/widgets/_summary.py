@@ -3,6 +3,7 @@ condition."""
 
 from __future__ import annotations
 
+from pathlib import PurePath
 from typing import Any
 
 from rich.text import Text
@@ -65,9 +66,9 @@ class Summary(Static):
         style = {"connected": "bold green", "connecting": "yellow"}.get(conn, "bold red")
         text.append(conn if conn in ("connected", "connecting") else conn.upper(), style=style)
         if s is None:
-            self.update(text)
+            self.update(text, layout=False)
             return
-        text.append(f"  farm {s['farm']}  ({s['experiment']})\n", style="bold")
+        text.append(f"  farm {s['farm']}  ({PurePath(s['experiment']).name})\n", style="bold")
         if s.get("finished"):
             text.append(f"finished: {s['finished']}\n", style="bold magenta")
         elif s.get("paused"):
@@ -85,4 +86,4 @@ class Summary(Static):
         text.append(f"workers {live} live, {lost} lost, {len(workers)} known   "
                     f"elapsed {fmt_duration(s['elapsed_s'])}\n")
         text.append(f"stop: {stop_progress(s, self._rate)}")
-        self.update(text)
+        self.update(text, layout=False)  # a fixed height (app.tcss): no layout pass per state

@@ -1,6 +1,6 @@
 """Provides the workers table: machine, id, state, task and frame, time since the last pong,
 evaluations done and mean evaluation time. Rows are keyed by worker id and only changed cells
-are rewritten, so hundreds of workers update cheaply."""
+are rewritten, and columns have fixed widths, so hundreds of workers update cheaply."""
 
 from __future__ import annotations
 
@@ -10,6 +10,8 @@ from rich.text import Text
 from textual.widgets import DataTable
 
 COLUMNS = ("machine", "worker", "state", "task", "frame", "pong s", "evals", "mean s")
+# Fixed widths: re-measuring auto-width columns as values change costs O(rows) per cell update.
+WIDTHS = (16, 24, 10, 7, 5, 6, 5, 6)  # fits the right-hand panel of a 160-column terminal
 STATE_STYLE = {"evaluating": "green", "idle": "yellow", "lost": "bold red", "gone": "dim"}
 
 
@@ -30,8 +32,8 @@ class WorkersTable(DataTable):
     def on_mount(self) -> None:
         self.cursor_type = "row"
         self.zebra_stripes = True
-        for name in COLUMNS:
-            self.add_column(name, key=name)
+        for name, width in zip(COLUMNS, WIDTHS):
+            self.add_column(name, key=name, width=width)
         self._rows: dict[str, tuple] = {}
         self._hosts: dict[str, str] = {}
 
@@ -48,7 +50,7 @@ class WorkersTable(DataTable):
             elif old != row:
                 for name, before, after in zip(COLUMNS, old, row):
                     if before != after:
-                        self.update_cell(key, name, after, update_width=True)
+                        self.update_cell(key, name, after)
             self._rows[key], self._hosts[key] = row, w["host"]
         for key in [k for k in self._rows if k not in seen]:
             self.remove_row(key)

@@ -1,0 +1,83 @@
+"""The deploy/ files: every Zenoh configuration loads, the compose file and the Kubernetes
+manifests have the expected shape (and the compose file validates where `docker compose`
+exists), the systemd units start the right commands, the image copies every package folder,
+and no project code uses pickle."""
+
+from __future__ import annotations
+
+import configparser
+import shutil
+import subprocess
+import tomllib
+from pathlib import Path
+
+import pytest
+import yaml
+import zenoh
+
+ROOT = Path(__file__).resolve().parent.parent
+DEPLOY = ROOT / "deploy"
+
+
+@pytest.mark.parametrize("path", sorted(DEPLOY.rglob("*.json5")), ids=lambda p: str(p.relative_to(DEPLOY)))
+def test_every_zenoh_configuration_loads(path):
+    conf = zenoh.Config.from_file(str(path))
+    mode = conf.get_json("mode")
+    assert mode in ('"router"', '"client"')
+    if "router" in path.parent.name:
+        assert conf.get_json("scouting/multicast/enabled") == "false", "no multicast scouting across a lab"
+
+
+def test_the_compose_file_has_a_router_a_server_with_a_volume_and_scalable_workers():
+    path = DEPLOY / "compose" / "compose.yaml"
+    doc = yaml.safe_load(path.read_text())
+    services = doc["services"]
+    assert {"router", "server", "worker"} <= set(services)
+    assert services["router"]["ports"] == ["7447:7447"]
+    assert any(v.startswith("runs:/runs") for v in services["server"]["volumes"])
+    assert "runs" in doc["volumes"]
+    assert "ports" not in services["worker"] and "container_name" not in services["worker"], "scalable"
+    for name in ("server", "worker"):
+        assert "tcp/router:7447" in services[name]["command"]
+    if shutil.which("docker") and subprocess.run(["docker", "compose", "version"], capture_output=True).returncode == 0:
+        done = subprocess.run(["docker", "compose", "-f", str(path), "config", "-q"], capture_output=True, text=True)
+        assert done.returncode == 0, done.stderr
+
+
+def test_the_kubernetes_manifests_parse_with_the_expected_kinds():
+    docs = [d for d in yaml.safe_load_all((DEPLOY / "kubernetes" / "evofarm.yaml").read_text()) if d]
+    kinds = sorted((d["kind"], d["metadata"]["name"]) for d in docs)
+    assert kinds == [("Deployment", "evofarm-router"), ("Deployment", "evofarm-worker"), ("Namespace", "evofarm"),
+                     ("Service", "evofarm-router"), ("StatefulSet", "evofarm-server")]
+    by_name = {(d["kind"], d["metadata"]["name"]): d for d in docs}
+    server = by_name["StatefulSet", "evofarm-server"]["spec"]
+    assert server["replicas"] == 1 and server["volumeClaimTemplates"][0]["metadata"]["name"] == "runs"
+    assert server["template"]["spec"]["containers"][0]["volumeMounts"][0]["mountPath"] == "/runs"
+    assert by_name["Deployment", "evofarm-router"]["spec"]["template"]["spec"]["containers"][0]["ports"][0]["containerPort"] == 7447
+    assert by_name["Service", "evofarm-router"]["spec"]["ports"][0]["port"] == 7447
+    worker_args = by_name["Deployment", "evofarm-worker"]["spec"]["template"]["spec"]["containers"][0]["args"]
+    assert worker_args[0] == "worker" and "tcp/evofarm-router:7447" in worker_args
+
+
+@pytest.mark.parametrize("unit,command", [("evofarm-server.service", "evofarm server"),
+                                          ("evofarm-worker.service", "evofarm worker --procs")])
+def test_the_systemd_units_start_the_farm(unit, command):
+    parser = configparser.ConfigParser(strict=False, interpolation=None)
+    parser.read(DEPLOY / "systemd" / unit)
+    assert {"Unit", "Service", "Install"} <= set(parser.sections())
+    assert command in parser["Service"]["ExecStart"]
+    assert parser["Service"]["KillSignal"] == "SIGTERM", "the clean stop: checkpoint, tasks handed back"
+
+
+def test_the_image_copies_every_package_folder():
+    folders = {p.split("/")[0] for p in tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["package-dir"].values()}
+    text = (DEPLOY / "container" / "Containerfile").read_text()
+    for folder in folders:
+        assert f"COPY {folder} ./{folder}" in text, f"the image misses {folder}/"
+
+
+def test_no_project_code_uses_pickle():
+    for folder in ("common", "robots", "worker", "server", "evofarm"):
+        for path in (ROOT / folder).rglob("*.py"):
+            text = path.read_text()
+            assert "import pickle" not in text and "from pickle" not in text, path
