@@ -62,12 +62,16 @@ def test_a_farm_runs_to_the_end_over_tls(tmp_path, procs, kind):
         assert done.returncode == 1 and "cannot open" in done.stderr
 
 
-def test_user_password_refuses_wrong_or_missing_credentials(tmp_path, procs):
-    etc = tmp_path / "etc"
-    make_certs(etc)
+def secured(procs, tmp_path, router_config: str):
+    """Certificates, a router with this configuration, and the server's and worker's client files."""
+    make_certs(tmp_path / "etc")
     port = free_port()
-    router(procs, tmp_path, "router/usrpwd.json5", port)
-    server_conf, worker_conf = deployed(tmp_path, "clients/server.json5"), deployed(tmp_path, "clients/worker.json5")
+    router(procs, tmp_path, router_config, port)
+    return port, deployed(tmp_path, "clients/server.json5"), deployed(tmp_path, "clients/worker.json5")
+
+
+def test_user_password_refuses_wrong_or_missing_credentials(tmp_path, procs):
+    port, server_conf, worker_conf = secured(procs, tmp_path, "router/usrpwd.json5")
     wrong = tmp_path / "wrong.json5"
     wrong.write_text(worker_conf.read_text().replace("change-me-worker", "not-the-password"))
     for conf in (wrong, deployed(tmp_path, "clients/tls.json5")):  # wrong password; none at all
@@ -93,11 +97,7 @@ def _session(conf_path, port):
 
 
 def test_the_acl_lets_a_worker_do_only_what_a_worker_does(tmp_path, procs):
-    etc = tmp_path / "etc"
-    make_certs(etc)
-    port = free_port()
-    router(procs, tmp_path, "router/acl.json5", port)
-    server_conf, worker_conf = deployed(tmp_path, "clients/server.json5"), deployed(tmp_path, "clients/worker.json5")
+    port, server_conf, worker_conf = secured(procs, tmp_path, "router/acl.json5")
     dash_conf = deployed(tmp_path, "clients/dashboard.json5")
     # A second farm the worker credentials have no rules for, and farm "lab" that runs long.
     run_farm(procs, tmp_path, port, server_conf, server_conf, farm="other", evaluations=100000)
