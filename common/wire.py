@@ -62,10 +62,14 @@ CONTROL_ACTIONS = ("pause", "resume", "drain", "undrain", "checkpoint", "stop")
 REPORT_OUTCOMES = ("result", "failed", "released")
 
 
-def encode(kind: str, **fields: Any) -> bytes:
-    """Packs a message of a known type (checked against its schema, so we never send garbage)."""
+def encode(kind: str, deep: bool = True, **fields: Any) -> bytes:
+    """Packs a message of a known type (checked against its schema, so we never send garbage).
+
+    ``deep=False`` checks the fields but not every nested value: for the server's hot replies,
+    whose nested values (a genome from its own population) it made and checked itself.
+    """
     msg = {"v": PROTOCOL, "type": kind, **fields}
-    _check(msg)
+    _check(msg, deep)
     return msgpack.packb(msg, use_bin_type=True)
 
 
@@ -104,7 +108,7 @@ def decode(data: bytes | None, expect: tuple[str, ...] | str | None = None) -> d
     return msg
 
 
-def _check(msg: Any) -> None:
+def _check(msg: Any, deep: bool = True) -> None:
     if not isinstance(msg, dict):
         raise ValidationError(f"message must be a map, got {type(msg).__name__}")
     if msg.get("v") != PROTOCOL:
@@ -123,7 +127,8 @@ def _check(msg: Any) -> None:
             continue
         if not _is(field_kind, msg[name]):
             raise ValidationError(f"{kind}.{name}: expected {field_kind}, got {_describe(msg[name])}")
-    _check_plain(msg, depth=0)
+    if deep:
+        _check_plain(msg, depth=0)
 
 
 def _is(kind: str, v: Any) -> bool:

@@ -234,7 +234,9 @@ class FarmService:
 
     def _reply(self, query: zenoh.Query, kind: str, **fields: Any) -> None:
         try:
-            query.reply(query.key_expr, wire.encode(kind, **fields))
+            # Tasks and acks are the hot path and hold only what the server made: fields checked,
+            # nested values not re-walked (the genome is its own, checked when it was made).
+            query.reply(query.key_expr, wire.encode(kind, deep=kind not in ("task", "ack"), **fields))
         except Exception as err:  # the querier gave up or left: nothing to do
             log.debug("reply to %s failed: %s", query.key_expr, err)
 

@@ -60,3 +60,12 @@ def test_deep_nesting_is_refused():
 def test_a_message_of_another_type_is_refused_where_it_does_not_belong():
     with pytest.raises(ValidationError, match="not one of"):
         wire.decode(wire.encode("none"), "get_task")
+
+
+def test_a_shallow_encode_still_checks_the_fields():
+    """The server's hot replies skip the walk over nested values, never the schema."""
+    with pytest.raises(ValidationError):
+        wire.encode("ack", deep=False, task_id="1", status="applied")
+    with pytest.raises(ValidationError):
+        wire.encode("ack", deep=False, task_id=1)
+    assert wire.decode(wire.encode("ack", deep=False, task_id=1, status="applied"), "ack")["task_id"] == 1

@@ -1,9 +1,9 @@
 """Benchmarks of the farm (SPEC 10), measured side by side in one run.
 
-  efficiency  real DARwIn-OP evaluations: the farm with N local workers; then the very genomes
-              it evaluated (read from its journal) evaluated by N in-process loops (the ideal)
-              and by a concurrent.futures process pool, generation by generation of grid-size
-              batches (what a user would write instead)
+  efficiency  real DARwIn-OP evaluations, in rounds: the farm with N local workers; then the
+              very genomes it evaluated (read from its journal) evaluated by N in-process loops
+              (the limit) and by a concurrent.futures process pool, generation by generation of
+              grid-size batches (what a user would write instead); median ratio over rounds
   synthetic   10 ms and no-op evaluations through the real server and Zenoh: efficiency and
               task round trips per second
   capacity    hundreds of simulated workers whose evaluation returns at once: round trips per
@@ -168,23 +168,31 @@ def pool_on(spec: str, n: int, genomes, generation: int) -> float:
 
 
 def cmd_efficiency(args) -> None:
+    """Rounds of farm, limit and pool back to back on the genomes that round's farm evaluated:
+    each ratio compares runs minutes apart at most (this machine's speed drifts over minutes);
+    the median over rounds is reported with every round's numbers."""
     for spec in args.experiments:
-        keep = Path(tempfile.mkdtemp(prefix="bench-eff-"))
-        try:
-            got = farm_rate(spec, args.workers, args.evaluations, warmup=args.workers * 2, keep=keep)
-            genomes = evaluated_genomes(got["run_dir"], got["window"])
-        finally:
-            shutil.rmtree(keep, ignore_errors=True)
         exp = _load(spec)
-        ideal_rate = pool = 0.0
-        for _ in range(args.rounds):  # alternate, keep the best: this machine's speed drifts
-            ideal_rate = max(ideal_rate, ideal_on(spec, args.workers, genomes))
-            pool = max(pool, pool_on(spec, args.workers, genomes, exp.evolution.rows * exp.evolution.cols))
-        farm = got["rate"]
+        rounds = []
+        for _ in range(args.rounds):
+            keep = Path(tempfile.mkdtemp(prefix="bench-eff-"))
+            try:
+                got = farm_rate(spec, args.workers, args.evaluations, warmup=args.workers * 2, keep=keep)
+                genomes = evaluated_genomes(got["run_dir"], got["window"])
+            finally:
+                shutil.rmtree(keep, ignore_errors=True)
+            ideal_rate = ideal_on(spec, args.workers, genomes)
+            pool = pool_on(spec, args.workers, genomes, exp.evolution.rows * exp.evolution.cols)
+            rounds.append({"farm": got["rate"], "ideal": ideal_rate, "pool": pool})
+        over_ideal = sorted(r["farm"] / r["ideal"] for r in rounds)
+        over_pool = sorted(r["farm"] / r["pool"] for r in rounds)
         print(json.dumps({
-            "experiment": spec, "workers": args.workers, "evaluations": len(genomes),
-            "ideal_per_s": round(ideal_rate, 2), "farm_per_s": round(farm, 2), "pool_per_s": round(pool, 2),
-            "farm_over_ideal": round(farm / ideal_rate, 3), "farm_over_pool": round(farm / pool, 3),
+            "experiment": spec, "workers": args.workers, "evaluations": args.evaluations,
+            "rounds": [{k: round(v, 2) for k, v in r.items()} for r in rounds],
+            "farm_over_ideal_median": round(statistics.median(over_ideal), 3),
+            "farm_over_ideal_range": [round(over_ideal[0], 3), round(over_ideal[-1], 3)],
+            "farm_over_pool_median": round(statistics.median(over_pool), 3),
+            "farm_over_pool_range": [round(over_pool[0], 3), round(over_pool[-1], 3)],
         }), flush=True)
 
 
@@ -367,7 +375,7 @@ def main(argv=None) -> None:
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--evaluations", type=int, default=600)
     p.add_argument("--experiments", nargs="+", default=["darwin-e16"])
-    p.add_argument("--rounds", type=int, default=3, help="alternating runs of the ideal and the pool")
+    p.add_argument("--rounds", type=int, default=3, help="rounds of farm, limit and pool, back to back")
     p.set_defaults(func=cmd_efficiency)
     p = sub.add_parser("synthetic")
     p.add_argument("--workers", type=int, default=2)
