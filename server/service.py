@@ -91,6 +91,7 @@ class FarmService:
         self._events_seen = 0
         self.started_wall = time.time()
         self.control_token = control_token
+        self.session_id = secrets.token_hex(4)
         self.stop_reason: str | None = None  # set by a "stop" control
         self._feed = None
         self._last_feed = 0.0
@@ -284,7 +285,9 @@ class FarmService:
         self._reply(query, "experiment", hash=self.experiment.hash, toml=self.experiment_toml)
 
     def _status(self, now: float, events_after: int = 0) -> dict[str, Any]:
-        return self.scheduler.status(now, self.farm, self.experiment.source, events_after)
+        status = self.scheduler.status(now, self.farm, self.experiment.source, events_after)
+        status["server_session"] = self.session_id  # events are numbered per server session
+        return status
 
     def _on_status(self, query: zenoh.Query, now: float) -> None:
         msg = wire.decode(self._payload(query), "get_status")

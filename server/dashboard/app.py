@@ -107,6 +107,8 @@ class DashboardApp(App):
         self.status: dict[str, Any] | None = None
         self.last_feed: float | None = None
         self.last_event = 0  # number of the last event shown
+        self.shown_events: deque = deque(maxlen=2000)  # their texts (what the log holds)
+        self.server_session: str | None = None
         self.samples: deque = deque()  # (monotonic time, evaluations) for the rate
         self.rates: deque = deque(maxlen=120)
         self.updates = 0
@@ -253,11 +255,15 @@ class DashboardApp(App):
     def _show_events(self, status: dict[str, Any]) -> None:
         events = status.get("events") or []
         log = self.query_one("#events", RichLog)
+        session = status.get("server_session")
+        if session != self.server_session:  # a new server session numbers its events from 1 again
+            self.server_session, self.last_event = session, 0
         if events and events[0][0] > self.last_event + 1 and self.last_event and self.link is not None:
             self.fetch_full()  # the feed skipped some: ask for them
         for number, wall, text in events:
             if number > self.last_event:
                 log.write(Text(f"{time.strftime('%H:%M:%S', time.localtime(wall))} {text}"))
+                self.shown_events.append(text)
                 self.last_event = number
 
     def on_population_grid_selected(self, message: PopulationGrid.Selected) -> None:

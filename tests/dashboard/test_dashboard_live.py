@@ -68,7 +68,8 @@ def test_dashboard_follows_pauses_resumes_and_survives_a_server_restart(tmp_path
             procs.append(again)
             state["server"] = again
             await until(pilot, lambda: app.query_one(Summary).connection == "connected"
-                        and "resumed at" in str(app.status.get("events")), 60, "reconnection")
+                        and any("resumed at" in text for text in app.shown_events), 60,
+                        "reconnection, and the new server's events in the log")
             await pilot.press("q")
 
     asyncio.run(scenario())
