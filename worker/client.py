@@ -13,7 +13,6 @@ from __future__ import annotations
 import logging
 import os
 import socket
-import threading
 import time
 import tomllib
 from collections import deque
@@ -206,20 +205,21 @@ class Worker:
                 ready.append(extra)
         waiting: list[_Pending] = []
         while not self.stopping:
-            for p in [p for p in waiting if p.answered.is_set()]:
+            self._poll_reports()
+            for p in [p for p in waiting if p.answered]:
                 waiting.remove(p)
                 if p.next is not None:
                     ready.append(p.next)
             if not ready:
                 if not waiting:
                     break
-                waiting[0].answered.wait(GET_TIMEOUT_S)
+                self._take(waiting[0], until="answered")
                 continue
             pending = self._evaluate_and_report(farm, ready.popleft())
             if pending.report["next"]:
                 waiting.append(pending)
         for p in waiting:  # stopping: tasks still coming are handed back like the ones held
-            p.answered.wait(GET_TIMEOUT_S)
+            self._take(p, until="answered")
             if p.next is not None:
                 ready.append(p.next)
         for t in ready:
@@ -260,40 +260,57 @@ class Worker:
         return pending
 
     def _send(self, pending: "_Pending") -> None:
-        """Sends a report without waiting. Replies (Zenoh threads): the next task at once, then the
-        acknowledgement once the result is on the server's disk. A report whose query ends
-        without an acknowledgement is sent again by `_settle`."""
+        """Sends a report without waiting. Its replies (the next task at once, then the
+        acknowledgement once the result is on the server's disk) wait in the query's channel
+        until `_take` reads them on this thread: a channel costs ~0.4 ms less CPU per report
+        than a callback handler, which starts a thread per query (measured, zenoh-python 1.10).
+        A report whose query ends without an acknowledgement is sent again by `_settle`."""
         payload = wire.encode("report", **pending.report)
-        pending.answered.clear()
-        pending.done.clear()
-
-        def on_reply(reply: zenoh.Reply) -> None:
-            if reply.ok is None:
-                return
-            try:
-                msg = wire.decode(reply.ok.payload.to_bytes(), ("task", "ack", "error"))
-            except ValidationError as err:
-                log.warning("worker %s: invalid reply to a report ignored: %s", self.id, err)
-                return
-            if msg["type"] == "task":
-                pending.next = msg
-            elif msg["type"] == "ack":
-                self._acked(pending, msg)
-            else:
-                log.warning("worker %s: server refused a report: %s", self.id, msg["error"])
-                self._acked(pending, {"status": "refused"})  # retrying the same bytes cannot help
-            pending.answered.set()
-
-        def on_done() -> None:
-            pending.answered.set()
-            pending.done.set()
-
+        pending.answered = pending.ended = False
         try:
-            self.session.get(f"evofarm/{pending.farm}/result", zenoh.handlers.Callback(on_reply, on_done),
-                             payload=payload, timeout=GET_TIMEOUT_S, consolidation=zenoh.ConsolidationMode.NONE)
+            pending.replies = self.session.get(
+                f"evofarm/{pending.farm}/result", zenoh.handlers.FifoChannel(4), payload=payload,
+                timeout=GET_TIMEOUT_S, consolidation=zenoh.ConsolidationMode.NONE)
         except Exception as err:
             log.debug("report failed to send: %s", err)
-            on_done()
+            pending.replies, pending.answered, pending.ended = None, True, True
+
+    def _poll_reports(self) -> None:
+        """Reads, without waiting, whatever replies have arrived for the reports in flight."""
+        for pending in list(self.unacked.values()):
+            self._take(pending)
+
+    def _take(self, pending: "_Pending", until: str = "now") -> None:
+        """Handles a report's replies: those there ("now"), or waits until the next task or the
+        acknowledgement has come ("answered"), or until the query has ended ("ended")."""
+        while not pending.ended:
+            if until == "answered" and pending.answered:
+                return
+            try:
+                reply = pending.replies.try_recv() if until == "now" else pending.replies.recv()
+            except Exception:  # the channel is closed: the query is over
+                pending.replies, pending.answered, pending.ended = None, True, True
+                return
+            if reply is None:
+                return
+            self._on_report_reply(pending, reply)
+
+    def _on_report_reply(self, pending: "_Pending", reply: zenoh.Reply) -> None:
+        if reply.ok is None:
+            return  # an error reply (timeout): the end of the query follows
+        try:
+            msg = wire.decode(reply.ok.payload.to_bytes(), ("task", "ack", "error"))
+        except ValidationError as err:
+            log.warning("worker %s: invalid reply to a report ignored: %s", self.id, err)
+            return
+        if msg["type"] == "task":
+            pending.next = msg
+        elif msg["type"] == "ack":
+            self._acked(pending, msg)
+        else:
+            log.warning("worker %s: server refused a report: %s", self.id, msg["error"])
+            self._acked(pending, {"status": "refused"})  # retrying the same bytes cannot help
+        pending.answered = True
 
     def _acked(self, pending: "_Pending", ack: dict[str, Any]) -> None:
         self.unacked.pop(pending.report["task_id"], None)
@@ -322,7 +339,7 @@ class Worker:
                     self.unacked.pop(q.report["task_id"], None)
                 return
             for q in waiting:
-                q.done.wait(GET_TIMEOUT_S)  # let a query in flight end (ack, or no answer)
+                self._take(q, until="ended")  # let a query in flight end (ack, or no answer)
                 if not q.acked and q.report["task_id"] in self.unacked:
                     time.sleep(delay)  # the server is away: back off before asking again
                     delay = min(delay * 2, 2.0)
@@ -357,14 +374,15 @@ class Worker:
 
 
 class _Pending:
-    """A report in flight: its replies arrive on Zenoh threads."""
+    """A report and its query's reply channel (read by the worker's own thread)."""
 
     def __init__(self, farm: str, individual: int, report: dict[str, Any]):
         self.farm, self.individual, self.report = farm, individual, report
         self.next: dict[str, Any] | None = None
         self.acked = False
-        self.answered = threading.Event()  # the next task, an ack, or the end of the query
-        self.done = threading.Event()  # the end of the query
+        self.replies = None  # the query's channel while it runs
+        self.answered = False  # the next task, an ack, or the end of the query has come
+        self.ended = True  # no query in flight
 
 
 def _plain(d: dict[str, Any]) -> dict[str, Any]:
