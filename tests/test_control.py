@@ -64,12 +64,15 @@ def test_a_drained_machine_finishes_its_task_and_gets_no_more(tmp_path, procs):
     probe = Probe(port)
     try:
         probe.wait_status("d", lambda s: s["evaluations"] >= 1, 90, "a first evaluation")
-        assert control(port, "drain", host, *token).returncode == 0
+        done = control(port, "drain", host, *token)
+        assert done.returncode == 0, done.stderr
         status = probe.wait_status("d", lambda s: s["in_flight"] == 0, 30, "the drained worker's task done")
         assert status["drained"] == [host]
         time.sleep(2.0)
-        assert probe.status("d")["evaluations"] == status["evaluations"], "no new task for a drained machine"
-        assert control(port, "undrain", host, *token).returncode == 0
+        later = probe.status("d")
+        assert later["evaluations"] == status["evaluations"], f"no new task for a drained machine: {later}"
+        done = control(port, "undrain", host, *token)
+        assert done.returncode == 0, done.stderr
         probe.wait_status("d", lambda s: s["evaluations"] > status["evaluations"], 60, "work after undrain")
     finally:
         probe.close()

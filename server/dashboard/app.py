@@ -15,6 +15,7 @@ from typing import Any
 
 from rich.text import Text
 from textual import work
+from textual.worker import get_current_worker
 from textual.app import App, ComposeResult
 from textual.binding import Binding
 from textual.containers import Horizontal, Vertical
@@ -137,6 +138,7 @@ class DashboardApp(App):
         self.query_one("#grid", PopulationGrid).border_title = "population"
         self.query_one("#details", CellDetails).show(0, None)
         self.query_one("#grid", PopulationGrid).focus()
+        self.mounted_at = time.monotonic()
         if self.link is not None:
             self.query_one("#summary", Summary).connection = f"connecting to {self.where}".strip()
             self.set_interval(1.0, self._check_stale)
@@ -155,7 +157,7 @@ class DashboardApp(App):
 
     def _connect(self) -> None:
         link = self.link
-        link.open()
+        link.open(give_up=lambda: get_current_worker().is_cancelled)
         farm = self.farm
         while farm is None:
             farms = link.farms()
@@ -182,6 +184,7 @@ class DashboardApp(App):
     def _follow(self, farm: str) -> None:
         self.farm = farm
         self.call_from_thread(self._set_title, farm)
+        self.call_from_thread(self._set_connection, f"waiting for farm {farm}'s server")
         self.link.watch(farm, lambda s: self.post_message(StatusArrived(s)), lambda up: self.post_message(Presence(up)))
 
     @work(thread=True, exclusive=True, group="full")
@@ -222,8 +225,13 @@ class DashboardApp(App):
         self.sub_title = f"farm {farm}"
 
     def _check_stale(self) -> None:
-        if self.last_feed is not None and time.monotonic() - self.last_feed > STALE_S:
-            summary = self.query_one("#summary", Summary)
+        summary = self.query_one("#summary", Summary)
+        if self.last_feed is None:  # never heard from the farm yet
+            if summary.connection.startswith("connecting") and time.monotonic() - self.mounted_at > STALE_S:
+                summary.connection = (f"unreachable: no router accepts us at {self.where} "
+                                      "(retrying; check the address and any credentials)")
+            return
+        if time.monotonic() - self.last_feed > STALE_S:
             if summary.connection == "connected":
                 summary.connection = (f"disconnected: no state from the server for "
                                       f"{time.monotonic() - self.last_feed:.0f} s (reconnecting)")

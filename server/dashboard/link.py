@@ -21,6 +21,7 @@ from evofarm.common.errors import EvofarmError, ValidationError
 log = logging.getLogger("evofarm.dashboard")
 
 QUERY_TIMEOUT_S = 5.0
+OPEN_ATTEMPT_S = 2.0  # one attempt to reach the router (then again, until the user quits)
 
 
 class FarmLink:
@@ -38,11 +39,32 @@ class FarmLink:
         self._entities: list[Any] = []
         self.invalid = 0  # feed messages refused by validation
 
-    def open(self) -> None:
-        """Opens the session (waits for the router: clients retry until it is there)."""
+    def open(self, give_up: Callable[[], bool] | None = None) -> None:
+        """Opens the session. With ``give_up``, tries again every few seconds until the router
+        accepts it or ``give_up()`` says to stop (a dashboard quit while waiting must not hang);
+        without, once, as the configuration says (`evofarm status` and `control` fail fast).
+
+        Raises:
+            EvofarmError: the session cannot be opened (and, with ``give_up``, it said to stop).
+        """
+        import json
+
         from evofarm.zenoh_session import open_session
 
-        self.session = open_session(self.conf, "dashboard")
+        if give_up is None:
+            self.session = open_session(self.conf, "dashboard")
+            return
+        # One attempt at a time, so the wait can be abandoned; once open, the session itself
+        # reconnects after a router restart (connect/retry).
+        self.conf.insert_json5("connect/timeout_ms", json.dumps(int(OPEN_ATTEMPT_S * 1000)))
+        self.conf.insert_json5("connect/exit_on_failure", "true")
+        while True:
+            try:
+                self.session = open_session(self.conf, "dashboard")
+                return
+            except EvofarmError as err:
+                if "Unable to connect" not in str(err) or give_up():
+                    raise
 
     def farms(self) -> list[str]:
         """Farms whose server is on the router now."""

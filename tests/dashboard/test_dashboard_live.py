@@ -96,3 +96,17 @@ def test_with_several_farms_and_no_farm_given_the_user_picks_one(tmp_path, procs
             assert not app.status["paused"]
 
     asyncio.run(scenario())
+
+
+def test_with_no_router_it_says_unreachable_and_keeps_trying():
+    port = free_port()  # nothing listens there
+    app = dashboard(port, farm="nowhere")
+
+    async def scenario():
+        async with app.run_test(size=(160, 50)) as pilot:
+            await until(pilot, lambda: "unreachable" in app.query_one(Summary).connection, 10, "unreachable")
+            assert endpoint(port) in app.query_one(Summary).connection
+            await pilot.press("q")
+
+    asyncio.run(scenario())
+    assert not app.is_running
