@@ -38,11 +38,13 @@ def add_parsers(sub) -> None:
 
 def resolve_token(args: argparse.Namespace, farm: str | None) -> str | None:
     """--token, else the run directory's control.token (given, or runs/<farm> here)."""
+    from evofarm.server.run_store import RunStore
+
     if args.token:
         return args.token
     candidates = [args.run_dir] if args.run_dir is not None else ([Path("runs") / farm] if farm else [])
     for run_dir in candidates:
-        path = Path(run_dir) / "control.token"
+        path = RunStore(run_dir).token_file
         if path.is_file():
             try:
                 return path.read_text().strip() or None
@@ -62,6 +64,14 @@ def client_config(args: argparse.Namespace, wait: bool):
     return conf
 
 
+def check_farm_flag(args: argparse.Namespace) -> None:
+    """A --farm is a name, never a key pattern (``*`` would reach every farm)."""
+    from evofarm.server.runner import check_farm_name
+
+    if args.farm is not None:
+        check_farm_name(args.farm)
+
+
 def one_farm(link, farm: str | None) -> str:
     """The farm named, or the only one on the router."""
     if farm is not None:
@@ -77,10 +87,7 @@ def one_farm(link, farm: str | None) -> str:
 def cmd_dashboard(args: argparse.Namespace, out: TextIO) -> int:
     from evofarm.server.dashboard.app import DashboardApp
     from evofarm.server.dashboard.link import FarmLink
-    from evofarm.server.runner import check_farm_name
-
-    if args.farm is not None:
-        check_farm_name(args.farm)
+    check_farm_flag(args)
     if not (out.isatty() and sys.stdin.isatty()):
         raise EvofarmError("the dashboard needs a terminal (use `evofarm status` in scripts)")
     token = resolve_token(args, args.farm)
@@ -94,9 +101,10 @@ def cmd_dashboard(args: argparse.Namespace, out: TextIO) -> int:
 def cmd_control(args: argparse.Namespace, out: TextIO) -> int:
     from evofarm.server.dashboard.link import FarmLink
 
+    check_farm_flag(args)
     if args.action in ("drain", "undrain") and not args.host:
         raise ConfigError("HOST", None, f"the machine to {args.action} (a host name from `evofarm status`)")
-    link = FarmLink(client_config(args, wait=False))
+    link = FarmLink(client_config(args, wait=False), what="control command")
     link.open()
     try:
         link.farm = one_farm(link, args.farm)

@@ -309,10 +309,11 @@ def cmd_router(args: argparse.Namespace, out: TextIO) -> int:
 
 
 def cmd_status(args: argparse.Namespace, out: TextIO) -> int:
-    from evofarm.dashboard_commands import client_config, one_farm
+    from evofarm.dashboard_commands import check_farm_flag, client_config, one_farm
     from evofarm.server.dashboard.link import FarmLink
 
-    link = FarmLink(client_config(args, wait=False))
+    check_farm_flag(args)
+    link = FarmLink(client_config(args, wait=False), what="status command")
     link.open()
     try:
         link.farm = one_farm(link, args.farm)

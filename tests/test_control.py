@@ -109,3 +109,10 @@ def test_the_state_feed_is_sent_only_while_someone_listens(tmp_path, procs):
         assert status["farm"] == "f" and len(status["cells"]) == 56 and status["events"]
     finally:
         probe.close()
+
+
+def test_a_farm_pattern_is_refused_before_anything_is_sent():
+    for command in (["control", "pause"], ["status"]):
+        done = subprocess.run([EVOFARM, *command, "--farm", "*", "--connect", endpoint(free_port())],
+                              capture_output=True, text=True, timeout=30, stdin=subprocess.DEVNULL)
+        assert done.returncode == 2 and "--farm" in done.stderr and "Traceback" not in done.stderr

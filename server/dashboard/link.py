@@ -30,10 +30,11 @@ class FarmLink:
     Args:
         conf: a client configuration (the connection flags' `make_config`).
         token: the run's control token (None: the dashboard only watches).
+        what: who opens it, for error messages.
     """
 
-    def __init__(self, conf: zenoh.Config, token: str | None = None):
-        self.conf, self.token = conf, token
+    def __init__(self, conf: zenoh.Config, token: str | None = None, what: str = "dashboard"):
+        self.conf, self.token, self.what = conf, token, what
         self.session: zenoh.Session | None = None
         self.farm: str | None = None
         self._entities: list[Any] = []
@@ -52,7 +53,7 @@ class FarmLink:
         from evofarm.zenoh_session import open_session
 
         if give_up is None:
-            self.session = open_session(self.conf, "dashboard")
+            self.session = open_session(self.conf, self.what)
             return
         # One attempt at a time, so the wait can be abandoned; once open, the session itself
         # reconnects after a router restart (connect/retry).
@@ -60,7 +61,7 @@ class FarmLink:
         self.conf.insert_json5("connect/exit_on_failure", "true")
         while True:
             try:
-                self.session = open_session(self.conf, "dashboard")
+                self.session = open_session(self.conf, self.what)
                 return
             except EvofarmError as err:
                 if "Unable to connect" not in str(err) or give_up():

@@ -11,7 +11,7 @@ import time
 
 import pytest
 
-from ..farm_helpers import EVOFARM, SLOW, endpoint, experiment_file, free_port, server, workers
+from ..farm_helpers import EVOFARM, endpoint, experiment_file, free_port, server, workers
 
 pytestmark = pytest.mark.farm
 
