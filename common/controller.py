@@ -9,6 +9,8 @@ servo's range, ``lo + (o + 1) / 2 * (hi - lo)``. The CPG input neuron is fed wit
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .experiment import Experiment
@@ -37,9 +39,10 @@ class NetworkController:
         self.in_index = np.array([sensor_names.index(n) for n in inputs], dtype=np.intp)
         in_lo = np.array([robot.input_range(n)[0] for n in inputs])
         in_hi = np.array([robot.input_range(n)[1] for n in inputs])
-        self.in_lo, self.in_scale = in_lo, 2.0 / (in_hi - in_lo)
-        self.in_slots = np.array([i for i, n in enumerate(c.inputs) if n != CPG], dtype=np.intp)
-        self.cpg_in = c.inputs.index(CPG) if CPG in c.inputs else None
+        # (s - lo) / (hi - lo) * 2 - 1 as s * scale + offset; two arrays (not scalars) for the clip.
+        self.in_scale = 2.0 / (in_hi - in_lo)
+        self.in_offset = -in_lo * self.in_scale - 1.0
+        self._one, self._minus_one = np.ones(len(inputs)), -np.ones(len(inputs))
         self.cpg_out = c.outputs.index(CPG) if CPG in c.outputs else None
 
         servo_outputs = [n for n in c.outputs if n != CPG]
@@ -48,29 +51,42 @@ class NetworkController:
         self.out_slots = np.array([i for i, n in enumerate(c.outputs) if n != CPG], dtype=np.intp)
         out_lo = np.array([robot.servo_range[n][0] for n in servo_outputs])
         out_hi = np.array([robot.servo_range[n][1] for n in servo_outputs])
-        self.out_lo, self.out_half = out_lo, (out_hi - out_lo) / 2.0
+        self.out_half = (out_hi - out_lo) / 2.0
+        self.out_mid = out_lo + self.out_half  # o in [-1, 1] maps to mid + o * half
 
         p_init = np.full(len(c.outputs), 0.5)  # the cpg output rests at o_sinus = 0
         start = np.array([self.pose[n] for n in servo_outputs])
         p_init[self.out_slots] = (start - out_lo) / (out_hi - out_lo)
         self.network = experiment.shape.decode(values, p_init)
-        self._x = np.zeros(len(c.inputs))
-        self.last_inputs = self._x
+        # The network takes the sensors first and the CPG last, so that `act` writes the scaled
+        # sensors into its input vector as one slice (the presets list the CPG last already).
+        order = [i for i, n in enumerate(c.inputs) if n != CPG] + [i for i, n in enumerate(c.inputs) if n == CPG]
+        if order != list(range(len(order))):
+            self.network.reorder_inputs(np.array(order, dtype=np.intp))
+        self._in_order = np.argsort(order)
+        self._sensor_in = self.network.inputs[: len(inputs)]
+        self.cpg_slot = len(inputs) if CPG in c.inputs else None
         self.last_outputs = self.network.outputs()
 
-    def reset(self) -> None:
-        self.network.reset()
-        self.last_outputs = self.network.outputs()
+    @property
+    def last_inputs(self) -> np.ndarray:
+        """The inputs of the last step, in the experiment's order."""
+        return self.network.inputs[self._in_order]
 
     def act(self, frame: int, sensors: np.ndarray) -> np.ndarray:
-        """Advances the network one frame; returns the targets of the driven servos (rad)."""
-        x = self._x
-        x[self.in_slots] = (sensors[self.in_index] - self.in_lo) * self.in_scale - 1.0
-        np.minimum(x, 1.0, out=x)  # np.clip's Python wrapper costs ~10x these two ufuncs
-        np.maximum(x, -1.0, out=x)
-        if self.cpg_in is not None:
-            phase = self.last_outputs[self.cpg_out] if self.cpg_out is not None else 0.0
-            x[self.cpg_in] = np.sin(frame * CPG_RATE + phase)
-        o = self.network.step(x)
-        self.last_inputs, self.last_outputs = x, o
-        return self.out_lo + (o[self.out_slots] + 1.0) * self.out_half
+        """Advances the network one frame; returns the targets of the driven servos (rad).
+
+        Per frame numpy's call overhead is the cost, not the arithmetic: few calls, in place,
+        array operands rather than scalars (measured ~2x cheaper per call at these sizes)."""
+        x = sensors[self.in_index]
+        x *= self.in_scale
+        x += self.in_offset
+        np.minimum(x, self._one, out=self._sensor_in)  # np.clip's Python wrapper costs ~10x these
+        np.maximum(self._sensor_in, self._minus_one, out=self._sensor_in)
+        if self.cpg_slot is not None:
+            phase = float(self.last_outputs[self.cpg_out]) if self.cpg_out is not None else 0.0
+            self.network.inputs[self.cpg_slot] = math.sin(frame * CPG_RATE + phase)
+        o = self.last_outputs = self.network.step()
+        t = (o[self.out_slots] if self.cpg_out is not None else o) * self.out_half
+        t += self.out_mid
+        return t

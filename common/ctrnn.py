@@ -120,20 +120,37 @@ class CTRNN:
         # One matrix [w | v] times one vector [tanh(y + theta), inputs]: one product per frame.
         self._wv = np.hstack([self.w, self.v])
         self._zi = np.zeros(n + self.v.shape[1])
+        self._firing = self._zi[:n]
+        self.inputs = self._zi[n:]  # the next step's inputs; a caller may fill them in place
+        self._y_out, self._theta_out = self.y[n - n_out :], self.theta[n - n_out :]
+        self._out = np.empty(n_out)
+        self._dy = np.empty(n)
+
+    def reorder_inputs(self, order: np.ndarray) -> None:
+        """Makes input slot k the former input ``order[k]`` (a caller that fills `inputs` in
+        place may want its sensors contiguous)."""
+        self.v = self.v[:, order]
+        self._wv = np.hstack([self.w, self.v])
 
     def reset(self) -> None:
         self.y[:] = 0.0
 
     def outputs(self) -> np.ndarray:
         """Output activations ``tanh(y_i + theta_i)`` in [-1, 1] for the current state."""
-        return np.tanh(self.y[-self.n_out :] + self.theta[-self.n_out :])
+        return np.tanh(self._y_out + self._theta_out)
 
-    def step(self, inputs: np.ndarray) -> np.ndarray:
-        """Advances one Euler step with the given (already scaled) inputs; returns the outputs."""
-        n = len(self.y)
-        zi = self._zi
-        np.add(self.y, self.theta, out=zi[:n])
-        np.tanh(zi[:n], out=zi[:n])
-        zi[n:] = inputs
-        self.y += self.rate * (self._wv @ zi - self.y)
-        return self.outputs()
+    def step(self, inputs: np.ndarray | None = None) -> np.ndarray:
+        """Advances one Euler step with the given (already scaled) inputs, or with `inputs` as
+        filled in place when None; returns the outputs (a buffer the next step overwrites)."""
+        if inputs is not None:
+            self.inputs[:] = inputs
+        firing, y = self._firing, self.y
+        np.add(y, self.theta, out=firing)
+        np.tanh(firing, out=firing)
+        dy = np.dot(self._wv, self._zi, out=self._dy)  # np.dot: a third of `@`'s cost at this size
+        dy -= y
+        dy *= self.rate
+        y += dy
+        out = self._out
+        np.add(self._y_out, self._theta_out, out=out)
+        return np.tanh(out, out=out)

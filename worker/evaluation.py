@@ -143,46 +143,49 @@ class Evaluator:
         frames = exp.simulation.frames
         n_servo = len(world.servos)
         positions = np.empty((frames + 1, 3))
-        angles = np.empty((frames + 1, n_servo))
-        extra = np.empty((frames + 1, 6 + len(exp.controller.inputs) + len(exp.controller.outputs))) if trace else None
-        targets = np.array([ctrl.pose[n] for n in world.servos])
-        driven = ctrl.driven_index
+        obs = world.observations(frames + 1)  # per frame: servo angles, accelerometer, gyroscope
+        extra = np.empty((frames + 1, len(exp.controller.inputs) + len(exp.controller.outputs))) if trace else None
+        # Joint targets in the world's joint order; the network drives some (or all) of them.
+        joint_targets = np.array([ctrl.pose[world.servos[k]] for k in world.movable])
+        slots = np.searchsorted(world.movable, ctrl.driven_index)
+        direct = np.array_equal(slots, np.arange(len(joint_targets)))  # the network drives every joint
+        act, drive, step, sense, check = ctrl.act, world.drive, world.step_frame, world.sense, term.check
 
-        reading = world.start(ctrl.pose, slope)
-        x0, y0 = reading.origin[0], reading.origin[1]
-        positions[0], angles[0] = reading.origin, reading.angles
+        world.start(ctrl.pose, slope)
+        o = positions[0] = sense(obs[0], first=True)
+        x0, y0 = o[0], o[1]
         if extra is not None:
-            extra[0] = np.concatenate([reading.accel, reading.gyro, np.zeros(len(exp.controller.inputs)), ctrl.last_outputs])
-        sensors = np.concatenate([reading.angles, reading.accel, reading.gyro])
+            extra[0] = np.concatenate([np.zeros(len(exp.controller.inputs)), ctrl.last_outputs])
         reason, n = fit.TIME_LIMIT, frames
         with np.errstate(over="ignore", invalid="ignore"):  # non-finite values are caught here, as errors
             for i in range(1, frames + 1):
-                targets[driven] = ctrl.act(i - 1, sensors)
-                if not math.isfinite(ctrl.last_outputs.sum()):
-                    raise SimulationError(f"non-finite network output at frame {i}")
-                world.command(targets)
-                world.step_frame(push if i <= push_frames else None)
-                reading = world.read()
-                o = reading.origin
-                positions[i], angles[i] = o, reading.angles
-                sensors[:n_servo], sensors[n_servo : n_servo + 3], sensors[n_servo + 3 :] = (
-                    reading.angles, reading.accel, reading.gyro)
-                # A NaN/inf in the physics reaches the base at once; angles are checked in the fitness.
-                if not math.isfinite(o[0] + o[1] + o[2] + sum(reading.accel) + sum(reading.gyro)):
-                    raise SimulationError(f"non-finite simulation state at frame {i}")
+                targets = act(i - 1, obs[i - 1])
+                if direct:
+                    drive(targets.tolist())
+                else:
+                    joint_targets[slots] = targets
+                    drive(joint_targets.tolist())
+                step(push if i <= push_frames else None)
+                o = positions[i] = sense(obs[i])
+                # A NaN anywhere (a network output, hence a target, or the physics) reaches the
+                # base within the frame (measured); outputs are tanh, so never infinite.
+                if not math.isfinite(o[0] + o[1] + o[2]):
+                    what = "network output" if not np.isfinite(ctrl.last_outputs).all() else "simulation state"
+                    raise SimulationError(f"non-finite {what} at frame {i}")
                 if extra is not None:
-                    extra[i] = np.concatenate([reading.accel, reading.gyro, ctrl.last_inputs, ctrl.last_outputs])
+                    extra[i] = np.concatenate([ctrl.last_inputs, ctrl.last_outputs])
                 if progress is not None:
                     progress(i)
-                end = term.check(i, o[0], o[1], o[2], x0, y0)
+                end = check(i, o[0], o[1], o[2], x0, y0)
                 if end is not None:
                     reason, n = end, i
                     break
+        angles = obs[:, :n_servo]
         result = fit.score(
             exp.fitness.version,
             positions[: n + 1],
             np.degrees(angles[: n + 1, world.knees]),
-            angles[: n + 1, driven],
+            angles[: n + 1, ctrl.driven_index],
             reason,
             exp.simulation.frame_s,
         )
@@ -190,7 +193,7 @@ class Evaluator:
             raise SimulationError("non-finite fitness (a servo angle went non-finite)")
         tr = None
         if extra is not None:
-            tr = self._trace(positions[: n + 1], angles[: n + 1], extra[: n + 1])
+            tr = self._trace(positions[: n + 1], angles[: n + 1], np.hstack([obs[: n + 1, n_servo:], extra[: n + 1]]))
         return result, tr
 
     def _trace(self, positions, angles, extra) -> Trace:

@@ -16,7 +16,6 @@ from __future__ import annotations
 import math
 import os
 import tempfile
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -48,14 +47,6 @@ SETTLE_S = 2.0  # simulated seconds a placed robot stands before its state is sa
 
 class SimulationError(RuntimeError):
     """The simulation produced non-finite numbers or failed."""
-
-
-@dataclass
-class Reading:
-    angles: np.ndarray  # servo angles, rad, in model order
-    origin: tuple[float, float, float]  # torso link frame origin, world, m
-    accel: tuple[float, float, float]  # specific force in the torso frame, m/s^2
-    gyro: tuple[float, float, float]  # angular rate in the torso frame, rad/s
 
 
 class RobotWorld:
@@ -92,7 +83,12 @@ class RobotWorld:
         # Servos that are joints in this model (the others are rigid at their pose).
         self.movable = np.array([i for i, n in enumerate(self.servos) if n not in self.fixed], dtype=np.intp)
         self.joints = [self.link_of[self.servos[i]] for i in self.movable]
-        self._angles = np.array([self.fixed.get(n, 0.0) for n in self.servos])
+        n_servo = len(self.servos)
+        # An observation row: every servo angle (rad, model order; rigid ones at their angle),
+        # then the accelerometer (m/s^2) and the gyroscope (rad/s), torso frame.
+        self._rest_row = np.array([self.fixed.get(n, 0.0) for n in self.servos] + [0.0] * 6)
+        # What `sense` writes, in one assignment: the joints' angles, then the IMU's six values.
+        self._sensed = np.concatenate([self.movable, np.arange(n_servo, n_servo + 6)]).astype(np.intp)
         self.knees = np.array([self._index[n] for n in darwin_op.KNEES], dtype=np.intp)
         fig = darwin_op.figures()
         self.max_torque = [fig["joints"][self.servos[i]]["max_torque"] for i in self.movable]
@@ -149,8 +145,13 @@ class RobotWorld:
 
     # ---- setting up ------------------------------------------------------------------------
 
-    def start(self, pose: dict[str, float], slope_deg: float = 0.0) -> Reading:
-        """Puts the robot at rest in ``pose`` with its soles on the ground; returns frame 0's reading.
+    def observations(self, rows: int) -> np.ndarray:
+        """Rows for `sense` to fill (rigid servos' angles filled in already)."""
+        return np.tile(self._rest_row, (rows, 1))
+
+    def start(self, pose: dict[str, float], slope_deg: float = 0.0) -> None:
+        """Puts the robot at rest in ``pose`` with its soles on the ground (`sense` then reads
+        frame 0 with ``first=True``).
 
         The first time a pose is asked for, the robot is placed and the world saved; later
         calls restore that state (bodies, velocities, contacts). Gravity and motor commands
@@ -167,7 +168,6 @@ class RobotWorld:
         self._gravity = (GRAVITY * math.sin(th), 0.0, -GRAVITY * math.cos(th))
         p.setGravity(*self._gravity, physicsClientId=self.cid)
         self.command([pose[n] for n in self.servos])
-        return self.read(first=True)
 
     def _place(self, pose: dict[str, float]) -> None:
         cid, r = self.cid, self.robot
@@ -194,7 +194,7 @@ class RobotWorld:
         for _ in range(int(round(SETTLE_S / self.settings.frame_s))):
             self.step_frame()
         # Put the settled robot's position (the torso link frame's origin) at x = y = 0.
-        origin = self.read(first=True).origin
+        origin = self.sense(self.observations(1)[0], first=True)
         com, orn = p.getBasePositionAndOrientation(r, physicsClientId=cid)
         p.resetBasePositionAndOrientation(r, [com[0] - origin[0], com[1] - origin[1], com[2]], orn, physicsClientId=cid)
 
@@ -202,8 +202,12 @@ class RobotWorld:
 
     def command(self, targets) -> None:
         """Position targets (rad) for every servo, in model order (rigid ones are ignored)."""
+        self.drive(np.asarray(targets)[self.movable])
+
+    def drive(self, targets: np.ndarray) -> None:
+        """Position targets (rad), one per joint of `movable`, in that order (the per-frame call)."""
         p.setJointMotorControlArray(
-            self.robot, self.joints, p.POSITION_CONTROL, targetPositions=np.asarray(targets)[self.movable],
+            self.robot, self.joints, p.POSITION_CONTROL, targetPositions=targets,
             forces=self.max_torque, positionGains=self.gains, physicsClientId=self.cid,
         )
 
@@ -215,15 +219,15 @@ class RobotWorld:
                 p.applyExternalForce(self.robot, -1, push, com, p.WORLD_FRAME, physicsClientId=self.cid)
             p.stepSimulation(physicsClientId=self.cid)
 
-    def read(self, first: bool = False) -> Reading:
-        """Servo angles, the robot's position and the IMU after the last frame.
+    def sense(self, row: np.ndarray, first: bool = False) -> tuple[float, float, float]:
+        """Writes the servo angles and the IMU after the last frame into an observation row
+        (see `observations`); returns the robot's position.
 
         Three-vector arithmetic is plain floats: per frame it is cheaper than numpy's call
         overhead (this runs 640 times per evaluation, next to the physics).
         """
         cid, r = self.cid, self.robot
-        angles = self._angles.copy()
-        angles[self.movable] = [s[0] for s in p.getJointStates(r, self.joints, physicsClientId=cid)]
+        values = [s[0] for s in p.getJointStates(r, self.joints, physicsClientId=cid)]
         (cx, cy, cz), orn = p.getBasePositionAndOrientation(r, physicsClientId=cid)
         (lx, ly, lz), (wx, wy, wz) = p.getBaseVelocity(r, physicsClientId=cid)
         m = p.getMatrixFromQuaternion(orn)
@@ -245,9 +249,10 @@ class RobotWorld:
             vp = self._v_prev
             ax, ay, az = (v[0] - vp[0]) * k - gx, (v[1] - vp[1]) * k - gy, (v[2] - vp[2]) * k - gz
         self._v_prev = v
-        accel = (r00 * ax + r10 * ay + r20 * az, r01 * ax + r11 * ay + r21 * az, r02 * ax + r12 * ay + r22 * az)
-        gyro = (r00 * wx + r10 * wy + r20 * wz, r01 * wx + r11 * wy + r21 * wz, r02 * wx + r12 * wy + r22 * wz)
-        return Reading(angles, origin, accel, gyro)
+        values += (r00 * ax + r10 * ay + r20 * az, r01 * ax + r11 * ay + r21 * az, r02 * ax + r12 * ay + r22 * az,
+                   r00 * wx + r10 * wy + r20 * wz, r01 * wx + r11 * wy + r21 * wz, r02 * wx + r12 * wy + r22 * wz)
+        row[self._sensed] = values
+        return origin
 
 
 def _matmul(a, b):

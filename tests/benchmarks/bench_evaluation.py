@@ -3,8 +3,10 @@
 Full = sensing, CTRNN, servo commands, termination checks and fitness, 640 frames (a genome
 whose network holds the initial pose, under an experiment without early termination, so both
 runs simulate the same standing robot for all 640 frames). Raw = restore, command the pose
-once, step the same number of sub-steps: no sensing, no network (the limit). Runs alternate
-and the best of each is kept (the machine is noisy); the ratio is what to compare.
+once, step the same number of sub-steps: no sensing, no network (the limit). Runs alternate in
+turn; this virtual machine's speed changes from one run to the next (identical runs gave ratios
+of 0.93 and 1.36), so the full evaluation's own physics steps are timed too: full / its own
+physics is a ratio measured within one run, which such drift cannot bias.
 
 Run: .venv/bin/python -m tests.benchmarks.bench_evaluation [--repeats N] [--experiment NAME]
 """
@@ -12,6 +14,7 @@ Run: .venv/bin/python -m tests.benchmarks.bench_evaluation [--repeats N] [--expe
 from __future__ import annotations
 
 import argparse
+import statistics
 import time
 from dataclasses import replace
 
@@ -30,7 +33,7 @@ def standing_genome(exp) -> np.ndarray:
 
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=7)
+    parser.add_argument("--repeats", type=int, default=15)
     parser.add_argument("--experiment", default="darwin-e16")
     args = parser.parse_args(argv)
     exp = load_experiment(args.experiment, catalog())
@@ -41,30 +44,46 @@ def main(argv=None) -> None:
     frames = exp.simulation.frames
     ev.evaluate(values)  # places the robot and saves its state
 
+    clock = time.perf_counter
+    physics = [0.0]  # time inside the full evaluation's physics steps
+    step_frame = world.step_frame
+
+    def timed_step(push=None):
+        t0 = clock()
+        step_frame(push)
+        physics[0] += clock() - t0
+
     def raw() -> float:
-        t0 = time.perf_counter()
+        t0 = clock()
         world.start(pose)
         for _ in range(frames):
-            world.step_frame()
-        return time.perf_counter() - t0
+            step_frame()
+        return clock() - t0
 
-    def full() -> float:
-        t0 = time.perf_counter()
-        result = ev.evaluate(values)
+    def full() -> tuple[float, float]:
+        physics[0] = 0.0
+        world.step_frame = timed_step
+        t0 = clock()
+        try:
+            result = ev.evaluate(values)
+        finally:
+            world.step_frame = step_frame
         assert result.components[0].N == frames
-        return time.perf_counter() - t0
+        return clock() - t0, physics[0]
 
-    best_raw = best_full = float("inf")
-    for _ in range(args.repeats):
-        best_raw = min(best_raw, raw())
-        best_full = min(best_full, full())
+    runs = [(raw(), *full()) for _ in range(args.repeats)]  # alternating, so drift hits both alike
+    over_raw = sorted(f / r for r, f, _ in runs)
+    over_own = sorted(f / ph for _, f, ph in runs)
+    best_raw, best_full = min(r for r, _, _ in runs), min(f for _, f, _ in runs)
     sim_s = frames * exp.simulation.frame_s
     s = exp.simulation
     print(f"{args.experiment}, {frames} frames of {s.frame_s * 1000:g} ms, {s.substeps} sub-steps, "
-          f"{s.solver_iterations} solver iterations, best of {args.repeats}")
-    print(f"raw physics      {best_raw * 1000:7.1f} ms")
-    print(f"full evaluation  {best_full * 1000:7.1f} ms")
-    print(f"ratio full/raw   {best_full / best_raw:7.3f}")
+          f"{s.solver_iterations} solver iterations, {args.repeats} alternating runs")
+    print(f"raw physics        {best_raw * 1000:7.1f} ms (best)")
+    print(f"full evaluation    {best_full * 1000:7.1f} ms (best)")
+    print(f"ratio full/raw     {statistics.median(over_raw):7.3f} median ({over_raw[0]:.3f}-{over_raw[-1]:.3f}); "
+          f"{best_full / best_raw:.3f} of the bests")
+    print(f"ratio full/its own physics {statistics.median(over_own):.3f} median ({over_own[0]:.3f}-{over_own[-1]:.3f})")
     print(f"evaluations/s per core {1 / best_full:.2f}; real-time factor {sim_s / best_full:.1f}x")
 
 
