@@ -98,10 +98,13 @@ class RunStore:
                 f"{wall_time_s:.3f}",
             ])
 
-    def best(self, ind: Individual, tournaments: int, evaluations: int) -> None:
-        """Writes best.json and appends the new best to bests.jsonl (the history of bests)."""
-        record = individual_record(ind, tournaments, evaluations)
+    def best(self, record: dict[str, Any]) -> None:
+        """Writes best.json (an `individual_record`). The journal is the truth: the server writes
+        this file at most once a second and at checkpoints, and a resumed run writes it again."""
         write_atomic(self.path / "best.json", json.dumps(record, indent=1) + "\n")
+
+    def new_best(self, record: dict[str, Any]) -> None:
+        """Appends a new best to bests.jsonl, the history of bests (one line each, no fsync)."""
         with open(self.path / "bests.jsonl", "a") as f:
             f.write(json.dumps(record) + "\n")
 

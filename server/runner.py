@@ -14,7 +14,7 @@ from evofarm.common.errors import ConfigError
 from evofarm.common.experiment import Experiment
 from evofarm.common.mutation import ConservativeGaussMutator
 
-from .run_store import RunStore
+from .run_store import RunStore, individual_record
 from .scheduler import Scheduler
 from .selection import STRATEGIES
 from .stop import StopCondition
@@ -199,7 +199,7 @@ def resume_run(run_dir: Path, farm: str | None = None, max_evaluations: int | No
             store.progress(row, elapsed)
     scheduler.history = store.progress_rows()
     if strategy.best is not None:
-        store.best(strategy.best, strategy.tournaments, strategy.evaluations)
+        store.best(individual_record(strategy.best, strategy.tournaments, strategy.evaluations))
     notes = state.notes + [
         f"resumed at {strategy.tournaments} tournaments, {strategy.evaluations} evaluations ({done.results} "
         f"results replayed from the journal after {'a checkpoint' if checkpoint_state else 'the start'})"]

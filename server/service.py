@@ -30,7 +30,7 @@ from evofarm.common.errors import ValidationError
 from evofarm.common.experiment import Experiment
 from evofarm.common import wire
 
-from .run_store import RunStore
+from .run_store import RunStore, individual_record
 from .scheduler import ReportOutcome, Scheduler, Task
 
 log = logging.getLogger("evofarm.server")
@@ -45,6 +45,7 @@ class ServiceSettings:
     batch: int = 64  # messages handled per journal fsync, at most
     feed_interval_s: float = 0.5  # the state feed's period (bounded whatever the number of dashboards)
     feed_events: int = 20  # events carried by each feed message (a dashboard that misses more asks)
+    best_interval_s: float = 1.0  # best.json is rewritten at most this often (and at checkpoints)
 
 
 def keys(farm: str) -> dict[str, str]:
@@ -95,6 +96,8 @@ class FarmService:
         self.stop_reason: str | None = None  # set by a "stop" control
         self._feed = None
         self._last_feed = 0.0
+        self._best_record: dict[str, Any] | None = None  # a new best not yet in best.json
+        self._last_best_write = 0.0
 
     # ---- Zenoh edges: enqueue only --------------------------------------------------------
 
@@ -146,6 +149,7 @@ class FarmService:
             "counters": dict(s.counters),
         })
         self._last_checkpoint = s.strategy.tournaments
+        self._write_best(now)
         s.event(now, f"checkpoint written at {s.strategy.tournaments} tournaments")
         self._flush_events()
 
@@ -341,6 +345,8 @@ class FarmService:
             self._ping_all()
             if self.scheduler.expire(now):
                 self._serve_waiting(now)
+        if now - self._last_best_write >= self.settings.best_interval_s:
+            self._write_best(now)
         if now - self._last_feed >= self.settings.feed_interval_s:
             self._last_feed = now
             self._publish_state(now)
@@ -415,7 +421,15 @@ class FarmService:
         for row in tell.progress:
             self.store.progress(row, s.elapsed(now))
         if tell.new_best and s.strategy.best is not None:
-            self.store.best(s.strategy.best, s.strategy.tournaments, s.strategy.evaluations)
+            self._best_record = individual_record(s.strategy.best, s.strategy.tournaments, s.strategy.evaluations)
+            self.store.new_best(self._best_record)
+
+    def _write_best(self, now: float) -> None:
+        """best.json, if a new best came since it was written (early in a run bests come in
+        bursts: a file replaced and fsynced per new best cost ~8 % of a no-op farm's time)."""
+        if self._best_record is not None:
+            self.store.best(self._best_record)
+            self._best_record, self._last_best_write = None, now
 
     def _flush_events(self) -> None:
         events = self.scheduler.events
