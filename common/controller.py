@@ -39,10 +39,7 @@ class NetworkController:
         self.in_index = np.array([sensor_names.index(n) for n in inputs], dtype=np.intp)
         in_lo = np.array([robot.input_range(n)[0] for n in inputs])
         in_hi = np.array([robot.input_range(n)[1] for n in inputs])
-        # (s - lo) / (hi - lo) * 2 - 1 as s * scale + offset; two arrays (not scalars) for the clip.
-        self.in_scale = 2.0 / (in_hi - in_lo)
-        self.in_offset = -in_lo * self.in_scale - 1.0
-        self._one, self._minus_one = np.ones(len(inputs)), -np.ones(len(inputs))
+        self.in_lo, self.in_hi, self.in_scale = in_lo, in_hi, 2.0 / (in_hi - in_lo)
         self.cpg_out = c.outputs.index(CPG) if CPG in c.outputs else None
 
         servo_outputs = [n for n in c.outputs if n != CPG]
@@ -58,31 +55,38 @@ class NetworkController:
         start = np.array([self.pose[n] for n in servo_outputs])
         p_init[self.out_slots] = (start - out_lo) / (out_hi - out_lo)
         self.network = experiment.shape.decode(values, p_init)
-        # The network takes the sensors first and the CPG last, so that `act` writes the scaled
-        # sensors into its input vector as one slice (the presets list the CPG last already).
-        order = [i for i, n in enumerate(c.inputs) if n != CPG] + [i for i, n in enumerate(c.inputs) if n == CPG]
-        if order != list(range(len(order))):
-            self.network.reorder_inputs(np.array(order, dtype=np.intp))
-        self._in_order = np.argsort(order)
-        self._sensor_in = self.network.inputs[: len(inputs)]
-        self.cpg_slot = len(inputs) if CPG in c.inputs else None
+        # Each input neuron's scaling, (s - lo) * scale - 1, is folded into the weights:
+        # V x = (V scale) s + V (-lo scale - 1), the last term a constant input of 1. The network
+        # then reads the sensors themselves, clipped to their ranges (the same as clipping the
+        # scaled value to [-1, 1]), as one slice: sensors, then the CPG, then the constant.
+        self._sensor_slots = [i for i, n in enumerate(c.inputs) if n != CPG]
+        self._cpg_in = c.inputs.index(CPG) if CPG in c.inputs else None
+        v, k = self.network.v, len(inputs)
+        folded = v[:, self._sensor_slots] * self.in_scale
+        constant = v[:, self._sensor_slots] @ (-in_lo * self.in_scale - 1.0)
+        cpg = v[:, [self._cpg_in]] if self._cpg_in is not None else np.zeros((len(v), 0))
+        self.network.set_input_weights(np.hstack([folded, cpg, constant[:, None]]))
+        self.network.inputs[-1] = 1.0
+        self._sensor_in = self.network.inputs[:k]
+        self.cpg_slot = k if self._cpg_in is not None else None
         self.last_outputs = self.network.outputs()
 
     @property
     def last_inputs(self) -> np.ndarray:
-        """The inputs of the last step, in the experiment's order."""
-        return self.network.inputs[self._in_order]
+        """The input neurons' values of the last step (scaled onto [-1, 1]), in the experiment's order."""
+        out = np.empty(len(self._sensor_slots) + (self._cpg_in is not None))
+        out[self._sensor_slots] = (self._sensor_in - self.in_lo) * self.in_scale - 1.0
+        if self._cpg_in is not None:
+            out[self._cpg_in] = self.network.inputs[self.cpg_slot]
+        return out
 
     def act(self, frame: int, sensors: np.ndarray) -> np.ndarray:
         """Advances the network one frame; returns the targets of the driven servos (rad).
 
         Per frame numpy's call overhead is the cost, not the arithmetic: few calls, in place,
         array operands rather than scalars (measured ~2x cheaper per call at these sizes)."""
-        x = sensors[self.in_index]
-        x *= self.in_scale
-        x += self.in_offset
-        np.minimum(x, self._one, out=self._sensor_in)  # np.clip's Python wrapper costs ~10x these
-        np.maximum(self._sensor_in, self._minus_one, out=self._sensor_in)
+        np.minimum(sensors[self.in_index], self.in_hi, out=self._sensor_in)  # np.clip's wrapper costs ~10x
+        np.maximum(self._sensor_in, self.in_lo, out=self._sensor_in)
         if self.cpg_slot is not None:
             phase = float(self.last_outputs[self.cpg_out]) if self.cpg_out is not None else 0.0
             self.network.inputs[self.cpg_slot] = math.sin(frame * CPG_RATE + phase)

@@ -115,42 +115,47 @@ class CTRNN:
         self.w = np.asarray(w, dtype=np.float64)
         self.v = np.asarray(v, dtype=np.float64)
         self.n_out = n_out
-        n = len(self.theta)
-        self.y = np.zeros(n)
+        self.y = np.zeros(len(self.theta))
+        self.set_input_weights(self.v)
+
+    def set_input_weights(self, v: np.ndarray) -> None:
+        """Replaces the input weights, one column per input (their number may change: a caller
+        may fold its own scaling of the inputs into them, with a constant input)."""
+        self.v = np.asarray(v, dtype=np.float64)
+        n = len(self.y)
         # One matrix [w | v] times one vector [tanh(y + theta), inputs]: one product per frame.
         self._wv = np.hstack([self.w, self.v])
         self._zi = np.zeros(n + self.v.shape[1])
-        self._firing = self._zi[:n]
+        self._firing = self._zi[:n]  # tanh(y + theta) of the current state; its tail is the outputs
         self.inputs = self._zi[n:]  # the next step's inputs; a caller may fill them in place
-        self._y_out, self._theta_out = self.y[n - n_out :], self.theta[n - n_out :]
-        self._out = np.empty(n_out)
         self._dy = np.empty(n)
+        self._out = self._firing[n - self.n_out :]
+        self.set_state(self.y.copy())
 
-    def reorder_inputs(self, order: np.ndarray) -> None:
-        """Makes input slot k the former input ``order[k]`` (a caller that fills `inputs` in
-        place may want its sensors contiguous)."""
-        self.v = self.v[:, order]
-        self._wv = np.hstack([self.w, self.v])
+    def set_state(self, y) -> None:
+        """Sets the neurons' state ``y`` (hidden then output order)."""
+        self.y[:] = y
+        np.add(self.y, self.theta, out=self._firing)
+        np.tanh(self._firing, out=self._firing)
 
     def reset(self) -> None:
-        self.y[:] = 0.0
+        self.set_state(0.0)
 
     def outputs(self) -> np.ndarray:
         """Output activations ``tanh(y_i + theta_i)`` in [-1, 1] for the current state."""
-        return np.tanh(self._y_out + self._theta_out)
+        return self._out.copy()
 
     def step(self, inputs: np.ndarray | None = None) -> np.ndarray:
         """Advances one Euler step with the given (already scaled) inputs, or with `inputs` as
-        filled in place when None; returns the outputs (a buffer the next step overwrites)."""
+        filled in place when None; returns the outputs (a view the next step overwrites)."""
         if inputs is not None:
             self.inputs[:] = inputs
-        firing, y = self._firing, self.y
-        np.add(y, self.theta, out=firing)
-        np.tanh(firing, out=firing)
+        y, firing = self.y, self._firing
         dy = np.dot(self._wv, self._zi, out=self._dy)  # np.dot: a third of `@`'s cost at this size
         dy -= y
         dy *= self.rate
         y += dy
-        out = self._out
-        np.add(self._y_out, self._theta_out, out=out)
-        return np.tanh(out, out=out)
+        # The new state's firing: the next step's recurrent input, and (its tail) the outputs.
+        np.add(y, self.theta, out=firing)
+        np.tanh(firing, out=firing)
+        return self._out

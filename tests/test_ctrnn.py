@@ -50,7 +50,7 @@ def test_euler_step_matches_the_formula_by_hand():
     s = CTRNNShape(1, 1, 1)
     values = np.array([2.0, 4.0, 0.3, 0.5, -1.0, 1.5, 2.0, -0.7])
     net = s.decode(values, np.array([0.5]))  # output bias atanh(0) = 0
-    net.y[:] = [0.2, -0.1]
+    net.set_state([0.2, -0.1])
     i = 0.8
     z_h, z_o = np.tanh(0.2 + 0.3), np.tanh(-0.1 + 0.0)
     dy_h = (-0.2 + 1.5 * z_h + 2.0 * z_o + 0.5 * i) / 2.0

@@ -142,7 +142,7 @@ class Evaluator:
         ctrl = NetworkController(exp, self.robot, np.asarray(values, dtype=np.float64))
         frames = exp.simulation.frames
         n_servo = len(world.servos)
-        positions = np.empty((frames + 1, 3))
+        path = []  # the robot's position per frame (tuples: appending is cheaper than a numpy row)
         obs = world.observations(frames + 1)  # per frame: servo angles, accelerometer, gyroscope
         extra = np.empty((frames + 1, len(exp.controller.inputs) + len(exp.controller.outputs))) if trace else None
         # Joint targets in the world's joint order; the network drives some (or all) of them.
@@ -152,7 +152,8 @@ class Evaluator:
         act, drive, step, sense, check = ctrl.act, world.drive, world.step_frame, world.sense, term.check
 
         world.start(ctrl.pose, slope)
-        o = positions[0] = sense(obs[0], first=True)
+        o = sense(obs[0], first=True)
+        path.append(o)
         x0, y0 = o[0], o[1]
         if extra is not None:
             extra[0] = np.concatenate([np.zeros(len(exp.controller.inputs)), ctrl.last_outputs])
@@ -166,7 +167,8 @@ class Evaluator:
                     joint_targets[slots] = targets
                     drive(joint_targets.tolist())
                 step(push if i <= push_frames else None)
-                o = positions[i] = sense(obs[i])
+                o = sense(obs[i])
+                path.append(o)
                 # A NaN anywhere (a network output, hence a target, or the physics) reaches the
                 # base within the frame (measured); outputs are tanh, so never infinite.
                 if not math.isfinite(o[0] + o[1] + o[2]):
@@ -180,7 +182,7 @@ class Evaluator:
                 if end is not None:
                     reason, n = end, i
                     break
-        angles = obs[:, :n_servo]
+        angles, positions = obs[:, :n_servo], np.array(path)
         result = fit.score(
             exp.fitness.version,
             positions[: n + 1],
