@@ -8,8 +8,13 @@
               task round trips per second
   capacity    hundreds of simulated workers whose evaluation returns at once: round trips per
               second and dispatch latency (median, p99)
+  cost        where the CPU goes: CPU time per result of the server's and one worker's
+              threads (from /proc), with no-op or N ms evaluations
+  generations what waiting for generations can cost at most: the last evaluations of a run
+              directory timed one by one, then the schedule of N workers taking the next one
+              when free (the limit) against generations of grid size (the pool), no noise
 
-Run: .venv/bin/python -m tests.benchmarks.bench_farm efficiency|synthetic|capacity [options]
+Run: .venv/bin/python -m tests.benchmarks.bench_farm efficiency|synthetic|capacity|cost|generations [options]
 """
 
 from __future__ import annotations
@@ -261,11 +266,22 @@ def _synthetic_ideal(n: int, eval_ms: float, seconds: float = 5.0) -> float:
 
 
 def cmd_synthetic(args) -> None:
-    ideal10 = _synthetic_ideal(args.workers, 10.0)
-    farm10 = farm_rate("darwin-e16", args.workers, 1000, _synthetic_fleet_cmd(args.workers, 10.0))["rate"]
-    noop = farm_rate("darwin-e16", args.workers, 20000, _synthetic_fleet_cmd(args.workers, 0.0), warmup=2000)["rate"]
-    print(json.dumps({"workers": args.workers, "ideal_10ms_per_s": round(ideal10, 1), "farm_10ms_per_s": round(farm10, 1),
-                      "efficiency_10ms": round(farm10 / ideal10, 3), "noop_round_trips_per_s": round(noop, 1)}))
+    """Rounds of: the ideal (busy loops in N processes), the farm with 10 ms evaluations, the
+    farm with no-op ones; the efficiency is the median of the rounds' farm/ideal ratios (this
+    machine's speed drifts over minutes: an ideal measured once gave 118/s and 200/s an hour apart)."""
+    rounds = []
+    for _ in range(args.rounds):
+        ideal10 = _synthetic_ideal(args.workers, 10.0)
+        farm10 = farm_rate("darwin-e16", args.workers, 1000, _synthetic_fleet_cmd(args.workers, 10.0))["rate"]
+        noop = farm_rate("darwin-e16", args.workers, 20000, _synthetic_fleet_cmd(args.workers, 0.0), warmup=2000)["rate"]
+        rounds.append({"ideal_10ms_per_s": round(ideal10, 1), "farm_10ms_per_s": round(farm10, 1),
+                       "noop_round_trips_per_s": round(noop, 1)})
+    eff = sorted(r["farm_10ms_per_s"] / r["ideal_10ms_per_s"] for r in rounds)
+    noops = sorted(r["noop_round_trips_per_s"] for r in rounds)
+    print(json.dumps({"workers": args.workers, "rounds": rounds,
+                      "efficiency_10ms_median": round(statistics.median(eff), 3),
+                      "efficiency_10ms_range": [round(eff[0], 3), round(eff[-1], 3)],
+                      "noop_round_trips_per_s_median": statistics.median(noops)}))
 
 
 # ---- capacity ----------------------------------------------------------------------------------------
@@ -368,6 +384,101 @@ def cmd_capacity(args) -> None:
     }))
 
 
+# ---- cost ----------------------------------------------------------------------------------------
+
+
+def _thread_cpu(pid: int) -> dict[str, float]:
+    """CPU seconds per thread name of a process (Linux /proc)."""
+    tick, out = os.sysconf("SC_CLK_TCK"), {}
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        try:
+            name = (task / "comm").read_text().strip()
+            fields = (task / "stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:  # the thread ended meanwhile
+            continue
+        out[f"{name}#{task.name}"] = (int(fields[11]) + int(fields[12])) / tick
+    return out
+
+
+def cmd_cost(args) -> None:
+    """One server and one synthetic worker: CPU per result of each of their threads (Zenoh's own
+    threads are named by their runtime: rx-*, tx-*, net-*, acc-*, app-*)."""
+    port, tmp = free_port(), Path(tempfile.mkdtemp(prefix="bench-cost-"))
+    server = subprocess.Popen(
+        [EVOFARM, "server", "darwin-e16", "--listen", f"tcp/127.0.0.1:{port}", "--run-dir", str(tmp / "run"),
+         "--farm", "bench", "--seed", "1"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    worker = subprocess.Popen(
+        [sys.executable, "-m", "tests.benchmarks.bench_farm", "synthetic-worker", "--eval-ms", str(args.eval_ms),
+         "--connect", f"tcp/127.0.0.1:{port}", "--farm", "bench"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    session = _probe(port)
+    try:
+        while (st := _status(session, "bench")) is None or st["evaluations"] < 200:
+            time.sleep(0.5)
+        before = {"server": _thread_cpu(server.pid), "worker": _thread_cpu(worker.pid)}
+        t0, e0 = time.perf_counter(), st["evaluations"]
+        time.sleep(args.seconds)
+        after = {"server": _thread_cpu(server.pid), "worker": _thread_cpu(worker.pid)}
+        n = _status(session, "bench")["evaluations"] - e0
+        out = {"eval_ms": args.eval_ms, "results_per_s": round(n / (time.perf_counter() - t0), 1)}
+        for who in before:
+            per: dict[str, float] = {}
+            for key, cpu in after[who].items():
+                name = key.split("#")[0].rstrip("0123456789").rstrip("-") or key
+                per[name] = per.get(name, 0.0) + cpu - before[who].get(key, 0.0)
+            out[f"{who}_us_per_result"] = {k: round(1e6 * v / n) for k, v in sorted(per.items(), key=lambda kv: -kv[1]) if v > 0}
+        print(json.dumps(out))
+    finally:
+        session.close()
+        for p in (worker, server):
+            os.killpg(p.pid, signal.SIGTERM)
+        for p in (worker, server):
+            p.wait(20)
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+# ---- generations --------------------------------------------------------------------------------
+
+
+def makespan(durations, workers: int) -> float:
+    """Wall time of durations run in order by workers that each take the next one when free."""
+    import heapq
+
+    free = [0.0] * workers
+    for d in durations:
+        heapq.heappush(free, heapq.heappop(free) + d)
+    return max(free)
+
+
+def cmd_generations(args) -> None:
+    """The pool's structural loss: times each of a run's last evaluations (CPU time, one
+    process), then schedules them on N workers freely and in generations of grid size."""
+    from evofarm.server import journal
+    from evofarm.server.run_store import RunStore
+    from evofarm.server.runner import load_run_experiment
+    from evofarm.worker.evaluation import Evaluator
+
+    run_dir = Path(args.run)
+    results = sum(1 for r in journal.read(run_dir / "journal.bin").records if r.get("k") == "result")
+    genomes = evaluated_genomes(run_dir, (max(0, results - args.evaluations), results))
+    exp = load_run_experiment(RunStore(run_dir))
+    ev, durations = Evaluator(exp), []
+    for g in genomes:
+        t0 = time.process_time()
+        ev.evaluate(np.asarray(g))
+        durations.append(time.process_time() - t0)
+    size = exp.evolution.rows * exp.evolution.cols
+    free = makespan(durations, args.workers)
+    generational = sum(makespan(durations[k : k + size], args.workers) for k in range(0, len(durations), size))
+    ms = sorted(1000 * d for d in durations)
+    print(json.dumps({
+        "run": str(run_dir), "evaluations": len(durations), "workers": args.workers, "generation": size,
+        "eval_ms_median": round(statistics.median(ms), 1), "eval_ms_max": round(ms[-1], 1),
+        "limit_s": round(free, 3), "generational_s": round(generational, 3),
+        "limit_over_pool": round(generational / free, 3),
+    }))
+
+
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="cmd", required=True)
@@ -379,6 +490,7 @@ def main(argv=None) -> None:
     p.set_defaults(func=cmd_efficiency)
     p = sub.add_parser("synthetic")
     p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--rounds", type=int, default=3)
     p.set_defaults(func=cmd_synthetic)
     p = sub.add_parser("capacity")
     p.add_argument("--workers", type=int, default=500)
@@ -386,6 +498,15 @@ def main(argv=None) -> None:
     p.add_argument("--seconds", type=float, default=10.0)
     p.add_argument("--experiment", default=str(Path(__file__).with_name("capacity.toml")))
     p.set_defaults(func=cmd_capacity)
+    p = sub.add_parser("cost")
+    p.add_argument("--eval-ms", type=float, default=0.0)
+    p.add_argument("--seconds", type=float, default=8.0)
+    p.set_defaults(func=cmd_cost)
+    p = sub.add_parser("generations")
+    p.add_argument("run", help="a run directory (its journal says what was evaluated)")
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--evaluations", type=int, default=600, help="the run's last N evaluations")
+    p.set_defaults(func=cmd_generations)
     p = sub.add_parser("synthetic-worker")
     p.set_defaults(func=None)
     args, rest = parser.parse_known_args(argv)
