@@ -85,6 +85,10 @@ def cmd_replay(args: argparse.Namespace, out: TextIO) -> int:
                   f"  ended by: {result.reason}; {gait.distance_m:.3f} m from the start after {gait.duration_s:.2f} s; "
                   f"{'oscillating' if gait.oscillating else 'not oscillating'}"
                   f"{f' (period {gait.period_s:.2f} s)' if gait.period_s else ''}\n")
+        stored = record.get("fitness")
+        if stored is not None and stored != result.fitness:
+            out.write("  the stored fitness differs: this individual was evaluated by another version of\n"
+                      "  evofarm's simulation or controller (replays are bit-identical with the same code)\n")
         for path, what in ((args.trace, "trace"), (args.gif, "GIF")):
             if path:
                 out.write(f"  {what} written to {path}\n")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import shutil
 import subprocess
 
 import pytest
@@ -37,6 +38,17 @@ def test_replay_recomputes_the_stored_fitness_exactly(run_dir):
     for key in ("alpha", "beta", "delta", "Delta", "tau", "N", "P", "reason"):
         assert key in result
     assert done.stderr == ""
+
+
+def test_replay_says_when_the_stored_fitness_came_from_other_code(run_dir, tmp_path):
+    copy = tmp_path / "older"
+    shutil.copytree(run_dir, copy)
+    best = json.loads((copy / "best.json").read_text())
+    (copy / "best.json").write_text(json.dumps({**best, "fitness": best["fitness"] + 1.0}))  # as an older version left it
+    done = cli("replay", copy, "--best")
+    assert done.returncode == 0, done.stderr
+    assert "the stored fitness differs" in done.stdout
+    assert "differs" not in cli("replay", run_dir, "--best").stdout
 
 
 def test_replay_of_a_replaced_individual_and_its_trace(run_dir, tmp_path):
