@@ -123,9 +123,8 @@ class CTRNN:
         may fold its own scaling of the inputs into them, with a constant input)."""
         self.v = np.asarray(v, dtype=np.float64)
         n = len(self.y)
-        # One matrix times one vector per frame: y' = (1 - dt/tau) y + (dt/tau) [w | v] [tanh(y + theta), inputs].
-        self._rate_wv = self.rate[:, None] * np.hstack([self.w, self.v])
-        self._keep = 1.0 - self.rate
+        # One matrix [w | v] times one vector [tanh(y + theta), inputs]: one product per frame.
+        self._wv = np.hstack([self.w, self.v])
         self._zi = np.zeros(n + self.v.shape[1])
         self._firing = self._zi[:n]  # tanh(y + theta) of the current state; its tail is the outputs
         self.inputs = self._zi[n:]  # the next step's inputs; a caller may fill them in place
@@ -152,9 +151,12 @@ class CTRNN:
         if inputs is not None:
             self.inputs[:] = inputs
         y, firing = self.y, self._firing
-        drive = np.dot(self._rate_wv, self._zi, out=self._dy)  # np.dot: a third of `@`'s cost at this size
-        y *= self._keep
-        y += drive
+        dy = np.dot(self._wv, self._zi, out=self._dy)  # np.dot: a third of `@`'s cost at this size
+        # y += (dt/tau)(that - y): an overflowed state becomes NaN here (inf - inf), which the
+        # evaluation reports; (1 - dt/tau) y + ... would keep it infinite with finite outputs.
+        dy -= y
+        dy *= self.rate
+        y += dy
         # The new state's firing: the next step's recurrent input, and (its tail) the outputs.
         np.add(y, self.theta, out=firing)
         np.tanh(firing, out=firing)

@@ -103,6 +103,8 @@ class Journal:
         self._thread: threading.Thread | None = None
         self._closing = False
         self.on_durable = None
+        self._window = 0.0  # see start_syncing
+        self._urgent = False  # a sync() waits: write now
 
     def append(self, record: dict[str, Any]) -> int:
         """Buffers a record; returns its sequence number (durable once `durable` reaches it)."""
@@ -132,8 +134,11 @@ class Journal:
             self.durable = max(self.durable, upto)
             self._cond.notify_all()
 
-    def start_syncing(self, on_durable=None) -> None:
-        self.on_durable = on_durable
+    def start_syncing(self, on_durable=None, window_s: float = 0.0) -> None:
+        """Starts the syncing thread. With ``window_s``, an fsync waits that long after the
+        first record it will hold, so that records arriving meanwhile share it (an fsync costs
+        ~180 µs of CPU here; `sync` does not wait)."""
+        self.on_durable, self._window = on_durable, window_s
         self._thread = threading.Thread(target=self._run, name="journal-sync", daemon=True)
         self._thread.start()
 
@@ -144,6 +149,9 @@ class Journal:
                     self._cond.wait()
                 if self._closing and not self._pending:
                     return
+                if self._window > 0.0:
+                    self._cond.wait_for(lambda: self._urgent or self._closing, self._window)
+                self._urgent = False
             self._write_pending()
             if self.on_durable is not None:
                 self.on_durable()
@@ -155,7 +163,8 @@ class Journal:
             return
         with self._cond:
             target = self.count
-            self._cond.notify()
+            self._urgent = True
+            self._cond.notify_all()
             while self.durable < target:
                 self._cond.wait(1.0)
 

@@ -43,6 +43,7 @@ class ServiceSettings:
     finish_grace_s: float = 1.0  # keep answering "done" this long after the stop condition
     checkpoint_every: int = 560  # tournaments (ten progress rows of a 7x8 grid)
     batch: int = 64  # messages handled per journal fsync, at most
+    commit_window_s: float = 0.01  # results wait this long for others to share their fsync (acks only; next tasks go at once)
     feed_interval_s: float = 0.5  # the state feed's period (bounded whatever the number of dashboards)
     feed_events: int = 20  # events carried by each feed message (a dashboard that misses more asks)
     best_interval_s: float = 1.0  # best.json is rewritten at most this often (and at checkpoints)
@@ -103,7 +104,8 @@ class FarmService:
 
     def start(self) -> None:
         s, k = self.session, self.keys
-        self.journal.start_syncing(on_durable=lambda: self.inbox.put(("durable", None)))
+        self.journal.start_syncing(on_durable=lambda: self.inbox.put(("durable", None)),
+                                   window_s=self.settings.commit_window_s)
         for name in ("task", "result", "experiment", "status", "control"):
             self._entities.append(s.declare_queryable(k[name], lambda q, n=name: self.inbox.put((n, q))))
         # DROP: a feed message lost under load is replaced by the next one.

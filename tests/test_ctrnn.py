@@ -71,3 +71,15 @@ def test_decode_refuses_wrong_lengths(rng):
         s.decode(np.zeros(s.n_loci + 1), np.full(2, 0.5))
     with pytest.raises(ValueError, match="initial positions"):
         s.decode(np.zeros(s.n_loci), np.full(3, 0.5))
+
+
+def test_an_overflowing_state_turns_into_nan_that_the_evaluation_can_see(rng):
+    # tau of 1e-300 makes the Euler step overflow; an infinite state must not hide behind
+    # tanh's finite outputs (the evaluation treats a non-finite output as a failed simulation).
+    s = CTRNNShape(3, 2, 2)
+    values = s.template("x").random(rng).values
+    values[: s.n_neurons] = 1e-300
+    net = s.decode(values, np.full(2, 0.5))
+    with np.errstate(over="ignore", invalid="ignore"):
+        outs = [net.step(np.full(3, 0.5)).copy() for _ in range(5)]
+    assert not np.isfinite(outs[-1]).all()
