@@ -28,7 +28,8 @@ _TASK = {
 }
 SCHEMAS: dict[str, dict[str, tuple[str, bool]]] = {
     # worker -> server, on evofarm/<farm>/task
-    "get_task": {"worker": ("str", True), "host": ("str", True), "wait_s": ("num", False)},
+    "get_task": {"worker": ("str", True), "host": ("str", True), "wait_s": ("num", False),
+                 "evaluation": ("int", False)},  # the worker's evaluation version (common/versions.py)
     # server -> worker replies
     "task": _TASK,
     "none": {},

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from evofarm.common import versions
 from evofarm.common.errors import ConfigError
 from evofarm.common.experiment import Experiment
 from evofarm.common.mutation import ConservativeGaussMutator
@@ -72,7 +73,7 @@ def new_run(exp: Experiment, run_dir: Path | None = None, farm: str | None = Non
     from .journal import Journal
 
     journal = Journal(store.journal_path)
-    journal.append({"k": "run", "epoch": 0, "t": 0.0, "seed": seed})
+    journal.append({"k": "run", "epoch": 0, "t": 0.0, "seed": seed, "evaluation": versions.EVALUATION})
     journal.sync()
     return Run(exp, farm, store, _scheduler(exp, fresh_strategy(exp), now), journal,
                [f"new run of {exp.source or 'an experiment'} with seed {seed}"])
@@ -157,6 +158,22 @@ def read_run(run_dir: Path) -> Rebuilt:
     return rebuild(store, exp, found.records, notes)
 
 
+def evaluation_versions(records: list) -> list[int | None]:
+    """The evaluation version of each session of a run, in order (None: it recorded none)."""
+    return [r.get("evaluation") for r in records if r.get("k") == "run"]
+
+
+def other_versions_note(records: list) -> str | None:
+    """What to tell when a run's sessions evaluated with another version than this evofarm's."""
+    seen = set(evaluation_versions(records)) - {versions.EVALUATION}
+    if not seen:
+        return None
+    known = sorted(v for v in seen if v is not None)
+    what = " and ".join(([f"evaluation version {', '.join(map(str, known))}"] if known else [])
+                        + (["a version it did not record"] if None in seen else []))
+    return f"this run was evaluated with {what}; this evofarm's is {versions.EVALUATION}"
+
+
 def resume_run(run_dir: Path, farm: str | None = None, max_evaluations: int | None = None,
                max_tournaments: int | None = None, now: float | None = None) -> Run:
     """Rebuilds a run from its directory and prepares it to go on.
@@ -187,7 +204,7 @@ def resume_run(run_dir: Path, farm: str | None = None, max_evaluations: int | No
     strategy.requeue_all()
     epoch = done.epoch + 1
     elapsed = max(done.elapsed_s, (checkpoint_state or {}).get("elapsed_s", 0.0))
-    journal.append({"k": "run", "epoch": epoch, "t": elapsed})
+    journal.append({"k": "run", "epoch": epoch, "t": elapsed, "evaluation": versions.EVALUATION})
     journal.sync()
     scheduler = _scheduler(exp, strategy, now, elapsed_before=elapsed, epoch=epoch)
     scheduler.check_stop(scheduler.started)  # a run resumed past its stop condition ends at once
@@ -200,6 +217,9 @@ def resume_run(run_dir: Path, farm: str | None = None, max_evaluations: int | No
     scheduler.history = store.progress_rows()
     if strategy.best is not None:
         store.best(individual_record(strategy.best, strategy.tournaments, strategy.evaluations))
+    other = other_versions_note(journal.records_on_open)
+    if other:
+        state.notes.append(f"{other}: results before and after this resume are not comparable bit for bit")
     notes = state.notes + [
         f"resumed at {strategy.tournaments} tournaments, {strategy.evaluations} evaluations ({done.results} "
         f"results replayed from the journal after {'a checkpoint' if checkpoint_state else 'the start'})"]

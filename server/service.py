@@ -28,7 +28,7 @@ import zenoh
 
 from evofarm.common.errors import ValidationError
 from evofarm.common.experiment import Experiment
-from evofarm.common import wire
+from evofarm.common import versions, wire
 
 from .run_store import RunStore, individual_record
 from .scheduler import ReportOutcome, Scheduler, Task
@@ -97,6 +97,7 @@ class FarmService:
         self.stop_reason: str | None = None  # set by a "stop" control
         self._feed = None
         self._last_feed = 0.0
+        self._refused: set[str] = set()  # workers refused for their evaluation version (logged once)
         self._best_record: dict[str, Any] | None = None  # a new best not yet in best.json
         self._last_best_write = 0.0
 
@@ -257,6 +258,16 @@ class FarmService:
 
     def _on_task(self, query: zenoh.Query, now: float) -> bool:
         msg = wire.decode(self._payload(query), "get_task")
+        theirs = msg.get("evaluation")
+        if theirs is not None and theirs != versions.EVALUATION:  # tools that do not say (benchmarks) may ask
+            self.scheduler.counters["refused_workers"] += 1
+            if msg["worker"] not in self._refused:
+                self._refused.add(msg["worker"])
+                log.warning("worker %s (%s) refused: evaluation version %d, this farm's is %d",
+                            msg["worker"], msg["host"], theirs, versions.EVALUATION)
+            self._reply(query, "error", error=f"evaluation version {theirs} is not this farm's {versions.EVALUATION} "
+                                              "(results of two versions must not mix in one run: install the farm's evofarm)")
+            return False
         answer = self.scheduler.request(msg["worker"], msg["host"], now)
         if isinstance(answer, Task):
             self._reply(query, "task", **self._task_fields(answer))

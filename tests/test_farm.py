@@ -9,11 +9,13 @@ import re
 import signal
 import subprocess
 import time
+from pathlib import Path
 
 import msgpack
 import pytest
 
-from evofarm.common import wire
+from evofarm.common import versions, wire
+from evofarm.server import journal
 
 from .farm_helpers import EVOFARM, SLOW, Probe, Proc, children, endpoint, experiment_file, free_port, server, workers
 
@@ -266,3 +268,36 @@ def test_a_port_in_use_is_one_line_and_leaves_no_run_directory(procs, tmp_path):
     assert done.returncode == 1 and "Address already in use" in done.stderr
     assert done.stderr.count("\n") == 1 and "Traceback" not in done.stderr
     assert not (tmp_path / "r").exists(), "a run directory that holds no run would block the next start"
+
+
+def test_workers_of_another_evaluation_version_are_refused(procs, tmp_path):
+    port = free_port()
+    server(procs, tmp_path, "darwin-e16", "vers", port, "--max-evaluations", "30")
+    probe = Probe(port)
+    try:
+        ask = wire.encode("get_task", worker="older", host="h", wait_s=0.0, evaluation=versions.EVALUATION + 1)
+        replies = [wire.decode(r) for r in probe.raw_get("evofarm/vers/task", ask)]
+        assert [r["type"] for r in replies] == ["error"] and "evaluation version" in replies[0]["error"]
+        status = probe.status("vers")
+        assert status["counters"]["refused_workers"] == 1 and status["in_flight"] == 0
+    finally:
+        probe.close()
+    # The other side: a farm of another version (this code with the number bumped) and a real
+    # worker with --once: it says why in one line, serves nothing there and leaves.
+    port = free_port()
+    bumped = ("import sys; from evofarm.common import versions; versions.EVALUATION += 1; "
+              "from evofarm.cli import main; sys.exit(main())")
+    newer = subprocess.Popen(
+        [str(Path(EVOFARM).with_name("python")), "-c", bumped, "server", "darwin-e16", "--farm", "newer",
+         "--run-dir", str(tmp_path / "newer"), "--listen", endpoint(port)],
+        stdout=subprocess.DEVNULL, stderr=open(tmp_path / "newer.err", "w"), stdin=subprocess.DEVNULL,
+        start_new_session=True)
+    try:
+        worker = workers(procs, tmp_path, port, 1, "--farm", "newer", "--once")
+        assert worker.wait(60) == 0
+        assert "not serving farm newer: evaluation version" in worker.text()
+        records = journal.read(tmp_path / "newer" / "journal.bin").records
+        assert records and not [r for r in records if r.get("k") == "result"]
+    finally:
+        os.killpg(newer.pid, signal.SIGTERM)
+        newer.wait(20)

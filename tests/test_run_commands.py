@@ -10,6 +10,9 @@ import subprocess
 
 import pytest
 
+from evofarm.common import versions
+from evofarm.server import journal
+
 from .farm_helpers import EVOFARM, endpoint, free_port
 
 pytestmark = pytest.mark.farm
@@ -49,6 +52,25 @@ def test_replay_says_when_the_stored_fitness_came_from_other_code(run_dir, tmp_p
     assert done.returncode == 0, done.stderr
     assert "the stored fitness differs" in done.stdout
     assert "differs" not in cli("replay", run_dir, "--best").stdout
+
+
+def test_a_run_of_another_evaluation_version_is_named_by_replay_and_resume(run_dir, tmp_path):
+    copy = tmp_path / "older"
+    shutil.copytree(run_dir, copy)
+    records = journal.read(copy / "journal.bin").records
+    assert [r.get("evaluation") for r in records if r["k"] == "run"] == [versions.EVALUATION]
+    (copy / "journal.bin").unlink()
+    older = journal.Journal(copy / "journal.bin")
+    for r in records:  # the same run as an older evofarm left it: its session recorded version 1
+        older.append({**r, "evaluation": 1} if r["k"] == "run" else r)
+    older.close()
+    done = cli("replay", copy, "--best")
+    assert done.returncode == 0, done.stderr
+    assert f"evaluated with evaluation version 1; this evofarm's is {versions.EVALUATION}" in done.stdout
+    resumed = cli("server", copy, "--listen", endpoint(free_port()), "--max-evaluations", "1")  # past its stop: ends at once
+    assert resumed.returncode == 0, resumed.stderr
+    assert "not comparable bit for bit" in (copy / "events.log").read_text()
+    assert "evaluation version" not in cli("replay", run_dir, "--best").stdout
 
 
 def test_replay_of_a_replaced_individual_and_its_trace(run_dir, tmp_path):

@@ -20,7 +20,7 @@ from typing import Any, Callable
 
 import zenoh
 
-from evofarm.common import wire
+from evofarm.common import versions, wire
 from evofarm.common.errors import EvofarmError, ValidationError
 from evofarm.common.experiment import Experiment, experiment_from_dict
 from evofarm.robots import catalog
@@ -60,6 +60,7 @@ class Worker:
         self.frame = 0
         self.done_farms: set[str] = set()
         self.seen_farms: set[str] = set()
+        self.refused_farms: set[str] = set()  # farms that run another evaluation version
         self.farm_last_seen: dict[str, float] = {}
         self.experiments: dict[str, Experiment] = {}
         self.evaluators: dict[str, Evaluator] = {}
@@ -116,13 +117,14 @@ class Worker:
             self.seen_farms.update(found)
             now = time.monotonic()
             self.farm_last_seen.update((f, now) for f in found)
-        return [f for f in found if f not in self.done_farms]
+        return [f for f in found if f not in self.done_farms and f not in self.refused_farms]
 
     def _all_done(self) -> bool:
         """Every farm seen has said it is done, or has been gone from the router for a while."""
         now = time.monotonic()
         return bool(self.seen_farms) and all(
-            f in self.done_farms or now - self.farm_last_seen.get(f, now) > FARM_GONE_S for f in self.seen_farms
+            f in self.done_farms or f in self.refused_farms or now - self.farm_last_seen.get(f, now) > FARM_GONE_S
+            for f in self.seen_farms
         )
 
     # ---- the loop --------------------------------------------------------------------------
@@ -135,7 +137,9 @@ class Worker:
         while not self.stopping:
             farms = self.farms()
             if self.once and self._all_done():
-                log.info("worker %s: farm(s) %s finished, exiting", self.id, ", ".join(sorted(self.done_farms)))
+                log.info("worker %s: nothing left to serve (finished: %s; refused for their evaluation version: %s), "
+                         "exiting", self.id, ", ".join(sorted(self.done_farms)) or "none",
+                         ", ".join(sorted(self.refused_farms)) or "none")
                 return 0
             if not farms:
                 time.sleep(0.5)
@@ -163,8 +167,10 @@ class Worker:
         self._settle()
         return 0
 
-    def _query(self, key: str, payload: bytes, timeout: float = GET_TIMEOUT_S) -> dict[str, Any] | None:
-        """One query, one decoded reply; None when nothing (or only an error) came back."""
+    def _query(self, key: str, payload: bytes, timeout: float = GET_TIMEOUT_S,
+               errors: bool = False) -> dict[str, Any] | None:
+        """One query, one decoded reply; None when nothing came back, or an error (unless
+        ``errors``: then the error message itself)."""
         try:
             replies = list(self.session.get(key, payload=payload, timeout=timeout))
         except Exception as err:
@@ -179,6 +185,8 @@ class Worker:
                 log.warning("worker %s: invalid reply on %s ignored: %s", self.id, key, err)
                 continue
             if msg["type"] == "error":
+                if errors:
+                    return msg
                 log.warning("worker %s: server refused a message on %s: %s", self.id, key, msg["error"])
                 return None
             return msg
@@ -186,8 +194,12 @@ class Worker:
 
     def _get_task(self, farm: str, wait: float) -> dict[str, Any] | None:
         self._join(farm)
-        payload = wire.encode("get_task", worker=self.id, host=self.host, wait_s=wait)
-        answer = self._query(f"evofarm/{farm}/task", payload)
+        payload = wire.encode("get_task", worker=self.id, host=self.host, wait_s=wait, evaluation=versions.EVALUATION)
+        answer = self._query(f"evofarm/{farm}/task", payload, errors=True)
+        if answer is not None and answer["type"] == "error" and answer["error"].startswith("evaluation version"):
+            log.error("worker %s: not serving farm %s: %s", self.id, farm, answer["error"])
+            self.refused_farms.add(farm)  # once: its version will not change while it runs
+            return None
         if answer is None or answer["type"] not in ("task", "none", "done"):
             return None
         return answer

@@ -1,0 +1,11 @@
+"""Provides the evaluation version: which numbers an evaluation of a genome gives.
+
+An evaluation is bit-identical for the same genome and the same code, and a falling robot turns
+a last-digit difference into another outcome (measured: 33.0 against 24.2 for one genome across
+a change of rounding). So results of two versions must not mix in one run: runs record the
+version in their journal, workers send theirs with every task request, and a server refuses
+workers of another version. Bump EVALUATION with any change to the numbers an evaluation gives:
+physics settings, sensing, the network's arithmetic. 1 is every run that recorded none.
+"""
+
+EVALUATION = 2
