@@ -9,3 +9,13 @@ physics settings, sensing, the network's arithmetic. 1 is every run that recorde
 """
 
 EVALUATION = 2
+
+
+def refusal(theirs: int) -> str:
+    """The error a server replies to a worker of another evaluation version."""
+    return (f"evaluation version {theirs} is not this farm's {EVALUATION} "
+            "(results of two versions must not mix in one run: install the farm's evofarm)")
+
+
+def is_refusal(error: str) -> bool:
+    return error.startswith("evaluation version ")

@@ -265,8 +265,7 @@ class FarmService:
                 self._refused.add(msg["worker"])
                 log.warning("worker %s (%s) refused: evaluation version %d, this farm's is %d",
                             msg["worker"], msg["host"], theirs, versions.EVALUATION)
-            self._reply(query, "error", error=f"evaluation version {theirs} is not this farm's {versions.EVALUATION} "
-                                              "(results of two versions must not mix in one run: install the farm's evofarm)")
+            self._reply(query, "error", error=versions.refusal(theirs))
             return False
         answer = self.scheduler.request(msg["worker"], msg["host"], now)
         if isinstance(answer, Task):

@@ -196,7 +196,7 @@ class Worker:
         self._join(farm)
         payload = wire.encode("get_task", worker=self.id, host=self.host, wait_s=wait, evaluation=versions.EVALUATION)
         answer = self._query(f"evofarm/{farm}/task", payload, errors=True)
-        if answer is not None and answer["type"] == "error" and answer["error"].startswith("evaluation version"):
+        if answer is not None and answer["type"] == "error" and versions.is_refusal(answer["error"]):
             log.error("worker %s: not serving farm %s: %s", self.id, farm, answer["error"])
             self.refused_farms.add(farm)  # once: its version will not change while it runs
             return None
