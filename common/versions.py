@@ -5,7 +5,8 @@ a last-digit difference into another outcome (measured: 33.0 against 24.2 for on
 a change of rounding). So results of two versions must not mix in one run: runs record the
 version in their journal, workers send theirs with every task request, and a server refuses
 workers of another version. Bump EVALUATION with any change to the numbers an evaluation gives:
-physics settings, sensing, the network's arithmetic. 1 is every run that recorded none.
+physics settings, sensing, the network's arithmetic. 1 was the code before versions existed;
+runs made then recorded none, and are named as such.
 """
 
 EVALUATION = 2

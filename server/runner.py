@@ -158,14 +158,10 @@ def read_run(run_dir: Path) -> Rebuilt:
     return rebuild(store, exp, found.records, notes)
 
 
-def evaluation_versions(records: list) -> list[int | None]:
-    """The evaluation version of each session of a run, in order (None: it recorded none)."""
-    return [r.get("evaluation") for r in records if r.get("k") == "run"]
-
-
 def other_versions_note(records: list) -> str | None:
-    """What to tell when a run's sessions evaluated with another version than this evofarm's."""
-    seen = set(evaluation_versions(records)) - {versions.EVALUATION}
+    """What to tell when a run's sessions (its journal's run records) evaluated with another
+    version than this evofarm's, or recorded none."""
+    seen = {r.get("evaluation") for r in records if r.get("k") == "run"} - {versions.EVALUATION}
     if not seen:
         return None
     known = sorted(v for v in seen if v is not None)
