@@ -13,6 +13,7 @@ output equals its servo's initial position (SPEC 3, the tanh form of the seed's 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
@@ -107,36 +108,55 @@ class CTRNN:
         w: ``w[i, j]`` is the weight from neuron j to neuron i (hidden then output order).
         v: ``v[i, k]`` is the weight from input k to neuron i.
         n_out: the number of output neurons (the last ``n_out`` of the state).
+
+    Per frame numpy's call overhead is the cost (a product of this size is ~1 us), so a step is
+    three calls. The network keeps ``u = y + theta`` (what tanh reads) in one vector
+    ``z = [tanh(u); inputs; 1; u]``, so that the Euler step of ``y``,
+    ``dy = (dt/tau) (W tanh(y + theta) + V I + c - y)``, is ``du = [rW | rV | r(theta + c) | -rI] z``,
+    each row scaled by its neuron's rate r (c is an optional constant input term). An overflowed
+    state becomes NaN (inf - inf), which the evaluation sees; a network whose weights are all
+    zero keeps u = theta (to the last bit or so: r theta - r theta in the product).
     """
 
     def __init__(self, tau: np.ndarray, theta: np.ndarray, w: np.ndarray, v: np.ndarray, n_out: int):
         self.rate = 1.0 / np.asarray(tau, dtype=np.float64)  # dt / tau with dt = 1 frame
         self.theta = np.asarray(theta, dtype=np.float64)
         self.w = np.asarray(w, dtype=np.float64)
-        self.v = np.asarray(v, dtype=np.float64)
         self.n_out = n_out
-        self.y = np.zeros(len(self.theta))
-        self.set_input_weights(self.v)
+        self._u = self.theta.copy()  # y = 0
+        self.set_input_weights(np.asarray(v, dtype=np.float64))
 
-    def set_input_weights(self, v: np.ndarray) -> None:
-        """Replaces the input weights, one column per input (their number may change: a caller
-        may fold its own scaling of the inputs into them, with a constant input)."""
+    def set_input_weights(self, v: np.ndarray, constant: np.ndarray | None = None) -> None:
+        """Replaces the input weights, one column per input (their number may change), and the
+        constant input term ``c`` (a caller folding its own affine scaling of the inputs into
+        the weights passes its offset here). Readouts made before no longer apply."""
         self.v = np.asarray(v, dtype=np.float64)
-        n = len(self.y)
-        # One matrix [w | v] times one vector [tanh(y + theta), inputs]: one product per frame.
-        self._wv = np.hstack([self.w, self.v])
-        self._zi = np.zeros(n + self.v.shape[1])
-        self._firing = self._zi[:n]  # tanh(y + theta) of the current state; its tail is the outputs
-        self.inputs = self._zi[n:]  # the next step's inputs; a caller may fill them in place
-        self._dy = np.empty(n)
+        n, k = len(self.theta), self.v.shape[1]
+        r = self.rate[:, None]
+        c = self.theta + (0.0 if constant is None else np.asarray(constant, dtype=np.float64))
+        self._m = np.hstack([r * self.w, r * self.v, (self.rate * c)[:, None], -np.diag(self.rate)])
+        self._product = self._m.dot  # the bound method skips np.dot's dispatch (~0.4 us a call)
+        u = self._u.copy()
+        self._z = np.zeros(n + k + 1 + n)
+        self._firing = self._z[:n]  # tanh(u) of the current state; its tail is the outputs
+        self.inputs = self._z[n : n + k]  # the next step's inputs; a caller may fill them in place
+        self._one = n + k
+        self._z[self._one] = 1.0
+        self._u = self._z[n + k + 1 :]  # read by the product in place
+        self._du = np.empty(n)
         self._out = self._firing[n - self.n_out :]
-        self.set_state(self.y.copy())
+        self._u[:] = u
+        np.tanh(self._u, out=self._firing)
+
+    @property
+    def y(self) -> np.ndarray:
+        """The neurons' state (hidden then output order), a copy."""
+        return self._u - self.theta
 
     def set_state(self, y) -> None:
         """Sets the neurons' state ``y`` (hidden then output order)."""
-        self.y[:] = y
-        np.add(self.y, self.theta, out=self._firing)
-        np.tanh(self._firing, out=self._firing)
+        np.add(y, self.theta, out=self._u)
+        np.tanh(self._u, out=self._firing)
 
     def reset(self) -> None:
         self.set_state(0.0)
@@ -145,19 +165,23 @@ class CTRNN:
         """Output activations ``tanh(y_i + theta_i)`` in [-1, 1] for the current state."""
         return self._out.copy()
 
+    def readout(self, outputs: np.ndarray, scale: np.ndarray, offset: np.ndarray) -> Callable[[], np.ndarray]:
+        """A function giving ``offset + scale * o[outputs]`` for the current state's outputs o, as
+        one product per call (the vector's constant 1 carries the offset); it returns a buffer
+        the next call overwrites."""
+        n, outputs = len(self.theta), np.asarray(outputs, dtype=np.intp)
+        a = np.zeros((len(outputs), len(self._z)))
+        a[np.arange(len(outputs)), n - self.n_out + outputs] = scale
+        a[:, self._one] = offset
+        product, z, out = a.dot, self._z, np.empty(len(outputs))
+        return lambda: product(z, out)
+
     def step(self, inputs: np.ndarray | None = None) -> np.ndarray:
         """Advances one Euler step with the given (already scaled) inputs, or with `inputs` as
         filled in place when None; returns the outputs (a view the next step overwrites)."""
         if inputs is not None:
             self.inputs[:] = inputs
-        y, firing = self.y, self._firing
-        dy = np.dot(self._wv, self._zi, out=self._dy)  # np.dot: a third of `@`'s cost at this size
-        # y += (dt/tau)(that - y): an overflowed state becomes NaN here (inf - inf), which the
-        # evaluation reports; (1 - dt/tau) y + ... would keep it infinite with finite outputs.
-        dy -= y
-        dy *= self.rate
-        y += dy
-        # The new state's firing: the next step's recurrent input, and (its tail) the outputs.
-        np.add(y, self.theta, out=firing)
-        np.tanh(firing, out=firing)
+        u = self._u
+        u += self._product(self._z, self._du)
+        np.tanh(u, self._firing)  # the next step's recurrent input, and (its tail) the outputs
         return self._out

@@ -6,10 +6,11 @@ a change of rounding). So results of two versions must not mix in one run: runs 
 version in their journal, workers send theirs with every task request, and a server refuses
 workers of another version. Bump EVALUATION with any change to the numbers an evaluation gives:
 physics settings, sensing, the network's arithmetic. 1 was the code before versions existed;
-runs made then recorded none, and are named as such.
+runs made then recorded none, and are named as such. 2: the first recorded. 3: the network's
+Euler step and servo targets as products over one vector (last-digit rounding differs).
 """
 
-EVALUATION = 2
+EVALUATION = 3
 
 
 def refusal(theirs: int) -> str:

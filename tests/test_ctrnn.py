@@ -41,7 +41,7 @@ def test_zero_weights_and_zero_input_hold_the_initial_positions(rng):
     net = s.decode(values, p_init)
     for _ in range(640):
         o = net.step(np.zeros(16))
-    np.testing.assert_array_equal(net.y, 0.0)
+    np.testing.assert_allclose(net.y, 0.0, rtol=0, atol=1e-15)  # r theta - r theta, in one product
     np.testing.assert_allclose((o + 1) / 2, p_init, atol=1e-12)
 
 

@@ -178,6 +178,9 @@ def test_rigid_servos_read_their_initial_pose(robots, evaluators):
     exp = experiment(robots)
     ev = evaluators(exp)
     assert len(ev.world.joints) == 10  # the ten driven servos of Table 4.2
+    # What the world reads each frame (the network's readings): those joints, then the IMU by name.
+    assert set(ev.world.sensed[:10]) == set(exp.controller.outputs)
+    assert ev.world.sensed[10:] == tuple(robots["darwin-op"].sensors)
     tr = ev.evaluate(random_genome(exp), trace=True).traces[0]
     pose = robots["darwin-op"].initial_pose("walk-ready", "straight")
     for name in ("ArmLowerR", "PelvR", "Head"):

@@ -22,7 +22,7 @@ from evofarm.common.experiment import Experiment
 from evofarm.common.robot_info import RobotInfo
 from evofarm.robots import darwin_op
 
-from .simulation import RobotWorld, SimulationError
+from .simulation import RobotWorld, SimulationError, as_array
 
 Progress = Callable[[int], None]
 
@@ -139,11 +139,12 @@ class Evaluator:
 
     def _run(self, values, slope, trace, progress, push, push_frames):
         exp, world, term = self.experiment, self.world, self.termination
-        ctrl = NetworkController(exp, self.robot, np.asarray(values, dtype=np.float64))
+        ctrl = NetworkController(exp, self.robot, np.asarray(values, dtype=np.float64), world.sensed)
         frames = exp.simulation.frames
         n_servo = len(world.servos)
-        path = []  # the robot's position per frame (tuples: appending is cheaper than a numpy row)
-        obs = world.observations(frames + 1)  # per frame: servo angles, accelerometer, gyroscope
+        # Per frame, as appended (cheaper than writing numpy rows): the robot's position and the
+        # world's readings (joint angles, accelerometer, gyroscope), which are the network's input.
+        path, readings = [], []
         extra = np.empty((frames + 1, len(exp.controller.inputs) + len(exp.controller.outputs))) if trace else None
         # Joint targets in the world's joint order; the network drives some (or all) of them.
         joint_targets = np.array([ctrl.pose[world.servos[k]] for k in world.movable])
@@ -152,23 +153,25 @@ class Evaluator:
         act, drive, step, sense, check = ctrl.act, world.drive, world.step_frame, world.sense, term.check
 
         world.start(ctrl.pose, slope)
-        o = sense(obs[0], first=True)
+        o, r = sense(first=True)
         path.append(o)
+        readings.append(r)
         x0, y0 = o[0], o[1]
         if extra is not None:
             extra[0] = np.concatenate([np.zeros(len(exp.controller.inputs)), ctrl.last_outputs])
         reason, n = fit.TIME_LIMIT, frames
         with np.errstate(over="ignore", invalid="ignore"):  # non-finite values are caught here, as errors
             for i in range(1, frames + 1):
-                targets = act(i - 1, obs[i - 1])
+                targets = act(i - 1, r)
                 if direct:
                     drive(targets.tolist())
                 else:
                     joint_targets[slots] = targets
                     drive(joint_targets.tolist())
                 step(push if i <= push_frames else None)
-                o = sense(obs[i])
+                o, r = sense()
                 path.append(o)
+                readings.append(r)
                 # A NaN anywhere (a network output, hence a target, or the physics) reaches the
                 # base within the frame (measured); outputs are tanh, so never infinite.
                 if not math.isfinite(o[0] + o[1] + o[2]):
@@ -182,7 +185,8 @@ class Evaluator:
                 if end is not None:
                     reason, n = end, i
                     break
-        angles, positions = obs[:, :n_servo], np.array(path)
+        obs = world.observations(readings)  # per frame: every servo angle, accelerometer, gyroscope
+        angles, positions = obs[:, :n_servo], as_array(path, 3)
         result = fit.score(
             exp.fitness.version,
             positions[: n + 1],

@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 import os
 import tempfile
+from itertools import chain
 
 import numpy as np
 
@@ -43,6 +44,7 @@ GRAVITY = 9.81
 # error at any step length, capped by the servo's speed limit (pybullet-notes.md).
 SERVO_RATE = 62.5
 SETTLE_S = 2.0  # simulated seconds a placed robot stands before its state is saved
+IMU = ("accel_x", "accel_y", "accel_z", "gyro_x", "gyro_y", "gyro_z")  # the robot's sensor names
 
 
 class SimulationError(RuntimeError):
@@ -84,11 +86,12 @@ class RobotWorld:
         self.movable = np.array([i for i, n in enumerate(self.servos) if n not in self.fixed], dtype=np.intp)
         self.joints = [self.link_of[self.servos[i]] for i in self.movable]
         n_servo = len(self.servos)
-        # An observation row: every servo angle (rad, model order; rigid ones at their angle),
-        # then the accelerometer (m/s^2) and the gyroscope (rad/s), torso frame.
-        self._rest_row = np.array([self.fixed.get(n, 0.0) for n in self.servos] + [0.0] * 6)
-        # What `sense` writes, in one assignment: the joints' angles, then the IMU's six values.
-        self._sensed = np.concatenate([self.movable, np.arange(n_servo, n_servo + 6)]).astype(np.intp)
+        # What `sense` reads, in order: the joints' angles (rad), then the accelerometer (m/s^2)
+        # and the gyroscope (rad/s), torso frame.
+        self.sensed = (*(self.servos[i] for i in self.movable), *IMU)
+        # An observation row: every servo angle (rad, model order; rigid ones at their angle), then the IMU.
+        self._rest_row = np.array([self.fixed.get(n, 0.0) for n in self.servos] + [0.0] * len(IMU))
+        self._sensed = np.concatenate([self.movable, np.arange(n_servo, n_servo + len(IMU))]).astype(np.intp)
         self.knees = np.array([self._index[n] for n in darwin_op.KNEES], dtype=np.intp)
         fig = darwin_op.figures()
         self.max_torque = [fig["joints"][self.servos[i]]["max_torque"] for i in self.movable]
@@ -116,6 +119,7 @@ class RobotWorld:
         self._states: dict[tuple[tuple[str, float], ...], int] = {}
         self._gravity = (0.0, 0.0, -GRAVITY)
         self._v_prev = (0.0, 0.0, 0.0)
+        self._per_frame = 1.0 / settings.frame_s
 
     def _load(self, fixed: dict[str, float]) -> int:
         """Loads the committed URDF, or one generated with rigid joints for the servos in ``fixed``."""
@@ -145,9 +149,12 @@ class RobotWorld:
 
     # ---- setting up ------------------------------------------------------------------------
 
-    def observations(self, rows: int) -> np.ndarray:
-        """Rows for `sense` to fill (rigid servos' angles filled in already)."""
-        return np.tile(self._rest_row, (rows, 1))
+    def observations(self, readings: list) -> np.ndarray:
+        """Observation rows (every servo angle in model order, rigid ones at their angle, then
+        the IMU) of `sense`'s readings, one row per frame."""
+        rows = np.tile(self._rest_row, (len(readings), 1))
+        rows[:, self._sensed] = as_array(readings, len(self.sensed))
+        return rows
 
     def start(self, pose: dict[str, float], slope_deg: float = 0.0) -> None:
         """Puts the robot at rest in ``pose`` with its soles on the ground (`sense` then reads
@@ -194,7 +201,7 @@ class RobotWorld:
         for _ in range(int(round(SETTLE_S / self.settings.frame_s))):
             self.step_frame()
         # Put the settled robot's position (the torso link frame's origin) at x = y = 0.
-        origin = self.sense(self.observations(1)[0], first=True)
+        origin, _ = self.sense(first=True)
         com, orn = p.getBasePositionAndOrientation(r, physicsClientId=cid)
         p.resetBasePositionAndOrientation(r, [com[0] - origin[0], com[1] - origin[1], com[2]], orn, physicsClientId=cid)
 
@@ -219,15 +226,15 @@ class RobotWorld:
                 p.applyExternalForce(self.robot, -1, push, com, p.WORLD_FRAME, physicsClientId=self.cid)
             p.stepSimulation(physicsClientId=self.cid)
 
-    def sense(self, row: np.ndarray, first: bool = False) -> tuple[float, float, float]:
-        """Writes the servo angles and the IMU after the last frame into an observation row
-        (see `observations`); returns the robot's position.
+    def sense(self, first: bool = False) -> tuple[tuple[float, float, float], list[float]]:
+        """Reads the robot after the last frame: its position, and the readings named by
+        `sensed` (``first``: the robot is at rest, the accelerometer reads gravity alone).
 
-        Three-vector arithmetic is plain floats: per frame it is cheaper than numpy's call
-        overhead (this runs 640 times per evaluation, next to the physics).
+        Plain floats and lists: per frame they are cheaper than numpy's call overhead (this runs
+        640 times per evaluation, next to the physics); `observations` makes arrays of them.
         """
         cid, r = self.cid, self.robot
-        values = [s[0][0] for s in p.getJointStatesMultiDof(r, self.joints, physicsClientId=cid)]  # ~12 % cheaper
+        values = [s[0] for s in p.getJointStates(r, self.joints, physicsClientId=cid)]  # MultiDof: ~1.7x the cost
         (cx, cy, cz), orn = p.getBasePositionAndOrientation(r, physicsClientId=cid)
         (lx, ly, lz), (wx, wy, wz) = p.getBaseVelocity(r, physicsClientId=cid)
         m = p.getMatrixFromQuaternion(orn)
@@ -245,14 +252,18 @@ class RobotWorld:
         if first:
             ax, ay, az = -gx, -gy, -gz
         else:
-            k = 1.0 / self.settings.frame_s
+            k = self._per_frame
             vp = self._v_prev
             ax, ay, az = (v[0] - vp[0]) * k - gx, (v[1] - vp[1]) * k - gy, (v[2] - vp[2]) * k - gz
         self._v_prev = v
         values += (r00 * ax + r10 * ay + r20 * az, r01 * ax + r11 * ay + r21 * az, r02 * ax + r12 * ay + r22 * az,
                    r00 * wx + r10 * wy + r20 * wz, r01 * wx + r11 * wy + r21 * wz, r02 * wx + r12 * wy + r22 * wz)
-        row[self._sensed] = values
-        return origin
+        return origin, values
+
+
+def as_array(rows: list, width: int) -> np.ndarray:
+    """A (len(rows), width) array of a list of equal-length float sequences (2-3x np.array's speed)."""
+    return np.fromiter(chain.from_iterable(rows), np.float64, len(rows) * width).reshape(len(rows), width)
 
 
 def _matmul(a, b):
