@@ -60,12 +60,15 @@ class CTRNNShape:
         hi = np.concatenate([np.full(k, r[1], dtype=np.float64) for k, r in parts])
         return GenomeTemplate(lo, hi, np.ones(len(lo), dtype=bool), layout)
 
-    def decode(self, values: np.ndarray, p_init: np.ndarray) -> CTRNN:
+    def decode(self, values: np.ndarray, p_init: np.ndarray,
+               fold: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]] | None = None) -> CTRNN:
         """Builds the network of a genome's values.
 
         Args:
             values: the genome's values (``n_loci`` floats).
             p_init: each output's initial value relative to its range, in [0, 1].
+            fold: turns the input weights into the weights and constant input term the network
+                uses (a caller folding its scaling of the inputs; see `CTRNN.set_input_weights`).
         """
         values = np.asarray(values, dtype=np.float64)
         if values.shape != (self.n_loci,):
@@ -91,7 +94,8 @@ class CTRNNShape:
         w = np.zeros((n, n))
         w[:h, :] = take(n_wh).reshape(h, n)
         w[h:, :h] = take(n_wo).reshape(o, h)
-        return CTRNN(tau=tau, theta=theta, w=w, v=v, n_out=o)
+        v, constant = fold(v) if fold is not None else (v, None)
+        return CTRNN(tau=tau, theta=theta, w=w, v=v, n_out=o, constant=constant)
 
 
 def output_bias(p_init: np.ndarray) -> np.ndarray:
@@ -108,6 +112,7 @@ class CTRNN:
         w: ``w[i, j]`` is the weight from neuron j to neuron i (hidden then output order).
         v: ``v[i, k]`` is the weight from input k to neuron i.
         n_out: the number of output neurons (the last ``n_out`` of the state).
+        constant: a constant input term per neuron (see `set_input_weights`).
 
     Per frame numpy's call overhead is the cost (a product of this size is ~1 us), so a step is
     three calls. The network keeps ``u = y + theta`` (what tanh reads) in one vector
@@ -118,13 +123,14 @@ class CTRNN:
     zero keeps u = theta (to the last bit or so: r theta - r theta in the product).
     """
 
-    def __init__(self, tau: np.ndarray, theta: np.ndarray, w: np.ndarray, v: np.ndarray, n_out: int):
+    def __init__(self, tau: np.ndarray, theta: np.ndarray, w: np.ndarray, v: np.ndarray, n_out: int,
+                 constant: np.ndarray | None = None):
         self.rate = 1.0 / np.asarray(tau, dtype=np.float64)  # dt / tau with dt = 1 frame
         self.theta = np.asarray(theta, dtype=np.float64)
         self.w = np.asarray(w, dtype=np.float64)
         self.n_out = n_out
         self._u = self.theta.copy()  # y = 0
-        self.set_input_weights(np.asarray(v, dtype=np.float64))
+        self.set_input_weights(np.asarray(v, dtype=np.float64), constant)
 
     def set_input_weights(self, v: np.ndarray, constant: np.ndarray | None = None) -> None:
         """Replaces the input weights, one column per input (their number may change), and the

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from evofarm.common.controller import CPG_RATE, NetworkController
+from evofarm.common.controller import CPG_RATE, NetworkController, Wiring
 from evofarm.common.experiment import load_experiment
 from evofarm.common.robot_info import CPG
 
@@ -57,7 +57,7 @@ def test_targets_match_the_textbook_network(robots, rng, preset):
     values = exp.template().random(rng).values
     read = sensor_values(robot, rng, 40)
     expected = textbook(exp, robot, values, read, 40)
-    ctrl = NetworkController(exp, robot, values)
+    ctrl = NetworkController(Wiring(exp, robot), values)
     names = (*robot.servos, *robot.sensors)
     got = np.array([ctrl.act(f, [read(f, n) for n in names]).copy() for f in range(40)])
     np.testing.assert_allclose(got, expected, rtol=0, atol=1e-9)
@@ -71,7 +71,7 @@ def test_readings_in_any_order_with_unused_ones_give_the_same_targets(robots, rn
     default = (*robot.servos, *robot.sensors)
     shuffled = list(default)
     rng.shuffle(shuffled)
-    a, b = NetworkController(exp, robot, values), NetworkController(exp, robot, values, shuffled)
+    a, b = NetworkController(Wiring(exp, robot), values), NetworkController(Wiring(exp, robot, shuffled), values)
     for f in range(30):
         ta = a.act(f, [read(f, n) for n in default]).copy()
         tb = b.act(f, [read(f, n) for n in shuffled]).copy()
@@ -89,7 +89,7 @@ def test_a_servo_input_that_is_not_read_reads_its_initial_angle(robots, rng):
     held = lambda f, n: pose[n] if n == rigid else read(f, n)  # noqa: E731
     expected = textbook(exp, robot, values, held, 30)
     names = [n for n in (*robot.servos, *robot.sensors) if n != rigid]
-    ctrl = NetworkController(exp, robot, values, names)
+    ctrl = NetworkController(Wiring(exp, robot, names), values)
     got = np.array([ctrl.act(f, [read(f, n) for n in names]).copy() for f in range(30)])
     np.testing.assert_allclose(got, expected, rtol=0, atol=1e-9)
     k = exp.controller.inputs.index(rigid)

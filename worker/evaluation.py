@@ -17,7 +17,7 @@ from typing import Any, Callable
 import numpy as np
 
 from evofarm.common import fitness as fit
-from evofarm.common.controller import NetworkController
+from evofarm.common.controller import NetworkController, Wiring
 from evofarm.common.experiment import Experiment
 from evofarm.common.robot_info import RobotInfo
 from evofarm.robots import darwin_op
@@ -86,6 +86,8 @@ class Evaluator:
         self.robot = robot or darwin_op.info()
         self._world_args = (experiment.simulation, gui, self.rigid_servos(experiment, self.robot))
         self.world = world or RobotWorld(*self._world_args)
+        # The controller's wiring to the world's readings (a rebuilt world reads the same).
+        self.wiring = Wiring(experiment, self.robot, self.world.sensed)
         f, s = experiment.fitness, experiment.simulation
         self.termination = fit.Termination(f.h_min, f.cod_speed, f.cod_start_s, s.frame_s, s.frames)
 
@@ -139,7 +141,7 @@ class Evaluator:
 
     def _run(self, values, slope, trace, progress, push, push_frames):
         exp, world, term = self.experiment, self.world, self.termination
-        ctrl = NetworkController(exp, self.robot, np.asarray(values, dtype=np.float64), world.sensed)
+        ctrl = NetworkController(self.wiring, np.asarray(values, dtype=np.float64))
         frames = exp.simulation.frames
         n_servo = len(world.servos)
         # Per frame, as appended (cheaper than writing numpy rows): the robot's position and the
