@@ -13,8 +13,10 @@
   generations what waiting for generations can cost at most: the last evaluations of a run
               directory timed one by one, then the schedule of N workers taking the next one
               when free (the limit) against generations of grid size (the pool), no noise
+  busy        whether a farm's workers wait: each worker's evaluations and mean evaluation time
+              over a window (from status), the share of the wall time they spent evaluating
 
-Run: .venv/bin/python -m tests.benchmarks.bench_farm efficiency|synthetic|capacity|cost|generations [options]
+Run: .venv/bin/python -m tests.benchmarks.bench_farm efficiency|synthetic|capacity|cost|generations|busy [options]
 """
 
 from __future__ import annotations
@@ -479,6 +481,42 @@ def cmd_generations(args) -> None:
     }))
 
 
+def cmd_busy(args) -> None:
+    """A farm of N local workers: the share of a window's wall time each worker spent inside its
+    evaluations (reported eval_s), and the evaluation rate."""
+    port, tmp = free_port(), Path(tempfile.mkdtemp(prefix="bench-busy-"))
+    server = subprocess.Popen(
+        [EVOFARM, "server", args.experiment, "--listen", f"tcp/127.0.0.1:{port}", "--run-dir", str(tmp / "run"),
+         "--farm", "bench", "--seed", "1"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    workers = subprocess.Popen([EVOFARM, "worker", "--procs", str(args.workers), "--connect", f"tcp/127.0.0.1:{port}",
+                                "--farm", "bench"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                               start_new_session=True)
+    session = _probe(port)
+    try:
+        while (st := _status(session, "bench")) is None or st["evaluations"] < 10 * args.workers:
+            time.sleep(0.5)
+        t0, e0 = time.perf_counter(), st["evaluations"]
+        before = {w["id"]: (w["evaluations"], w["mean_eval_s"] or 0.0) for w in st["workers"]}
+        time.sleep(args.seconds)
+        st = _status(session, "bench")
+        wall = time.perf_counter() - t0
+        out = {"experiment": args.experiment, "workers": [], "rate_per_s": round((st["evaluations"] - e0) / wall, 2)}
+        for w in st["workers"]:
+            n0, m0 = before.get(w["id"], (0, 0.0))
+            n, spent = w["evaluations"] - n0, w["evaluations"] * (w["mean_eval_s"] or 0.0) - n0 * m0
+            out["workers"].append({"id": w["id"], "evaluations": n, "mean_eval_s": round(spent / max(n, 1), 4),
+                                   "busy": round(spent / wall, 3)})
+        out["busy_total"] = round(sum(w["busy"] for w in out["workers"]), 3)
+        print(json.dumps(out))
+    finally:
+        session.close()
+        for p in (workers, server):
+            os.killpg(p.pid, signal.SIGTERM)
+        for p in (workers, server):
+            p.wait(20)
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="cmd", required=True)
@@ -507,6 +545,11 @@ def main(argv=None) -> None:
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--evaluations", type=int, default=600, help="the run's last N evaluations")
     p.set_defaults(func=cmd_generations)
+    p = sub.add_parser("busy")
+    p.add_argument("experiment", nargs="?", default="tests/benchmarks/full-length.toml")
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--seconds", type=float, default=40.0)
+    p.set_defaults(func=cmd_busy)
     p = sub.add_parser("synthetic-worker")
     p.set_defaults(func=None)
     args, rest = parser.parse_known_args(argv)
