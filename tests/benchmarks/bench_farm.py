@@ -1,9 +1,10 @@
 """Benchmarks of the farm (SPEC 10), measured side by side in one run.
 
-  efficiency  real DARwIn-OP evaluations, in rounds: the farm with N local workers; then the
+  efficiency  real DARwIn-OP evaluations, in rounds: the farm with N local workers, and the
               very genomes it evaluated (read from its journal) evaluated by N in-process loops
               (the limit) and by a concurrent.futures process pool, generation by generation of
-              grid-size batches (what a user would write instead); median ratio over rounds
+              grid-size batches (what a user would write instead); the order alternates between
+              rounds; median ratio over rounds
   synthetic   10 ms and no-op evaluations through the real server and Zenoh: efficiency and
               task round trips per second
   capacity    hundreds of simulated workers whose evaluation returns at once: round trips per
@@ -175,31 +176,49 @@ def pool_on(spec: str, n: int, genomes, generation: int) -> float:
 
 
 def cmd_efficiency(args) -> None:
-    """Rounds of farm, limit and pool back to back on the genomes that round's farm evaluated:
-    each ratio compares runs minutes apart at most (this machine's speed drifts over minutes);
-    the median over rounds is reported with every round's numbers."""
+    """Rounds of farm, limit and pool back to back: each ratio compares runs minutes apart at
+    most (this machine's speed drifts over minutes). The order alternates: odd rounds run the
+    farm first and the limit and pool on the genomes it evaluated, even rounds run the limit and
+    pool first, on the previous round's genomes (the farm, seeded alike, evaluates much the same
+    ones), then the farm; a drift within rounds then weighs on both sides. The median over
+    rounds is reported, also per order, with every round's numbers."""
     for spec in args.experiments:
         exp = _load(spec)
-        rounds = []
-        for _ in range(args.rounds):
+        size = exp.evolution.rows * exp.evolution.cols
+        rounds, previous = [], None
+
+        def farm():
             keep = Path(tempfile.mkdtemp(prefix="bench-eff-"))
             try:
                 got = farm_rate(spec, args.workers, args.evaluations, warmup=args.workers * 2, keep=keep)
-                genomes = evaluated_genomes(got["run_dir"], got["window"])
+                return got["rate"], evaluated_genomes(got["run_dir"], got["window"])
             finally:
                 shutil.rmtree(keep, ignore_errors=True)
-            ideal_rate = ideal_on(spec, args.workers, genomes)
-            pool = pool_on(spec, args.workers, genomes, exp.evolution.rows * exp.evolution.cols)
-            rounds.append({"farm": got["rate"], "ideal": ideal_rate, "pool": pool})
-        over_ideal = sorted(r["farm"] / r["ideal"] for r in rounds)
-        over_pool = sorted(r["farm"] / r["pool"] for r in rounds)
+
+        for k in range(args.rounds):
+            if k % 2 == 1:
+                ideal_rate, pool = ideal_on(spec, args.workers, previous), pool_on(spec, args.workers, previous, size)
+                rate, previous = farm()
+            else:
+                rate, previous = farm()
+                ideal_rate, pool = ideal_on(spec, args.workers, previous), pool_on(spec, args.workers, previous, size)
+            rounds.append({"farm": rate, "ideal": ideal_rate, "pool": pool, "farm_first": k % 2 == 0})
+
+        def summary(rs):
+            over_ideal = sorted(r["farm"] / r["ideal"] for r in rs)
+            over_pool = sorted(r["farm"] / r["pool"] for r in rs)
+            return {"farm_over_ideal_median": round(statistics.median(over_ideal), 3),
+                    "farm_over_ideal_range": [round(over_ideal[0], 3), round(over_ideal[-1], 3)],
+                    "farm_over_pool_median": round(statistics.median(over_pool), 3),
+                    "farm_over_pool_range": [round(over_pool[0], 3), round(over_pool[-1], 3)]}
+
+        by_order = {name: summary([r for r in rounds if r["farm_first"] == first])
+                    for name, first in (("farm_first", True), ("farm_last", False))
+                    if any(r["farm_first"] == first for r in rounds)}
         print(json.dumps({
             "experiment": spec, "workers": args.workers, "evaluations": args.evaluations,
-            "rounds": [{k: round(v, 2) for k, v in r.items()} for r in rounds],
-            "farm_over_ideal_median": round(statistics.median(over_ideal), 3),
-            "farm_over_ideal_range": [round(over_ideal[0], 3), round(over_ideal[-1], 3)],
-            "farm_over_pool_median": round(statistics.median(over_pool), 3),
-            "farm_over_pool_range": [round(over_pool[0], 3), round(over_pool[-1], 3)],
+            "rounds": [{k: (round(v, 2) if isinstance(v, float) else v) for k, v in r.items()} for r in rounds],
+            **summary(rounds), "by_order": by_order,
         }), flush=True)
 
 
