@@ -62,9 +62,8 @@ def run_gait(ev: Evaluator, pose, hz, amp, lead) -> dict:
     n, why = ended or (s.frames, fit.TIME_LIMIT)
     obs, positions = world.observations(readings), np.array(path)
     angles = obs[:, : len(world.servos)]
-    driven_index = [world.servos.index(x) for x in exp.controller.outputs if x in world.servos]
     result = fit.score(exp.fitness.version, positions[: n + 1], np.degrees(angles[: n + 1, world.knees]),
-                       angles[: n + 1, driven_index], why, s.frame_s)
+                       angles[: n + 1, ev.wiring.driven_index], why, s.frame_s)
     return {"stood": bool(positions[-1][2] >= exp.fitness.h_min and len(path) == s.frames + 1),
             "distance_m": round(math.dist(positions[-1][:2], positions[0][:2]), 3),
             "forward_m": round(positions[-1][0] - positions[0][0], 3),
