@@ -124,18 +124,24 @@ def farm_rate(spec: str, n: int, evaluations: int, worker_cmd: list[str] | None 
         return {"rate": (e2 - e1) / (t2 - t1), "window": (e1, e2), "run_dir": tmp / "run"}
     finally:
         session.close()
-        for p in (*watchers, workers, server):
-            try:
-                os.killpg(p.pid, signal.SIGTERM)
-            except ProcessLookupError:
-                pass
-        for p in (*watchers, workers, server):
-            try:
-                p.wait(20)
-            except subprocess.TimeoutExpired:
-                os.killpg(p.pid, signal.SIGKILL)
-        if keep is None:
-            shutil.rmtree(tmp, ignore_errors=True)
+        stop_all((*watchers, workers, server), tmp if keep is None else None)
+
+
+def stop_all(procs, tmp: Path | None = None) -> None:
+    """SIGTERM to each process group (they hand work back and close), SIGKILL after 20 s; then
+    removes ``tmp``."""
+    for p in procs:
+        try:
+            os.killpg(p.pid, signal.SIGTERM)
+        except ProcessLookupError:
+            pass
+    for p in procs:
+        try:
+            p.wait(20)
+        except subprocess.TimeoutExpired:
+            os.killpg(p.pid, signal.SIGKILL)
+    if tmp is not None:
+        shutil.rmtree(tmp, ignore_errors=True)
 
 
 def evaluated_genomes(run_dir: Path, window: tuple[int, int]) -> list[list[float]]:
@@ -451,11 +457,7 @@ def cmd_cost(args) -> None:
         print(json.dumps(out))
     finally:
         session.close()
-        for p in (worker, server):
-            os.killpg(p.pid, signal.SIGTERM)
-        for p in (worker, server):
-            p.wait(20)
-        shutil.rmtree(tmp, ignore_errors=True)
+        stop_all((worker, server), tmp)
 
 
 # ---- generations --------------------------------------------------------------------------------
@@ -529,11 +531,7 @@ def cmd_busy(args) -> None:
         print(json.dumps(out))
     finally:
         session.close()
-        for p in (workers, server):
-            os.killpg(p.pid, signal.SIGTERM)
-        for p in (workers, server):
-            p.wait(20)
-        shutil.rmtree(tmp, ignore_errors=True)
+        stop_all((workers, server), tmp)
 
 
 def main(argv=None) -> None:
