@@ -504,7 +504,8 @@ def cmd_generations(args) -> None:
 
 def cmd_busy(args) -> None:
     """A farm of N local workers: the share of a window's wall time each worker spent inside its
-    evaluations (reported eval_s), and the evaluation rate."""
+    evaluations (reported eval_s), and the evaluation rate. An evaluation reported in the window
+    counts whole, so a short window can read slightly above 1."""
     port, tmp = free_port(), Path(tempfile.mkdtemp(prefix="bench-busy-"))
     server = subprocess.Popen(
         [EVOFARM, "server", args.experiment, "--listen", f"tcp/127.0.0.1:{port}", "--run-dir", str(tmp / "run"),
