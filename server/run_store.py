@@ -132,7 +132,9 @@ class RunStore:
 
     def write_checkpoint(self, state: dict) -> None:
         """Writes the state compressed and atomically; the previous checkpoint is kept as a fallback."""
-        data = gzip.compress(json.dumps({"version": CHECKPOINT_VERSION, **state}).encode(), compresslevel=6)
+        # Level 1: a fifth of level 6's time for ~20 % more bytes (this runs on the server's one
+        # thread; `bench_farm checkpoint RUN_DIR` measures it).
+        data = gzip.compress(json.dumps({"version": CHECKPOINT_VERSION, **state}).encode(), compresslevel=1)
         tmp = self.path / (CHECKPOINT + ".tmp")
         with open(tmp, "wb") as f:
             f.write(data)

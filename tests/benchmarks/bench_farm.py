@@ -14,10 +14,12 @@
   generations what waiting for generations can cost at most: the last evaluations of a run
               directory timed one by one, then the schedule of N workers taking the next one
               when free (the limit) against generations of grid size (the pool), no noise
+  checkpoint  what writing a run's checkpoint costs the server's thread: its JSON encoding and
+              its compression at gzip levels 1 and 6 (the state read from a run directory)
   busy        whether a farm's workers wait: each worker's evaluations and mean evaluation time
               over a window (from status), the share of the wall time they spent evaluating
 
-Run: .venv/bin/python -m tests.benchmarks.bench_farm efficiency|synthetic|capacity|cost|generations|busy [options]
+Run: .venv/bin/python -m tests.benchmarks.bench_farm efficiency|synthetic|capacity|cost|generations|checkpoint|busy [options]
 """
 
 from __future__ import annotations
@@ -502,6 +504,25 @@ def cmd_generations(args) -> None:
     }))
 
 
+def cmd_checkpoint(args) -> None:
+    """Times the parts of `RunStore.write_checkpoint` on a run's stored state (best of 3 x 10)."""
+    import gzip
+    import timeit
+
+    from evofarm.server.run_store import RunStore
+
+    name, state, problem = RunStore(Path(args.run)).checkpoints()[0]
+    if state is None:
+        raise SystemExit(f"{name}: {problem}")
+    best = lambda f: min(timeit.repeat(f, number=10, repeat=3)) / 10 * 1000  # noqa: E731
+    encoded = json.dumps(state).encode()
+    out = {"run": args.run, "json_bytes": len(encoded), "json_ms": round(best(lambda: json.dumps(state)), 2)}
+    for level in (1, 6):
+        out[f"gzip{level}_ms"] = round(best(lambda: gzip.compress(encoded, compresslevel=level)), 2)
+        out[f"gzip{level}_bytes"] = len(gzip.compress(encoded, compresslevel=level))
+    print(json.dumps(out))
+
+
 def cmd_busy(args) -> None:
     """A farm of N local workers: the share of a window's wall time each worker spent inside its
     evaluations (reported eval_s), and the evaluation rate. An evaluation reported in the window
@@ -563,6 +584,9 @@ def main(argv=None) -> None:
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--evaluations", type=int, default=600, help="the run's last N evaluations")
     p.set_defaults(func=cmd_generations)
+    p = sub.add_parser("checkpoint")
+    p.add_argument("run", help="a run directory with a checkpoint")
+    p.set_defaults(func=cmd_checkpoint)
     p = sub.add_parser("busy")
     p.add_argument("experiment", nargs="?", default="tests/benchmarks/full-length.toml")
     p.add_argument("--workers", type=int, default=2)
