@@ -22,7 +22,7 @@ from evofarm.common.experiment import Experiment
 from evofarm.common.robot_info import RobotInfo
 from evofarm.robots import darwin_op
 
-from .simulation import RobotWorld, SimulationError, as_array
+from .simulation import IMU, RobotWorld, SimulationError, as_array
 
 Progress = Callable[[int], None]
 
@@ -143,7 +143,6 @@ class Evaluator:
         exp, world, term = self.experiment, self.world, self.termination
         ctrl = NetworkController(self.wiring, np.asarray(values, dtype=np.float64))
         frames = exp.simulation.frames
-        n_servo = len(world.servos)
         # Per frame, as appended (cheaper than writing numpy rows): the robot's position and the
         # world's readings (joint angles, accelerometer, gyroscope), which are the network's input.
         path, readings = [], []
@@ -187,28 +186,34 @@ class Evaluator:
                 if end is not None:
                     reason, n = end, i
                     break
-        obs = world.observations(readings)  # per frame: every servo angle, accelerometer, gyroscope
-        angles, positions = obs[:, :n_servo], as_array(path, 3)
-        result = fit.score(
-            exp.fitness.version,
-            positions[: n + 1],
-            np.degrees(angles[: n + 1, world.knees]),
-            angles[: n + 1, ctrl.driven_index],
-            reason,
-            exp.simulation.frame_s,
-        )
-        if not math.isfinite(result.fitness):
-            raise SimulationError("non-finite fitness (a servo angle went non-finite)")
+        result, obs, positions = self.score(path, readings, reason)
         tr = None
         if extra is not None:
-            tr = self._trace(positions[: n + 1], angles[: n + 1], np.hstack([obs[: n + 1, n_servo:], extra[: n + 1]]))
+            n_servo = len(world.servos)
+            tr = self._trace(positions, obs[:, :n_servo], np.hstack([obs[:, n_servo:], extra[: n + 1]]))
         return result, tr
+
+    def score(self, path: list, readings: list, reason: str) -> tuple[fit.FitnessResult, np.ndarray, np.ndarray]:
+        """The fitness of frames as `RobotWorld.sense` read them (positions and readings, frame 0
+        first), with their observation rows and positions as arrays.
+
+        Raises:
+            SimulationError: a servo angle went non-finite.
+        """
+        world, exp = self.world, self.experiment
+        obs = world.observations(readings)  # per frame: every servo angle, accelerometer, gyroscope
+        angles, positions = obs[:, : len(world.servos)], as_array(path, 3)
+        result = fit.score(exp.fitness.version, positions, np.degrees(angles[:, world.knees]),
+                           angles[:, self.wiring.driven_index], reason, exp.simulation.frame_s)
+        if not math.isfinite(result.fitness):
+            raise SimulationError("non-finite fitness (a servo angle went non-finite)")
+        return result, obs, positions
 
     def _trace(self, positions, angles, extra) -> Trace:
         exp, frame_s = self.experiment, self.experiment.simulation.frame_s
         frames = np.arange(len(positions), dtype=np.float64)
         columns = ["frame", "time", "x", "y", "z", *self.world.servos]
-        columns += ["accel_x", "accel_y", "accel_z", "gyro_x", "gyro_y", "gyro_z"]
+        columns += list(IMU)
         columns += [f"in_{n}" for n in exp.controller.inputs] + [f"out_{n}" for n in exp.controller.outputs]
         rows = np.column_stack([frames, frames * frame_s, positions, np.degrees(angles), extra])
         return Trace(columns, rows)

@@ -60,13 +60,10 @@ def run_gait(ev: Evaluator, pose, hz, amp, lead) -> dict:
         if o[2] < exp.fitness.h_min:
             break
     n, why = ended or (s.frames, fit.TIME_LIMIT)
-    obs, positions = world.observations(readings), np.array(path)
-    angles = obs[:, : len(world.servos)]
-    result = fit.score(exp.fitness.version, positions[: n + 1], np.degrees(angles[: n + 1, world.knees]),
-                       angles[: n + 1, ev.wiring.driven_index], why, s.frame_s)
-    return {"stood": bool(positions[-1][2] >= exp.fitness.h_min and len(path) == s.frames + 1),
-            "distance_m": round(math.dist(positions[-1][:2], positions[0][:2]), 3),
-            "forward_m": round(positions[-1][0] - positions[0][0], 3),
+    result, _, _ = ev.score(path[: n + 1], readings[: n + 1], why)  # as the experiment would have ended it
+    first, last = path[0], path[-1]
+    return {"stood": last[2] >= exp.fitness.h_min and len(path) == s.frames + 1,
+            "distance_m": round(math.dist(last[:2], first[:2]), 3), "forward_m": round(last[0] - first[0], 3),
             "fitness": round(result.fitness, 2), "ended_by": why, "ended_at_s": round(n * s.frame_s, 2)}
 
 
