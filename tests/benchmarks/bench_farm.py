@@ -511,9 +511,10 @@ def cmd_checkpoint(args) -> None:
 
     from evofarm.server.run_store import RunStore
 
-    name, state, problem = RunStore(Path(args.run)).checkpoints()[0]
-    if state is None:
-        raise SystemExit(f"{name}: {problem}")
+    found = RunStore(Path(args.run)).checkpoints()
+    if not found or found[0][1] is None:
+        raise SystemExit(f"{args.run}: " + (f"{found[0][0]}: {found[0][2]}" if found else "no checkpoint"))
+    state = found[0][1]
     best = lambda f: min(timeit.repeat(f, number=10, repeat=3)) / 10 * 1000  # noqa: E731
     encoded = json.dumps(state).encode()
     out = {"run": args.run, "json_bytes": len(encoded), "json_ms": round(best(lambda: json.dumps(state)), 2)}
