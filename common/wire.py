@@ -16,33 +16,37 @@ import msgpack
 
 from .errors import ValidationError
 
-PROTOCOL = 1
+PROTOCOL = 2  # 2: tasks and results travel in batches (lists); 1 had one per message
 MAX_MESSAGE = 1 << 20  # bytes; a 16/10/10 genome is ~6 KB
 MAX_TEXT = 1 << 16  # characters of one string (an experiment's TOML fits)
 MAX_ITEMS = 100_000  # entries of one list or map
+MAX_BATCH = 64  # tasks, results or acknowledgements in one message
 
-# field -> (kind, required). Kinds: str, int, num (finite float or int), bool, map, list, any.
-_TASK = {
-    "farm": ("str", True), "task_id": ("int", True), "lease": ("str", True), "individual": ("int", True),
-    "genome": ("map", True), "experiment": ("str", True),
+# field -> (kind, required). Kinds: str, int, num (finite float or int), bool, map, list, any,
+# and "maps": a list of at most MAX_BATCH maps, each checked against ITEMS[field].
+ITEMS: dict[str, dict[str, tuple[str, bool]]] = {
+    "tasks": {"task_id": ("int", True), "lease": ("str", True), "individual": ("int", True), "genome": ("map", True)},
+    "results": {
+        "task_id": ("int", True), "lease": ("str", True),
+        "outcome": ("str", True),  # "result", "failed" or "released"
+        "fitness": ("num", False), "components": ("map", False), "reason": ("str", False), "eval_s": ("num", False),
+    },
+    "acks": {"task_id": ("int", True), "status": ("str", True)},
 }
 SCHEMAS: dict[str, dict[str, tuple[str, bool]]] = {
     # worker -> server, on evofarm/<farm>/task
     "get_task": {"worker": ("str", True), "host": ("str", True), "wait_s": ("num", False),
+                 "count": ("int", False),  # tasks wanted, 1..MAX_BATCH (default 1)
                  "evaluation": ("int", False)},  # the worker's evaluation version (common/versions.py)
     # server -> worker replies
-    "task": _TASK,
+    "tasks": {"farm": ("str", True), "experiment": ("str", True), "tasks": ("maps", True)},
     "none": {},
     "done": {"reason": ("str", True)},
     "error": {"error": ("str", True)},
     # worker -> server, on evofarm/<farm>/result
-    "report": {
-        "worker": ("str", True), "host": ("str", True), "task_id": ("int", True), "lease": ("str", True),
-        "outcome": ("str", True),  # "result", "failed" or "released"
-        "fitness": ("num", False), "components": ("map", False), "reason": ("str", False),
-        "eval_s": ("num", False), "next": ("bool", False),
-    },
-    "ack": {"task_id": ("int", True), "status": ("str", True)},
+    "report": {"worker": ("str", True), "host": ("str", True), "results": ("maps", True),
+               "next": ("int", False)},  # tasks wanted in return, 0..MAX_BATCH (default 0)
+    "ack": {"acks": ("maps", True)},
     # server -> worker on evofarm/<farm>/ping/<worker>, and its reply
     "ping": {"farm": ("str", True)},
     "pong": {
@@ -118,18 +122,31 @@ def _check(msg: Any, deep: bool = True) -> None:
     schema = SCHEMAS.get(kind) if isinstance(kind, str) else None
     if schema is None:
         raise ValidationError(f"unknown message type {kind!r}")
+    _check_fields(kind, msg, schema, ("v", "type"))
+    if deep:
+        _check_plain(msg, depth=0)
+
+
+def _check_fields(where: str, msg: dict[str, Any], schema: dict[str, tuple[str, bool]], extra: tuple = ()) -> None:
     for name in msg:
-        if name not in schema and name not in ("v", "type"):
-            raise ValidationError(f"{kind}: unknown field {name!r}")
+        if name not in schema and name not in extra:
+            raise ValidationError(f"{where}: unknown field {name!r}")
     for name, (field_kind, required) in schema.items():
         if name not in msg:
             if required:
-                raise ValidationError(f"{kind}: missing field {name!r}")
+                raise ValidationError(f"{where}: missing field {name!r}")
             continue
-        if not _is(field_kind, msg[name]):
-            raise ValidationError(f"{kind}.{name}: expected {field_kind}, got {_describe(msg[name])}")
-    if deep:
-        _check_plain(msg, depth=0)
+        value = msg[name]
+        if field_kind == "maps":
+            if not isinstance(value, list) or len(value) > MAX_BATCH:
+                raise ValidationError(f"{where}.{name}: expected a list of at most {MAX_BATCH} maps, "
+                                      f"got {_describe(value)}")
+            for i, item in enumerate(value):
+                if not isinstance(item, dict):
+                    raise ValidationError(f"{where}.{name}[{i}]: expected map, got {_describe(item)}")
+                _check_fields(f"{where}.{name}[{i}]", item, ITEMS[name])
+        elif not _is(field_kind, value):
+            raise ValidationError(f"{where}.{name}: expected {field_kind}, got {_describe(value)}")
 
 
 def _is(kind: str, v: Any) -> bool:

@@ -55,7 +55,7 @@ def add_parsers(sub) -> None:
     p.add_argument("--once", action="store_true", help="exit when the farm(s) served are done")
     p.add_argument("--ack-log", metavar="FILE", help="append a line per result the server acknowledged (an audit trail)")
     p.add_argument("--prefetch", type=int, default=1, metavar="N",
-                   help="tasks each process holds ahead of the one it evaluates (default 1; 0 = none)")
+                   help="tasks each process holds beyond a batch, to evaluate while the next ones come (default 1; 0 = none)")
     add_connection_flags(p)
     p.set_defaults(func=cmd_worker)
 

@@ -244,7 +244,7 @@ class FarmService:
         try:
             # Tasks and acks are the hot path and hold only what the server made: fields checked,
             # nested values not re-walked (the genome is its own, checked when it was made).
-            query.reply(query.key_expr, wire.encode(kind, deep=kind not in ("task", "ack"), **fields))
+            query.reply(query.key_expr, wire.encode(kind, deep=kind not in ("tasks", "ack"), **fields))
         except Exception as err:  # the querier gave up or left: nothing to do
             log.debug("reply to %s failed: %s", query.key_expr, err)
 
@@ -252,12 +252,24 @@ class FarmService:
     def _payload(query: zenoh.Query) -> bytes | None:
         return None if query.payload is None else query.payload.to_bytes()
 
-    def _task_fields(self, task: Task) -> dict[str, Any]:
-        return {"farm": self.farm, "task_id": task.task_id, "lease": task.token, "individual": task.individual,
-                "genome": task.genome.to_wire(), "experiment": self.experiment.hash}
+    def _tasks_reply(self, tasks: list[Task]) -> dict[str, Any]:
+        return {"farm": self.farm, "experiment": self.experiment.hash, "tasks": [
+            {"task_id": t.task_id, "lease": t.token, "individual": t.individual, "genome": t.genome.to_wire()}
+            for t in tasks]}
+
+    def _hand_out(self, worker: str, host: str, count: int, now: float) -> list[Task] | str:
+        """Up to ``count`` tasks for a worker (as many as are pending now), or "none" or "done"."""
+        tasks: list[Task] = []
+        while len(tasks) < count:
+            answer = self.scheduler.request(worker, host, now)
+            if not isinstance(answer, Task):
+                return tasks or answer
+            tasks.append(answer)
+        return tasks
 
     def _on_task(self, query: zenoh.Query, now: float) -> bool:
         msg = wire.decode(self._payload(query), "get_task")
+        count = _count("get_task.count", msg.get("count", 1), 1)
         theirs = msg.get("evaluation")
         if theirs is not None and theirs != versions.EVALUATION:  # tools that do not say (benchmarks) may ask
             self.scheduler.counters["refused_workers"] += 1
@@ -267,9 +279,9 @@ class FarmService:
                             msg["worker"], msg["host"], theirs, versions.EVALUATION)
             self._reply(query, "error", error=versions.refusal(theirs))
             return False
-        answer = self.scheduler.request(msg["worker"], msg["host"], now)
-        if isinstance(answer, Task):
-            self._reply(query, "task", **self._task_fields(answer))
+        answer = self._hand_out(msg["worker"], msg["host"], count, now)
+        if isinstance(answer, list):
+            self._reply(query, "tasks", **self._tasks_reply(answer))
         elif answer == "done":
             self._reply(query, "done", reason=self.scheduler.finished)
         else:
@@ -280,17 +292,27 @@ class FarmService:
 
     def _on_result(self, query: zenoh.Query, now: float) -> bool:
         msg = wire.decode(self._payload(query), "report")
-        if msg["outcome"] not in wire.REPORT_OUTCOMES:
-            raise ValidationError(f"report.outcome: expected one of {', '.join(wire.REPORT_OUTCOMES)}")
-        outcome = self.scheduler.report(msg, now)
-        self._record(outcome, now)
-        if msg.get("next") and outcome.status != "forged" and msg["outcome"] != "released":
-            answer = self.scheduler.request(msg["worker"], msg["host"], now)
-            if isinstance(answer, Task):
-                # First reply, at once: the worker starts its next evaluation while the fsync runs.
-                self._reply(query, "task", **self._task_fields(answer))
-        # Second reply: the acknowledgement, once the journal holding the result is on disk.
-        self.deferred.append((self._journal_told(), query, {"task_id": msg["task_id"], "status": outcome.status}))
+        wanted = _count("report.next", msg.get("next", 0), 0)
+        results = msg["results"]
+        for i, result in enumerate(results):  # all checked before any is applied
+            if result["outcome"] not in wire.REPORT_OUTCOMES:
+                raise ValidationError(f"report.results[{i}].outcome: expected one of {', '.join(wire.REPORT_OUTCOMES)}")
+        worker, host = msg["worker"], msg["host"]
+        self.scheduler.counters["reports"] += 1
+        acks = []
+        for result in results:
+            outcome = self.scheduler.report({**result, "worker": worker, "host": host}, now)
+            self._record(outcome, now)
+            acks.append({"task_id": result["task_id"], "status": outcome.status})
+            if outcome.status == "forged":
+                wanted = 0  # who forges one result gets no work
+        if wanted:
+            answer = self._hand_out(worker, host, wanted, now)
+            if isinstance(answer, list):
+                # First reply, at once: the worker starts its next evaluations while the fsync runs.
+                self._reply(query, "tasks", **self._tasks_reply(answer))
+        # Second reply: the acknowledgements, once the journal holding the results is on disk.
+        self.deferred.append((self._journal_told(), query, {"acks": acks}))
         self._serve_waiting(now)
         return True
 
@@ -408,11 +430,11 @@ class FarmService:
             if sched.finished:
                 answer = "done"
             elif sched.strategy.pending and not sched.paused:
-                answer = sched.request(msg["worker"], msg["host"], now)
+                answer = self._hand_out(msg["worker"], msg["host"], msg.get("count", 1), now)
             else:
                 answer = "none"
-            if isinstance(answer, Task):
-                self._reply(query, "task", **self._task_fields(answer))
+            if isinstance(answer, list):
+                self._reply(query, "tasks", **self._tasks_reply(answer))
             elif answer == "done":
                 self._reply(query, "done", reason=sched.finished or "")
             elif now >= deadline:
@@ -453,3 +475,9 @@ class FarmService:
         if len(events) > 10_000:  # the log keeps them; memory need not
             del events[: self._events_seen]
             self._events_seen = 0
+
+
+def _count(field: str, value: int, least: int) -> int:
+    if not least <= value <= wire.MAX_BATCH:
+        raise ValidationError(f"{field}: {value} is not between {least} and {wire.MAX_BATCH}")
+    return value

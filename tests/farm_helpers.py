@@ -128,7 +128,8 @@ class Probe:
 
     def raw_get(self, key: str, payload: bytes | None, timeout: float = 3.0) -> list[bytes]:
         out = []
-        for reply in self.session.get(key, payload=payload, timeout=timeout):
+        # Consolidation NONE: a report's two replies (tasks, then ack) both arrive, as for a worker.
+        for reply in self.session.get(key, payload=payload, timeout=timeout, consolidation=zenoh.ConsolidationMode.NONE):
             if reply.ok is not None:
                 out.append(reply.ok.payload.to_bytes())
         return out

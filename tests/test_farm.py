@@ -145,23 +145,32 @@ def test_workers_carry_on_after_a_router_restart(procs, tmp_path):
     assert srv.wait(120) == 0
 
 
+V = wire.PROTOCOL
+RESULT = {"task_id": 1, "lease": "y", "outcome": "result", "fitness": 1.0}
 HOSTILE = [
     b"", b"\x00", b"\xff" * 64, os.urandom(300), b"garbage" * 1000,
     msgpack.packb([1, 2, 3]), msgpack.packb("text"), msgpack.packb(None),
     msgpack.packb({"v": 99, "type": "get_task", "worker": "x", "host": "h"}),
-    msgpack.packb({"v": 1, "type": "get_task"}),
-    msgpack.packb({"v": 1, "type": "get_task", "worker": 5, "host": "h"}),
-    msgpack.packb({"v": 1, "type": "get_task", "worker": "x", "host": "h", "extra": 1}),
-    msgpack.packb({"v": 1, "type": "nonsense"}),
+    msgpack.packb({"v": V, "type": "get_task"}),
+    msgpack.packb({"v": V, "type": "get_task", "worker": 5, "host": "h"}),
+    msgpack.packb({"v": V, "type": "get_task", "worker": "x", "host": "h", "extra": 1}),
+    msgpack.packb({"v": V, "type": "get_task", "worker": "x", "host": "h", "count": 0}),
+    msgpack.packb({"v": V, "type": "get_task", "worker": "x", "host": "h", "count": 10**6}),
+    msgpack.packb({"v": V, "type": "nonsense"}),
+    msgpack.packb({"v": V, "type": "report", "worker": "x", "host": "h", "results": [dict(RESULT, fitness=float("nan"))]}),
+    msgpack.packb({"v": V, "type": "report", "worker": "x", "host": "h", "results": [dict(RESULT, outcome="explode")]}),
+    msgpack.packb({"v": V, "type": "report", "worker": "x", "host": "h", "results": [RESULT, "not a map"]}),
+    msgpack.packb({"v": V, "type": "report", "worker": "x", "host": "h", "results": [dict(RESULT, extra=1)]}),
+    msgpack.packb({"v": V, "type": "report", "worker": "x", "host": "h", "results": [RESULT] * 65}),
+    msgpack.packb({"v": V, "type": "report", "worker": "x", "host": "h", "results": RESULT}),
+    msgpack.packb({"v": V, "type": "report", "worker": "x", "host": "h", "results": [RESULT], "next": -1}),
     msgpack.packb({"v": 1, "type": "report", "worker": "x", "host": "h", "task_id": 1, "lease": "y",
-                   "outcome": "result", "fitness": float("nan")}),
-    msgpack.packb({"v": 1, "type": "report", "worker": "x", "host": "h", "task_id": 1, "lease": "y",
-                   "outcome": "explode", "fitness": 1.0}),
-    msgpack.packb({"v": 1, "type": "get_experiment", "hash": "nope"}),
-    msgpack.packb({"v": 1, "type": "get_task", "worker": "x" * 70_000, "host": "h"}),
+                   "outcome": "result", "fitness": 1.0}),  # protocol 1's single report
+    msgpack.packb({"v": V, "type": "get_experiment", "hash": "nope"}),
+    msgpack.packb({"v": V, "type": "get_task", "worker": "x" * 70_000, "host": "h"}),
     msgpack.packb({1: 2}),
     msgpack.packb(msgpack.ExtType(5, b"boom")),
-    msgpack.packb({"v": 1, "type": "pong", "worker": "w", "host": "h", "frame": "x"}),
+    msgpack.packb({"v": V, "type": "pong", "worker": "w", "host": "h", "frame": "x"}),
 ]
 
 
@@ -176,19 +185,61 @@ def test_hostile_bytes_on_every_key_change_nothing(procs, tmp_path):
                 probe.raw_get(f"evofarm/hostile/{key}", payload, timeout=1.0)
                 probe.session.put(f"evofarm/hostile/{key}", payload)
         # a well-formed report with a forged lease token
-        forged = wire.encode("report", worker="intruder", host="h", task_id=1, lease="0" * 16, outcome="result",
-                             fitness=1e9)
+        forged = wire.encode("report", worker="intruder", host="h",
+                             results=[{"task_id": 1, "lease": "0" * 16, "outcome": "result", "fitness": 1e9}])
         probe.raw_get("evofarm/hostile/result", forged)
         after = probe.status("hostile")
         for key in ("evaluations", "tournaments", "pending", "in_flight", "grid", "best"):
             assert after[key] == before[key], key
-        assert after["counters"]["invalid_messages"] >= 3 * 15
+        assert after["counters"]["invalid_messages"] >= 3 * (len(HOSTILE) - 5)
         workers(procs, tmp_path, port, 2)
     finally:
         probe.close()
     assert srv.wait(120) == 0
     assert "Traceback" not in srv.text()
     assert "invalid task message ignored" in srv.text()
+
+
+def test_reports_carry_batches_of_results_and_ask_for_more(procs, tmp_path):
+    port = free_port()
+    srv = server(procs, tmp_path, "darwin-e16", "batch", port, "--max-evaluations", "150")
+    probe = Probe(port)
+
+    def ask(kind, **fields):
+        return [wire.decode(r) for r in probe.raw_get(f"evofarm/batch/{'task' if kind == 'get_task' else 'result'}",
+                                                       wire.encode(kind, worker="p", host="h", **fields))]
+
+    def result(task, fitness, lease=None):
+        return {"task_id": task["task_id"], "lease": lease or task["lease"], "outcome": "result", "fitness": fitness}
+
+    try:
+        (got,) = ask("get_task", count=3, wait_s=0.0)
+        assert got["type"] == "tasks" and len(got["tasks"]) == 3
+        assert len({t["individual"] for t in got["tasks"]}) == 3
+        t0, t1, t2 = got["tasks"]
+        assert probe.status("batch")["in_flight"] == 3
+        # One forged result in a batch: the others count, the forged one does not, and no work comes back.
+        replies = ask("report", next=2, results=[result(t0, 1.0), result(t1, 2.0), result(t2, 9e9, lease="0" * 16)])
+        assert [r["type"] for r in replies] == ["ack"]
+        assert [a["status"] for a in replies[0]["acks"]] == ["applied", "applied", "forged"]
+        status = probe.status("batch")
+        assert status["evaluations"] == 2 and status["in_flight"] == 1 and status["best"]["fitness"] == 2.0
+        assert status["counters"]["forged_results"] == 1 and status["counters"]["reports"] == 1
+        replies = ask("report", next=2, results=[result(t2, 0.5)])
+        assert [r["type"] for r in replies] == ["tasks", "ack"] and len(replies[0]["tasks"]) == 2
+        assert replies[1]["acks"] == [{"task_id": t2["task_id"], "status": "applied"}]
+        for kind, fields, field in (("get_task", {"count": wire.MAX_BATCH + 1}, "get_task.count"),
+                                    ("get_task", {"count": 0}, "get_task.count"),
+                                    ("report", {"next": -1, "results": []}, "report.next")):
+            (err,) = ask(kind, **fields)
+            assert err["type"] == "error" and field in err["error"]
+        # A real worker on darwin-e16's short early evaluations sends several results per report.
+        workers(procs, tmp_path, port, 1)
+        status = probe.wait_status("batch", lambda s: s["evaluations"] >= 100, timeout=60, what="100 evaluations")
+        assert status["counters"]["reports"] < status["counters"]["results"] / 2
+    finally:
+        probe.close()
+    assert srv.wait(60) == 0
 
 
 def test_a_genome_that_breaks_the_simulation_is_retried_then_marked_failed(procs, tmp_path):

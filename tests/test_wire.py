@@ -7,19 +7,29 @@ from evofarm.common import wire
 from evofarm.common.errors import ValidationError
 
 
+RESULT = {"task_id": 3, "lease": "ab", "outcome": "result", "fitness": 1.5}
+
+
 def test_round_trip_of_every_message_type():
-    msg = wire.decode(wire.encode("get_task", worker="w", host="h", wait_s=2.5), "get_task")
-    assert msg == {"v": 1, "type": "get_task", "worker": "w", "host": "h", "wait_s": 2.5}
-    report = wire.encode("report", worker="w", host="h", task_id=3, lease="ab", outcome="result", fitness=1.5,
-                         components={"alpha": 0.1, "reason": "time limit"}, next=True)
-    assert wire.decode(report, ("report",))["components"]["reason"] == "time limit"
+    msg = wire.decode(wire.encode("get_task", worker="w", host="h", wait_s=2.5, count=4), "get_task")
+    assert msg == {"v": wire.PROTOCOL, "type": "get_task", "worker": "w", "host": "h", "wait_s": 2.5, "count": 4}
+    report = wire.encode("report", worker="w", host="h", next=2, results=[
+        dict(RESULT, components={"alpha": 0.1, "reason": "time limit"}), dict(RESULT, task_id=4, outcome="failed", reason="x")])
+    got = wire.decode(report, ("report",))
+    assert got["results"][0]["components"]["reason"] == "time limit" and got["results"][1]["reason"] == "x"
+    tasks = wire.encode("tasks", farm="f", experiment="e", tasks=[
+        {"task_id": 1, "lease": "l", "individual": 7, "genome": {"layout": "x", "values": [0.5, 1.0]}}])
+    assert wire.decode(tasks, "tasks")["tasks"][0]["genome"]["values"] == [0.5, 1.0]
 
 
 def test_encode_refuses_what_decode_would_refuse():
     with pytest.raises(ValidationError):
         wire.encode("get_task", worker="w")  # missing host
     with pytest.raises(ValidationError):
-        wire.encode("report", worker="w", host="h", task_id=1, lease="x", outcome="result", fitness=float("nan"))
+        wire.encode("report", worker="w", host="h", results=[dict(RESULT, fitness=float("nan"))])
+
+
+V = wire.PROTOCOL
 
 
 @pytest.mark.parametrize("payload, words", [
@@ -29,19 +39,29 @@ def test_encode_refuses_what_decode_would_refuse():
     (b"\x93\x01\x02", "not a msgpack"),  # truncated array
     (msgpack.packb([1, 2]), "must be a map"),
     (msgpack.packb({"type": "none"}), "protocol version"),
-    (msgpack.packb({"v": 2, "type": "none"}), "protocol version"),
-    (msgpack.packb({"v": 1, "type": "boom"}), "unknown message type"),
-    (msgpack.packb({"v": 1, "type": "get_task", "worker": "w"}), "missing field 'host'"),
-    (msgpack.packb({"v": 1, "type": "get_task", "worker": 1, "host": "h"}), "expected str"),
-    (msgpack.packb({"v": 1, "type": "get_task", "worker": "w", "host": "h", "x": 1}), "unknown field"),
-    (msgpack.packb({"v": 1, "type": "ack", "task_id": True, "status": "s"}), "expected int"),
-    (msgpack.packb({"v": 1, "type": "report", "worker": "w", "host": "h", "task_id": 1, "lease": "l",
-                    "outcome": "result", "fitness": float("inf")}), "expected num"),
-    (msgpack.packb({"v": 1, "type": "status", "status": {"deep": [float("nan")]}}), "non-finite"),
-    (msgpack.packb({"v": 1, "type": "status", "status": {"k": b"bytes"}}), "not a msgpack"),
-    (msgpack.packb({"v": 1, "type": "status", "status": {1: 2}}), "not a msgpack"),
+    (msgpack.packb({"v": 1, "type": "none"}), "protocol version"),
+    (msgpack.packb({"v": V, "type": "boom"}), "unknown message type"),
+    (msgpack.packb({"v": V, "type": "get_task", "worker": "w"}), "missing field 'host'"),
+    (msgpack.packb({"v": V, "type": "get_task", "worker": 1, "host": "h"}), "expected str"),
+    (msgpack.packb({"v": V, "type": "get_task", "worker": "w", "host": "h", "x": 1}), "unknown field"),
+    (msgpack.packb({"v": V, "type": "ack", "acks": [{"task_id": True, "status": "s"}]}), r"ack.acks\[0\].task_id: expected int"),
+    (msgpack.packb({"v": V, "type": "report", "worker": "w", "host": "h", "results": [dict(RESULT, fitness=float("inf"))]}),
+     r"report.results\[0\].fitness: expected num"),
+    (msgpack.packb({"v": V, "type": "report", "worker": "w", "host": "h", "results": [RESULT, 5]}),
+     r"report.results\[1\]: expected map"),
+    (msgpack.packb({"v": V, "type": "report", "worker": "w", "host": "h", "results": [dict(RESULT, x=1)]}),
+     r"results\[0\]: unknown field 'x'"),
+    (msgpack.packb({"v": V, "type": "report", "worker": "w", "host": "h", "results": [{"task_id": 1}]}),
+     r"results\[0\]: missing field 'lease'"),
+    (msgpack.packb({"v": V, "type": "report", "worker": "w", "host": "h", "results": [RESULT] * (wire.MAX_BATCH + 1)}),
+     "at most 64 maps"),
+    (msgpack.packb({"v": V, "type": "tasks", "farm": "f", "experiment": "e", "tasks": {"task_id": 1}}),
+     "expected a list"),
+    (msgpack.packb({"v": V, "type": "status", "status": {"deep": [float("nan")]}}), "non-finite"),
+    (msgpack.packb({"v": V, "type": "status", "status": {"k": b"bytes"}}), "not a msgpack"),
+    (msgpack.packb({"v": V, "type": "status", "status": {1: 2}}), "not a msgpack"),
     (msgpack.packb(msgpack.ExtType(1, b"x")), "extension"),
-    (msgpack.packb({"v": 1, "type": "get_task", "worker": "w" * (wire.MAX_TEXT + 1), "host": "h"}), "not a msgpack"),
+    (msgpack.packb({"v": V, "type": "get_task", "worker": "w" * (wire.MAX_TEXT + 1), "host": "h"}), "not a msgpack"),
     (b"\x00" * (wire.MAX_MESSAGE + 1), "cap"),
 ])
 def test_bad_payloads_are_refused_with_a_reason(payload, words):
@@ -54,7 +74,7 @@ def test_deep_nesting_is_refused():
     for _ in range(20):
         value = [value]
     with pytest.raises(ValidationError, match="deeply"):
-        wire.decode(msgpack.packb({"v": 1, "type": "status", "status": {"x": value}}))
+        wire.decode(msgpack.packb({"v": V, "type": "status", "status": {"x": value}}))
 
 
 def test_a_message_of_another_type_is_refused_where_it_does_not_belong():
@@ -65,7 +85,8 @@ def test_a_message_of_another_type_is_refused_where_it_does_not_belong():
 def test_a_shallow_encode_still_checks_the_fields():
     """The server's hot replies skip the walk over nested values, never the schema."""
     with pytest.raises(ValidationError):
-        wire.encode("ack", deep=False, task_id="1", status="applied")
+        wire.encode("ack", deep=False, acks=[{"task_id": "1", "status": "applied"}])
     with pytest.raises(ValidationError):
-        wire.encode("ack", deep=False, task_id=1)
-    assert wire.decode(wire.encode("ack", deep=False, task_id=1, status="applied"), "ack")["task_id"] == 1
+        wire.encode("ack", deep=False, acks=[{"task_id": 1}])
+    acks = [{"task_id": 1, "status": "applied"}]
+    assert wire.decode(wire.encode("ack", deep=False, acks=acks), "ack")["acks"] == acks

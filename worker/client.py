@@ -4,7 +4,8 @@ A worker serves one farm (``--farm``) or every farm it finds on the router (each
 liveliness token ``evofarm/<farm>/server``), taking tasks from them in turn. It fetches each
 experiment once by hash and keeps one evaluator per experiment. While it simulates, its ping
 queryable (``evofarm/*/ping/<worker>``) answers the server with the task and frame reached.
-Reports are retried until acknowledged; the acknowledgement may carry the next task. On
+Results go back in batches of about BATCH_S of evaluation; a report's first reply carries the
+next tasks, its second the acknowledgements; reports are retried until acknowledged. On
 SIGTERM or Ctrl-C the current task is handed back ("released") so it is requeued at once.
 """
 
@@ -33,6 +34,8 @@ GET_TIMEOUT_S = 10.0  # above the server's longest long poll
 REPORT_GIVE_UP_S = 600.0
 FARM_GONE_S = 15.0  # with --once, a farm gone from the router this long counts as over
 STOP_REPORT_S = 10.0  # a stopping worker waits this long for its last acknowledgements
+BATCH_S = 0.05  # a report carries about this much evaluation time (see Worker._batch)
+MAX_BATCH = 16  # results per report, at most (a no-op evaluation would otherwise ask for wire.MAX_BATCH)
 
 
 class Interrupted(Exception):
@@ -50,7 +53,7 @@ class Worker:
     """
 
     def __init__(self, session: zenoh.Session, worker_id: str, farm: str | None = None, once: bool = False,
-                 ack_log: str | None = None, prefetch: int = 1):
+                 ack_log: str | None = None, prefetch: int = 1, batch_s: float = BATCH_S):
         self.session, self.id, self.only_farm, self.once = session, worker_id, farm, once
         self.ack_log = ack_log  # a file that gets one line per result the server acknowledged as applied
         self.prefetch = prefetch  # tasks held ahead of the one being evaluated
@@ -66,7 +69,9 @@ class Worker:
         self.evaluators: dict[str, Evaluator] = {}
         self.tokens: dict[str, Any] = {}
         self.evaluations = 0
-        self.unacked: dict[int, _Pending] = {}  # task id -> report not yet acknowledged
+        self.unacked: list[_Pending] = []  # reports not yet acknowledged
+        self.batch_s = batch_s  # evaluation time a report carries, about
+        self._eval_s: float | None = None  # recent evaluation time (a moving average)
         self._turn = 0
         # With --farm, only that farm's keys (an access-control list may allow no others).
         self._pinger = session.declare_queryable(f"evofarm/{farm or '*'}/ping/{worker_id}", self._on_ping)
@@ -154,7 +159,7 @@ class Worker:
                 answer = self._get_task(farm, wait)
                 if answer is None:
                     continue
-                if answer["type"] == "task":
+                if answer["type"] == "tasks":
                     self._work(farm, answer)
                     worked = True
                 elif answer["type"] == "done":
@@ -194,86 +199,100 @@ class Worker:
 
     def _get_task(self, farm: str, wait: float) -> dict[str, Any] | None:
         self._join(farm)
-        payload = wire.encode("get_task", worker=self.id, host=self.host, wait_s=wait, evaluation=versions.EVALUATION)
+        payload = wire.encode("get_task", worker=self.id, host=self.host, wait_s=wait, count=self._hold(),
+                              evaluation=versions.EVALUATION)
         answer = self._query(f"evofarm/{farm}/task", payload, errors=True)
         if answer is not None and answer["type"] == "error" and versions.is_refusal(answer["error"]):
             log.error("worker %s: not serving farm %s: %s", self.id, farm, answer["error"])
             self.refused_farms.add(farm)  # once: its version will not change while it runs
             return None
-        if answer is None or answer["type"] not in ("task", "none", "done"):
+        if answer is None or answer["type"] not in ("tasks", "none", "done"):
             return None
         return answer
 
-    def _work(self, farm: str, task: dict[str, Any]) -> None:
+    def _batch(self) -> int:
+        return batch_size(self._eval_s, self.batch_s)
+
+    def _hold(self) -> int:
+        """Tasks to hold: a batch, and `prefetch` more to evaluate while the next ones come."""
+        return self._batch() + self.prefetch
+
+    def _work(self, farm: str, first: dict[str, Any]) -> None:
         """Evaluates tasks of one farm while the server keeps sending them.
 
-        With ``prefetch`` the worker holds that many tasks ahead: while it evaluates one, the
-        reply carrying the next is on its way, so it never waits for a round trip.
+        Results go back in batches (`_batch`); each report asks for as many tasks as keep
+        `_hold()` in hand, so while the worker evaluates what it holds the next ones are on
+        their way and it never waits for a round trip.
         """
-        ready = deque([task])
-        for _ in range(self.prefetch):
-            extra = self._get_task(farm, 0.0)
-            if extra is not None and extra["type"] == "task":
-                ready.append(extra)
-        waiting: list[_Pending] = []
+        ready = deque((first["experiment"], t) for t in first["tasks"])
+        done: list[tuple[int, dict[str, Any]]] = []  # (individual, result) not yet sent
+        waiting: list[_Pending] = []  # reports whose tasks have not come yet
+        owed = 0  # tasks asked for in those reports
         while not self.stopping:
             self._poll_reports()
             for p in [p for p in waiting if p.answered]:
                 waiting.remove(p)
-                if p.next is not None:
-                    ready.append(p.next)
-            if not ready:
-                if not waiting:
-                    break
-                self._take(waiting[0], until="answered")
+                owed -= p.wanted
+                ready.extend(p.next)
+            if ready and len(done) < self._batch():
+                done.append(self._evaluate(farm, *ready.popleft()))
                 continue
-            pending = self._evaluate_and_report(farm, ready.popleft())
-            if pending.report["next"]:
-                waiting.append(pending)
-        for p in waiting:  # stopping: tasks still coming are handed back like the ones held
+            if done and (len(done) >= self._batch() or not waiting):  # full, or no more tasks coming: report
+                want = 0 if self.stopping else max(0, self._hold() - len(ready) - owed)
+                pending = self._report(farm, done, want)
+                done = []
+                if want:
+                    waiting.append(pending)
+                    owed += want
+                continue
+            if not waiting:
+                break  # the farm had nothing more: back to asking
+            self._take(waiting[0], until="answered")  # tasks are coming: they fill the batch
+        # Stopping: results made are sent; tasks held or still coming are handed back.
+        if done:
+            self._report(farm, done, 0)
+        for p in waiting:
             self._take(p, until="answered")
-            if p.next is not None:
-                ready.append(p.next)
-        for t in ready:
-            self._release(farm, t)
+            ready.extend(p.next)
+        if ready:
+            self._report(farm, [(t["individual"], {"task_id": t["task_id"], "lease": t["lease"], "outcome": "released"})
+                                for _, t in ready], 0)
         self._settle(farm)
 
-    def _release(self, farm: str, task: dict[str, Any]) -> None:
-        report = {"worker": self.id, "host": self.host, "task_id": task["task_id"], "lease": task["lease"],
-                  "outcome": "released", "next": False}
-        pending = _Pending(farm, task["individual"], report)
-        self.unacked[task["task_id"]] = pending
-        self._send(pending)
-
-    def _evaluate_and_report(self, farm: str, task: dict[str, Any]) -> "_Pending":
-        """Evaluates a task and sends its report; the next task arrives on the returned report."""
-        report: dict[str, Any] = {"worker": self.id, "host": self.host, "task_id": task["task_id"],
-                                  "lease": task["lease"], "next": not self.stopping}
+    def _evaluate(self, farm: str, experiment: str, task: dict[str, Any]) -> tuple[int, dict[str, Any]]:
+        """Evaluates one task: (its individual, its result for the report)."""
+        result: dict[str, Any] = {"task_id": task["task_id"], "lease": task["lease"]}
         self.current, self.frame = (farm, task["task_id"]), 0
         t0 = time.perf_counter()
         try:
-            exp = self._experiment(farm, task["experiment"])
+            exp = self._experiment(farm, experiment)
             genome = exp.template().from_wire(task["genome"])
-            result = self._evaluator(exp).evaluate(genome.values, progress=self._progress)
-            report.update(outcome="result", fitness=result.fitness, components=_plain(result.to_dict()),
-                          eval_s=time.perf_counter() - t0)
+            outcome = self._evaluator(exp).evaluate(genome.values, progress=self._progress)
+            eval_s = time.perf_counter() - t0
+            result.update(outcome="result", fitness=outcome.fitness, components=_plain(outcome.to_dict()), eval_s=eval_s)
+            self._eval_s = eval_s if self._eval_s is None else 0.8 * self._eval_s + 0.2 * eval_s
             self.evaluations += 1
         except Interrupted:
-            report.update(outcome="released", next=False)
+            result.update(outcome="released")
         except Exception as err:  # a genome that breaks the simulation is a designed path
             reason = f"{type(err).__name__}: {err}"[:500]
             log.warning("worker %s: task %d failed: %s", self.id, task["task_id"], reason)
-            report.update(outcome="failed", reason=reason)
+            result.update(outcome="failed", reason=reason)
         finally:
             self.current = None
-        pending = _Pending(farm, task["individual"], report)
-        self.unacked[report["task_id"]] = pending
+        return task["individual"], result
+
+    def _report(self, farm: str, done: list[tuple[int, dict[str, Any]]], want: int) -> "_Pending":
+        """Sends results (and asks for ``want`` tasks in return); the tasks arrive on the returned report."""
+        pending = _Pending(farm, done, want, {"worker": self.id, "host": self.host,
+                                              "results": [r for _, r in done], "next": want})
+        self.unacked.append(pending)
         self._send(pending)
         return pending
 
     def _send(self, pending: "_Pending") -> None:
-        """Sends a report without waiting. Its replies (the next task at once, then the
-        acknowledgement once the result is on the server's disk) wait in the query's channel
+        """Sends a report without waiting. Its replies (the next tasks at once, then the
+        acknowledgements once the results are on the server's disk) wait in the query's channel
         until `_take` reads them on this thread: a channel costs ~0.4 ms less CPU per report
         than a callback handler, which starts a thread per query (measured, zenoh-python 1.10).
         A report whose query ends without an acknowledgement is sent again by `_settle`."""
@@ -289,12 +308,12 @@ class Worker:
 
     def _poll_reports(self) -> None:
         """Reads, without waiting, whatever replies have arrived for the reports in flight."""
-        for pending in list(self.unacked.values()):
+        for pending in list(self.unacked):
             self._take(pending)
 
     def _take(self, pending: "_Pending", until: str = "now") -> None:
-        """Handles a report's replies: those there ("now"), or waits until the next task or the
-        acknowledgement has come ("answered"), or until the query has ended ("ended")."""
+        """Handles a report's replies: those there ("now"), or waits until the next tasks or the
+        acknowledgement have come ("answered"), or until the query has ended ("ended")."""
         while not pending.ended:
             if until == "answered" and pending.answered:
                 return
@@ -311,30 +330,37 @@ class Worker:
         if reply.ok is None:
             return  # an error reply (timeout): the end of the query follows
         try:
-            msg = wire.decode(reply.ok.payload.to_bytes(), ("task", "ack", "error"))
+            msg = wire.decode(reply.ok.payload.to_bytes(), ("tasks", "ack", "error"))
         except ValidationError as err:
             log.warning("worker %s: invalid reply to a report ignored: %s", self.id, err)
             return
-        if msg["type"] == "task":
-            pending.next = msg
+        if msg["type"] == "tasks":
+            pending.next = [(msg["experiment"], t) for t in msg["tasks"]]
         elif msg["type"] == "ack":
-            self._acked(pending, msg)
+            self._acked(pending, msg["acks"])
         else:
             log.warning("worker %s: server refused a report: %s", self.id, msg["error"])
-            self._acked(pending, {"status": "refused"})  # retrying the same bytes cannot help
+            self._acked(pending, [])  # retrying the same bytes cannot help
         pending.answered = True
 
-    def _acked(self, pending: "_Pending", ack: dict[str, Any]) -> None:
-        self.unacked.pop(pending.report["task_id"], None)
+    def _acked(self, pending: "_Pending", acks: list[dict[str, Any]]) -> None:
+        if pending in self.unacked:
+            self.unacked.remove(pending)
         pending.acked = True
-        status = ack["status"]
-        if status == "finished":
-            self.done_farms.add(pending.farm)
-        if status == "applied" and self.ack_log:
-            with open(self.ack_log, "a") as f:  # one short line per append: whole lines across processes
-                f.write(f"{pending.farm} {pending.individual} {pending.report['fitness']!r}\n")
-        if status not in ("applied", "failed", "retry", "released"):
-            log.info("worker %s: task %d acknowledged as %s", self.id, pending.report["task_id"], status)
+        individuals = {r["task_id"]: (ind, r) for ind, r in pending.done}
+        lines = []
+        for ack in acks:
+            status, task_id = ack["status"], ack["task_id"]
+            if status == "finished":
+                self.done_farms.add(pending.farm)
+            if status == "applied" and self.ack_log and task_id in individuals:
+                ind, result = individuals[task_id]
+                lines.append(f"{pending.farm} {ind} {result['fitness']!r}\n")
+            if status not in ("applied", "failed", "retry", "released"):
+                log.info("worker %s: task %d acknowledged as %s", self.id, task_id, status)
+        if lines:
+            with open(self.ack_log, "a") as f:  # short lines in one append: whole lines across processes
+                f.write("".join(lines))
 
     def _settle(self, farm: str | None = None) -> None:
         """Waits until every report (of ``farm``, or all) is acknowledged, re-sending those whose
@@ -342,20 +368,21 @@ class Worker:
         patience = STOP_REPORT_S if self.stopping else REPORT_GIVE_UP_S
         deadline, delay = time.monotonic() + patience, 0.1
         while True:
-            waiting = [q for q in list(self.unacked.values()) if farm is None or q.farm == farm]
+            waiting = [q for q in self.unacked if farm is None or q.farm == farm]
             if not waiting:
                 return
             if time.monotonic() > deadline:
                 for q in waiting:
-                    log.warning("worker %s: gave up reporting task %d", self.id, q.report["task_id"])
-                    self.unacked.pop(q.report["task_id"], None)
+                    log.warning("worker %s: gave up reporting task(s) %s", self.id,
+                                ", ".join(str(r["task_id"]) for r in q.report["results"]))
+                    self.unacked.remove(q)
                 return
             for q in waiting:
                 self._take(q, until="ended")  # let a query in flight end (ack, or no answer)
-                if not q.acked and q.report["task_id"] in self.unacked:
+                if not q.acked and q in self.unacked:
                     time.sleep(delay)  # the server is away: back off before asking again
                     delay = min(delay * 2, 2.0)
-                    q.report["next"] = False
+                    q.report["next"] = 0
                     self._send(q)
 
     def _progress(self, frame: int) -> None:
@@ -386,15 +413,24 @@ class Worker:
 
 
 class _Pending:
-    """A report and its query's reply channel (read by the worker's own thread)."""
+    """A report (a batch of results) and its query's reply channel (read by the worker's own thread)."""
 
-    def __init__(self, farm: str, individual: int, report: dict[str, Any]):
-        self.farm, self.individual, self.report = farm, individual, report
-        self.next: dict[str, Any] | None = None
+    def __init__(self, farm: str, done: list[tuple[int, dict[str, Any]]], wanted: int, report: dict[str, Any]):
+        self.farm, self.done, self.wanted, self.report = farm, done, wanted, report
+        self.next: list[tuple[str, dict[str, Any]]] = []  # (experiment hash, task) sent in return
         self.acked = False
         self.replies = None  # the query's channel while it runs
-        self.answered = False  # the next task, an ack, or the end of the query has come
+        self.answered = False  # the next tasks, the acknowledgement, or the end of the query has come
         self.ended = True  # no query in flight
+
+
+def batch_size(eval_s: float | None, batch_s: float = BATCH_S) -> int:
+    """Results per report: about ``batch_s`` of evaluation, at most MAX_BATCH. Long evaluations
+    go one per report; short ones share a message, whose cost on both sides is most of a
+    no-op round trip. Before the first evaluation (``eval_s`` None) one."""
+    if eval_s is None:
+        return 1
+    return max(1, min(MAX_BATCH, int(batch_s / max(eval_s, 1e-6))))
 
 
 def _plain(d: dict[str, Any]) -> dict[str, Any]:

@@ -333,11 +333,11 @@ def _capacity_process(port: int, farm: str, n: int, seconds: float, out) -> None
             t0 = time.perf_counter()
             if task is None:
                 msg = _ask(session, f"evofarm/{farm}/task", ask)
-                if msg is None or msg["type"] != "task":
+                if msg is None or msg["type"] != "tasks":
                     continue
-                task = msg
-            report = wire.encode("report", worker=wid, host="bench", task_id=task["task_id"], lease=task["lease"],
-                                 outcome="result", fitness=1.0, next=True)
+                task = msg["tasks"][0]
+            report = wire.encode("report", worker=wid, host="bench", next=1, results=[
+                {"task_id": task["task_id"], "lease": task["lease"], "outcome": "result", "fitness": 1.0}])
             # Dispatch latency: report sent -> next task received (the first of the report's two replies).
             task = _first_task(session, f"evofarm/{farm}/result", report)
             latencies.append(time.perf_counter() - t0)
@@ -362,8 +362,8 @@ def _first_task(session, key, payload):
     def on_reply(reply):
         if reply.ok is not None:
             msg = wire.decode(reply.ok.payload.to_bytes())
-            if msg["type"] == "task" and "task" not in got:
-                got["task"] = msg
+            if msg["type"] == "tasks" and "task" not in got:
+                got["task"] = msg["tasks"][0]
                 done.set()
 
     session.get(key, zenoh.handlers.Callback(on_reply, done.set), payload=payload, timeout=5.0,
