@@ -18,6 +18,9 @@ import numpy as np
 from .errors import ValidationError
 
 
+WIRE_DTYPE = np.dtype("<f8")  # genome values on the wire: little-endian whatever the machine
+
+
 def layout_id(description: dict[str, Any]) -> str:
     """Returns a short, stable hash of a controller description (plain data)."""
     text = json.dumps(description, sort_keys=True, separators=(",", ":"))
@@ -56,7 +59,12 @@ class Genome:
         return Genome(np.asarray(values, dtype=np.float64), self.lo, self.hi, self.mutable, self.layout)
 
     def to_wire(self) -> dict[str, Any]:
-        """Returns plain, msgpack-able data: the layout id and the values as a list of floats."""
+        """Returns the form tasks carry: the layout id and the values as little-endian float64
+        bytes (msgpack packs and unpacks them without a Python float per locus)."""
+        return {"layout": self.layout, "values": self.values.astype(WIRE_DTYPE, copy=False).tobytes()}
+
+    def to_plain(self) -> dict[str, Any]:
+        """Returns the form files hold (JSON): the layout id and the values as a list of floats."""
         return {"layout": self.layout, "values": self.values.tolist()}
 
     def __eq__(self, other: object) -> bool:
@@ -98,7 +106,8 @@ class GenomeTemplate:
         return Genome(np.asarray(values, dtype=np.float64).copy(), self.lo, self.hi, self.mutable, self.layout)
 
     def from_wire(self, data: Any) -> Genome:
-        """Checks received genome data against this layout and returns the genome.
+        """Checks received genome data (`Genome.to_wire` or `Genome.to_plain`) against this
+        layout and returns the genome.
 
         Raises:
             ValidationError: not a map with ``layout`` and ``values``; another layout; wrong
@@ -109,13 +118,21 @@ class GenomeTemplate:
         if data["layout"] != self.layout:
             raise ValidationError(f"genome layout {data['layout']!r} is not this experiment's {self.layout!r}")
         raw = data["values"]
-        if not isinstance(raw, (list, tuple)):
-            raise ValidationError("genome values must be a list of numbers")
-        if len(raw) != len(self):
-            raise ValidationError(f"genome has {len(raw)} loci, the layout has {len(self)}")
-        if not set(map(type, raw)) <= {float, int}:  # one C-level pass; bool is not int's type here
-            raise ValidationError("genome values must all be numbers")
-        values = np.asarray(raw, dtype=np.float64)
+        if isinstance(raw, bytes):
+            if len(raw) != 8 * len(self):
+                raise ValidationError(f"genome has {len(raw)} bytes of values, the layout has {len(self)} loci of 8")
+            values = np.frombuffer(raw, dtype=WIRE_DTYPE).astype(np.float64)  # a copy: the genome owns it
+        elif isinstance(raw, (list, tuple)):
+            if len(raw) != len(self):
+                raise ValidationError(f"genome has {len(raw)} loci, the layout has {len(self)}")
+            if not set(map(type, raw)) <= {float, int}:  # one C-level pass; bool is not int's type here
+                raise ValidationError("genome values must all be numbers")
+            values = np.asarray(raw, dtype=np.float64)
+        else:
+            raise ValidationError("genome values must be a list of numbers or float64 bytes")
+        inside = (values >= self.lo) & (values <= self.hi)  # NaN is never inside
+        if inside.all():
+            return Genome(values, self.lo, self.hi, self.mutable, self.layout)
         if not np.all(np.isfinite(values)):
             bad = int(np.flatnonzero(~np.isfinite(values))[0])
             raise ValidationError(f"genome locus {bad} is not finite ({values[bad]!r})")

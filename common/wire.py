@@ -4,7 +4,8 @@ Every message is a map with ``v`` (the protocol version) and ``type``; `SCHEMAS`
 type's fields. `decode` refuses anything else with a `ValidationError` before it can touch
 state: wrong size, not msgpack, an extension type, not a map, another version, an unknown type,
 a missing or extra field, a wrong type, a non-finite number, an over-long string or list.
-No pickle anywhere; genomes travel as ``{"layout": str, "values": [float, ...]}``.
+No pickle anywhere; genomes travel as ``{"layout": str, "values": bytes}`` (little-endian
+float64, checked against the layout by `GenomeTemplate.from_wire`).
 """
 
 from __future__ import annotations
@@ -99,7 +100,7 @@ def decode(data: bytes | None, expect: tuple[str, ...] | str | None = None) -> d
     try:
         msg = msgpack.unpackb(
             data, raw=False, strict_map_key=True, ext_hook=_no_ext, use_list=True,
-            max_str_len=MAX_TEXT, max_bin_len=0, max_array_len=MAX_ITEMS, max_map_len=MAX_ITEMS,
+            max_str_len=MAX_TEXT, max_bin_len=MAX_MESSAGE, max_array_len=MAX_ITEMS, max_map_len=MAX_ITEMS,
         )
     except ValidationError:
         raise
@@ -188,7 +189,7 @@ def _check_plain(v: Any, depth: int) -> None:
     elif isinstance(v, list):
         for x in v:
             _check_plain(x, depth + 1)
-    elif not isinstance(v, (str, int, float, bool)) and v is not None:
+    elif not isinstance(v, (str, int, float, bool, bytes)) and v is not None:
         raise ValidationError(f"message holds a {type(v).__name__}")
 
 

@@ -55,7 +55,7 @@ def population(run: Rebuilt) -> dict[str, Any]:
         row, col = grid.position(index)
         cells.append({"row": row, "col": col, "id": ind.id, "fitness": ind.fitness, "failed": ind.failed,
                       "parents": list(ind.parents), "born": ind.born, "details": ind.details,
-                      "genome": ind.genome.to_wire()})
+                      "genome": ind.genome.to_plain()})
     s = run.strategy
     return {"rows": grid.rows, "cols": grid.cols, "tournaments": s.tournaments, "evaluations": s.evaluations,
             "cells": cells}

@@ -181,7 +181,7 @@ def individual_record(ind: Individual, tournaments: int | None = None, evaluatio
         "parents": list(ind.parents),
         "born": ind.born,
         "details": ind.details,
-        "genome": ind.genome.to_wire(),
+        "genome": ind.genome.to_plain(),
     }
     if tournaments is not None:
         out["at_tournament"] = tournaments

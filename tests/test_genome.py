@@ -20,11 +20,20 @@ def test_random_genome_is_uniform_within_bounds(template, rng):
     assert abs(many[:, 0].mean() - 50.5) < 7.2
 
 
-def test_wire_round_trip_is_exact(template, rng):
+def test_wire_and_plain_round_trips_are_exact(template, rng):
     g = template.random(rng)
+    assert template.from_wire(g.to_wire()) == g
+    assert template.from_wire(g.to_plain()) == g
+    assert len(g.to_wire()["values"]) == 8 * len(g)
+    assert np.frombuffer(g.to_wire()["values"], "<f8").tolist() == g.values.tolist()  # little-endian on any machine
+    assert all(type(v) is float for v in g.to_plain()["values"])
     back = template.from_wire(g.to_wire())
-    assert back == g
-    assert all(type(v) is float for v in g.to_wire()["values"])
+    back.values[0] += 1.0  # the genome owns its values: the message's buffer is not shared
+    assert template.from_wire(g.to_wire()) == g
+
+
+def _bytes(values):
+    return np.asarray(values, "<f8").tobytes()
 
 
 @pytest.mark.parametrize(
@@ -39,12 +48,16 @@ def test_wire_round_trip_is_exact(template, rng):
         (lambda w: {**w, "values": ["x"] + w["values"][1:]}, "numbers"),
         (lambda w: {**w, "values": [True] + w["values"][1:]}, "numbers"),
         (lambda w: {**w, "values": "abc"}, "list"),
+        (lambda w: {**w, "values": _bytes(w["values"])[:-8]}, "bytes"),
+        (lambda w: {**w, "values": _bytes(w["values"]) + b"x"}, "bytes"),
+        (lambda w: {**w, "values": _bytes([float("nan")] + w["values"][1:])}, "not finite"),
+        (lambda w: {**w, "values": _bytes(w["values"][:-1] + [-1e300])}, "outside"),
         (lambda w: {"values": w["values"]}, "layout"),
         (lambda w: [1, 2, 3], "map"),
     ],
 )
 def test_received_genome_is_validated(template, rng, mangle, message):
-    wire = template.random(rng).to_wire()
+    wire = template.random(rng).to_plain()
     with pytest.raises(ValidationError, match=message):
         template.from_wire(mangle(wire))
 

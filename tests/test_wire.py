@@ -20,6 +20,9 @@ def test_round_trip_of_every_message_type():
     tasks = wire.encode("tasks", farm="f", experiment="e", tasks=[
         {"task_id": 1, "lease": "l", "individual": 7, "genome": {"layout": "x", "values": [0.5, 1.0]}}])
     assert wire.decode(tasks, "tasks")["tasks"][0]["genome"]["values"] == [0.5, 1.0]
+    genome = {"layout": "x", "values": b"\x00" * 16}  # genomes travel as float64 bytes
+    tasks = wire.encode("tasks", farm="f", experiment="e", tasks=[{"task_id": 1, "lease": "l", "individual": 7, "genome": genome}])
+    assert wire.decode(tasks, "tasks")["tasks"][0]["genome"] == genome
 
 
 def test_encode_refuses_what_decode_would_refuse():
@@ -58,7 +61,6 @@ V = wire.PROTOCOL
     (msgpack.packb({"v": V, "type": "tasks", "farm": "f", "experiment": "e", "tasks": {"task_id": 1}}),
      "expected a list"),
     (msgpack.packb({"v": V, "type": "status", "status": {"deep": [float("nan")]}}), "non-finite"),
-    (msgpack.packb({"v": V, "type": "status", "status": {"k": b"bytes"}}), "not a msgpack"),
     (msgpack.packb({"v": V, "type": "status", "status": {1: 2}}), "not a msgpack"),
     (msgpack.packb(msgpack.ExtType(1, b"x")), "extension"),
     (msgpack.packb({"v": V, "type": "get_task", "worker": "w" * (wire.MAX_TEXT + 1), "host": "h"}), "not a msgpack"),
