@@ -166,6 +166,9 @@ def _is(kind: str, v: Any) -> bool:
     return True
 
 
+_SCALARS = frozenset((str, int, bool, bytes, type(None)))  # plain, and need no look inside
+
+
 def _check_plain(v: Any, depth: int) -> None:
     """Nested values: plain types only, finite floats, bounded depth."""
     if depth > 8:
@@ -176,8 +179,8 @@ def _check_plain(v: Any, depth: int) -> None:
             raise ValidationError("message holds a non-finite number")
         return
     if t is list and v and set(map(type, v)) == {float}:
-        # A genome: one pass in C. A finite sum proves every element finite; only an infinite
-        # or NaN sum (or an overflow of huge finite values) needs the element-by-element look.
+        # A list of floats: one pass in C. A finite sum proves every element finite; only an
+        # infinite or NaN sum (or an overflow of huge finite values) needs the element-by-element look.
         if not math.isfinite(math.fsum(v)) and not all(map(math.isfinite, v)):
             raise ValidationError("message holds a non-finite number")
         return
@@ -185,12 +188,22 @@ def _check_plain(v: Any, depth: int) -> None:
         for k, x in v.items():
             if not isinstance(k, str):
                 raise ValidationError("message map keys must be strings")
-            _check_plain(x, depth + 1)
+            _check_item(x, depth)
     elif isinstance(v, list):
         for x in v:
-            _check_plain(x, depth + 1)
-    elif not isinstance(v, (str, int, float, bool, bytes)) and v is not None:
+            _check_item(x, depth)
+    elif t not in _SCALARS and not isinstance(v, (str, int, float, bool, bytes)):
         raise ValidationError(f"message holds a {type(v).__name__}")
+
+
+def _check_item(x: Any, depth: int) -> None:
+    """One entry of a map or list: scalars here (most entries are), the rest one level down."""
+    t = type(x)
+    if t is float:
+        if not math.isfinite(x):
+            raise ValidationError("message holds a non-finite number")
+    elif t not in _SCALARS:
+        _check_plain(x, depth + 1)
 
 
 def _describe(v: Any) -> str:

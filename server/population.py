@@ -54,6 +54,9 @@ class Grid:
         if len(cells) != rows * cols:
             raise ValueError(f"{rows}x{cols} grid needs {rows * cols} cells, got {len(cells)}")
         self.rows, self.cols, self.cells = rows, cols, cells
+        # Fixed by the grid's shape; looked up several times per result, so made once.
+        self._windows = [self._window(a) for a in range(rows * cols)]
+        self._windows_of = [self._anchors(c) for c in range(rows * cols)]
 
     def __len__(self) -> int:
         return len(self.cells)
@@ -66,14 +69,21 @@ class Grid:
 
     def window(self, anchor: int) -> tuple[int, int, int, int]:
         """The four cells of the window whose top-left cell is ``anchor``."""
-        r, c = self.position(anchor)
-        return (self.index(r, c), self.index(r, c + 1), self.index(r + 1, c), self.index(r + 1, c + 1))
+        return self._windows[anchor]
 
     def windows_of(self, cell: int) -> tuple[int, ...]:
         """Anchors of the four windows containing ``cell`` (fewer on a 2-wide grid, no repeats)."""
+        return self._windows_of[cell]
+
+    def window_ready(self, anchor: int) -> bool:
+        cells = self.cells
+        return all(cells[i].evaluated for i in self._windows[anchor])
+
+    def _window(self, anchor: int) -> tuple[int, int, int, int]:
+        r, c = self.position(anchor)
+        return (self.index(r, c), self.index(r, c + 1), self.index(r + 1, c), self.index(r + 1, c + 1))
+
+    def _anchors(self, cell: int) -> tuple[int, ...]:
         r, c = self.position(cell)
         anchors = (self.index(r, c), self.index(r - 1, c), self.index(r, c - 1), self.index(r - 1, c - 1))
         return tuple(dict.fromkeys(anchors))
-
-    def window_ready(self, anchor: int) -> bool:
-        return all(self.cells[i].evaluated for i in self.window(anchor))
