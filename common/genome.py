@@ -18,7 +18,20 @@ import numpy as np
 from .errors import ValidationError
 
 
-WIRE_DTYPE = np.dtype("<f8")  # genome values on the wire: little-endian whatever the machine
+WIRE_DTYPE = np.dtype("<f8")  # genome values on the wire and in the journal: little-endian whatever the machine
+
+
+def pack_values(values: np.ndarray) -> bytes:
+    """Genome values as bytes (msgpack carries them without a Python float per locus)."""
+    return np.asarray(values, dtype=np.float64).astype(WIRE_DTYPE, copy=False).tobytes()
+
+
+def unpack_values(raw: bytes | list[float]) -> np.ndarray:
+    """Genome values from `pack_values` bytes, or from a list (files, and journals written
+    before values were bytes); a new array, unchecked."""
+    if isinstance(raw, bytes):
+        return np.frombuffer(raw, dtype=WIRE_DTYPE).astype(np.float64)
+    return np.asarray(raw, dtype=np.float64)
 
 
 def layout_id(description: dict[str, Any]) -> str:
@@ -61,7 +74,7 @@ class Genome:
     def to_wire(self) -> dict[str, Any]:
         """Returns the form tasks carry: the layout id and the values as little-endian float64
         bytes (msgpack packs and unpacks them without a Python float per locus)."""
-        return {"layout": self.layout, "values": self.values.astype(WIRE_DTYPE, copy=False).tobytes()}
+        return {"layout": self.layout, "values": pack_values(self.values)}
 
     def to_plain(self) -> dict[str, Any]:
         """Returns the form files hold (JSON): the layout id and the values as a list of floats."""
@@ -121,7 +134,7 @@ class GenomeTemplate:
         if isinstance(raw, bytes):
             if len(raw) != 8 * len(self):
                 raise ValidationError(f"genome has {len(raw)} bytes of values, the layout has {len(self)} loci of 8")
-            values = np.frombuffer(raw, dtype=WIRE_DTYPE).astype(np.float64)  # a copy: the genome owns it
+            values = unpack_values(raw)  # a copy: the genome owns it
         elif isinstance(raw, (list, tuple)):
             if len(raw) != len(self):
                 raise ValidationError(f"genome has {len(raw)} loci, the layout has {len(self)}")

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from evofarm.common.errors import EvofarmError
+from evofarm.common.genome import unpack_values
 
 from .selection.grid_tournament import GridTournament, ProgressRow
 
@@ -78,7 +79,7 @@ def _check_tournament(expected: deque, rec: dict[str, Any], n: int) -> None:
     mine = expected.popleft()
     same = mine.number == rec.get("n") and [
         [o.id, o.cell, o.parent] for o in mine.offspring] == [o[:3] for o in rec.get("offspring", [])] and all(
-        np.array_equal(o.genome.values, np.asarray(r[3])) for o, r in zip(mine.offspring, rec["offspring"]))
+        np.array_equal(o.genome.values, unpack_values(r[3])) for o, r in zip(mine.offspring, rec["offspring"]))
     if not same:
         raise RecoveryError(
             f"journal record {n}: tournament {rec.get('n')} does not replay the same (another run's journal?)")

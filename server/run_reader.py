@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from evofarm.common.errors import ConfigError
+from evofarm.common.genome import unpack_values
 
 from .run_store import individual_record
 from .runner import Rebuilt, fresh_strategy
@@ -30,7 +31,7 @@ def find_individual(run: Rebuilt, ind_id: int) -> dict[str, Any]:
             for oid, _cell, parent, values in rec["offspring"]:
                 if oid == ind_id:
                     return {"id": ind_id, "parents": [parent], "born": rec["n"], **meta,
-                            "genome": {"layout": run.experiment.layout, "values": values}}
+                            "genome": {"layout": run.experiment.layout, "values": unpack_values(values).tolist()}}
     initial = fresh_strategy(run.experiment)
     if initial.is_alive(ind_id):
         rec = individual_record(initial.individual(ind_id))

@@ -22,6 +22,8 @@ from collections import Counter, deque
 from dataclasses import dataclass, field
 from typing import Any
 
+from evofarm.common.genome import pack_values
+
 from .selection.grid_tournament import GridTournament, ProgressRow, TellOutcome, TournamentRecord
 from .stop import StopCondition
 
@@ -391,5 +393,5 @@ def tournament_record(t: TournamentRecord) -> dict[str, Any]:
     """A tournament as a journal record: the window, winners, losers and the offspring's genomes."""
     return {
         "k": "tournament", "n": t.number, "anchor": t.anchor, "winners": list(t.winners), "losers": list(t.losers),
-        "offspring": [[o.id, o.cell, o.parent, o.genome.values.tolist()] for o in t.offspring],
+        "offspring": [[o.id, o.cell, o.parent, pack_values(o.genome.values)] for o in t.offspring],
     }

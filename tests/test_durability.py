@@ -124,6 +124,29 @@ def test_resume_rebuilds_exactly_what_the_journal_says(finished_run, tmp_path):
     assert a.in_flight == 0 and a.pending == b.pending
 
 
+def test_a_journal_with_genomes_as_float_lists_replays_the_same(finished_run):
+    """Journals written before offspring genomes were bytes hold lists of floats: both read alike."""
+    from evofarm.common.genome import unpack_values
+    from evofarm.server.recovery import RecoveryError
+    from evofarm.server.runner import load_run_experiment
+
+    exp = load_run_experiment(RunStore(finished_run))
+    records = journal_mod.read(finished_run / "journal.bin").records
+    tournaments = [r for r in records if r.get("k") == "tournament"]
+    assert tournaments and all(isinstance(o[3], bytes) for r in tournaments for o in r["offspring"])
+    old = [dict(r, offspring=[[*o[:3], unpack_values(o[3]).tolist()] for o in r["offspring"]])
+           if r.get("k") == "tournament" else r for r in records]
+    a, b = fresh_strategy(exp), fresh_strategy(exp)
+    replay(a, records)
+    replay(b, old)
+    assert a.tournaments == b.tournaments > 0
+    assert all(x.genome == y.genome and x.fitness == y.fitness for x, y in zip(a.grid.cells, b.grid.cells))
+    first = next(i for i, r in enumerate(old) if r.get("k") == "tournament")
+    old[first]["offspring"][0][3][0] += 1e-9  # a journal that is not this run's is still caught
+    with pytest.raises(RecoveryError, match="does not replay the same"):
+        replay(fresh_strategy(exp), old)
+
+
 def test_stop_conditions_count_across_resumes(finished_run, tmp_path):
     run_dir = copy_run(finished_run, tmp_path / "run")
     done = resume_to(run_dir, 300)  # already reached: the resumed run ends at once

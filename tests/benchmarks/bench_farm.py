@@ -148,6 +148,7 @@ def stop_all(procs, tmp: Path | None = None) -> None:
 
 def evaluated_genomes(run_dir: Path, window: tuple[int, int]) -> list[list[float]]:
     """The genomes a farm run evaluated, in the order its results were applied, within a window."""
+    from evofarm.common.genome import unpack_values
     from evofarm.server import journal
     from evofarm.server.runner import fresh_strategy, load_run_experiment
     from evofarm.server.run_store import RunStore
@@ -157,7 +158,7 @@ def evaluated_genomes(run_dir: Path, window: tuple[int, int]) -> list[list[float
     order = []
     for rec in journal.read(run_dir / "journal.bin").records:
         if rec.get("k") == "tournament":
-            genomes.update({o[0]: o[3] for o in rec["offspring"]})
+            genomes.update({o[0]: unpack_values(o[3]).tolist() for o in rec["offspring"]})
         elif rec.get("k") == "result":
             order.append(rec["i"])
     return [genomes[i] for i in order[window[0] : window[1]]]
