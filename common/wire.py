@@ -40,7 +40,8 @@ SCHEMAS: dict[str, dict[str, tuple[str, bool]]] = {
                  "count": ("int", False),  # tasks wanted, 1..MAX_BATCH (default 1)
                  "evaluation": ("int", False)},  # the worker's evaluation version (common/versions.py)
     # server -> worker replies
-    "tasks": {"farm": ("str", True), "experiment": ("str", True), "tasks": ("maps", True)},
+    "tasks": {"farm": ("str", True), "experiment": ("str", True), "tasks": ("maps", True),
+              "hold": ("int", False)},  # tasks the worker may hold at a time (its share of the grid)
     "none": {},
     "done": {"reason": ("str", True)},
     "error": {"error": ("str", True)},

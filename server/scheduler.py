@@ -110,6 +110,8 @@ class Scheduler:
     _tried_on: dict[int, set[str]] = field(default_factory=dict)
     _done_tasks: set[int] = field(default_factory=set)
     _revoked: set[int] = field(default_factory=set)
+    _held: Counter = field(default_factory=Counter)  # leases per worker
+    _cap: tuple[float, int] = (float("-inf"), 2)  # (when computed, tasks a worker may hold)
 
     # ---- workers ---------------------------------------------------------------------------
 
@@ -163,9 +165,26 @@ class Scheduler:
         task = Task(self.next_task_id, ind.id, secrets.token_hex(8), ind.genome)
         self.next_task_id += 1
         self.leases[task.task_id] = Lease(task.task_id, ind.id, worker, task.token, now, now)
+        self._held[worker] += 1
         info.state, info.task_id, info.frame = "evaluating", task.task_id, 0
         self.counters["tasks_issued"] += 1
         return task
+
+    def hold_cap(self, now: float) -> int:
+        """Tasks one worker may hold at a time: at least 2 (one evaluated, one on its way), and
+        no more than its share of a third of the grid, so that workers asking for batches do
+        not leave others without work (with more than about a third of a 7x8 grid out,
+        tournaments wait for their windows and tasks run short). Recomputed once a second."""
+        when, cap = self._cap
+        if now - when >= 1.0 or now < when:
+            live = sum(1 for w in self.workers.values() if w.state not in ("lost", "gone"))
+            cap = max(2, len(self.strategy.grid) // (3 * max(1, live)))
+            self._cap = (now, cap)
+        return cap
+
+    def allowance(self, worker: str, now: float) -> int:
+        """How many more tasks ``worker`` may take now (see `hold_cap`)."""
+        return self.hold_cap(now) - self._held[worker]
 
     def _ask_for(self, worker: str):
         """Next individual, skipping retries already tried on this worker while others can take them."""
@@ -204,6 +223,7 @@ class Scheduler:
             self.event(now, f"forged report for task {task_id} from {worker} ignored")
             return ReportOutcome("forged")
         del self.leases[task_id]
+        self._held[worker] -= 1
         self._done_tasks.add(task_id)
         info.state, info.task_id = "idle", None
         if self.finished:
@@ -320,6 +340,7 @@ class Scheduler:
 
     def _revoke(self, lease: Lease, now: float, why: str) -> None:
         del self.leases[lease.task_id]
+        self._held[lease.worker] -= 1
         self._revoked.add(lease.task_id)
         info = self.workers.get(lease.worker)
         if info is not None:

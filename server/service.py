@@ -252,14 +252,18 @@ class FarmService:
     def _payload(query: zenoh.Query) -> bytes | None:
         return None if query.payload is None else query.payload.to_bytes()
 
-    def _tasks_reply(self, tasks: list[Task]) -> dict[str, Any]:
-        return {"farm": self.farm, "experiment": self.experiment.hash, "tasks": [
+    def _tasks_reply(self, tasks: list[Task], now: float) -> dict[str, Any]:
+        return {"farm": self.farm, "experiment": self.experiment.hash, "hold": self.scheduler.hold_cap(now), "tasks": [
             {"task_id": t.task_id, "lease": t.token, "individual": t.individual, "genome": t.genome.to_wire()}
             for t in tasks]}
 
     def _hand_out(self, worker: str, host: str, count: int, now: float) -> list[Task] | str:
-        """Up to ``count`` tasks for a worker (as many as are pending now), or "none" or "done"."""
+        """Up to ``count`` tasks for a worker (as many as are pending now and its share allows),
+        or "none" or "done"."""
         tasks: list[Task] = []
+        count = min(count, self.scheduler.allowance(worker, now))
+        if count <= 0:
+            return "done" if self.scheduler.finished else "none"
         while len(tasks) < count:
             answer = self.scheduler.request(worker, host, now)
             if not isinstance(answer, Task):
@@ -281,7 +285,7 @@ class FarmService:
             return False
         answer = self._hand_out(msg["worker"], msg["host"], count, now)
         if isinstance(answer, list):
-            self._reply(query, "tasks", **self._tasks_reply(answer))
+            self._reply(query, "tasks", **self._tasks_reply(answer, now))
         elif answer == "done":
             self._reply(query, "done", reason=self.scheduler.finished)
         else:
@@ -310,7 +314,7 @@ class FarmService:
             answer = self._hand_out(worker, host, wanted, now)
             if isinstance(answer, list):
                 # First reply, at once: the worker starts its next evaluations while the fsync runs.
-                self._reply(query, "tasks", **self._tasks_reply(answer))
+                self._reply(query, "tasks", **self._tasks_reply(answer, now))
         # Second reply: the acknowledgements, once the journal holding the results is on disk.
         self.deferred.append((self._journal_told(), query, {"acks": acks}))
         self._serve_waiting(now)
@@ -434,7 +438,7 @@ class FarmService:
             else:
                 answer = "none"
             if isinstance(answer, list):
-                self._reply(query, "tasks", **self._tasks_reply(answer))
+                self._reply(query, "tasks", **self._tasks_reply(answer, now))
             elif answer == "done":
                 self._reply(query, "done", reason=sched.finished or "")
             elif now >= deadline:

@@ -7,7 +7,7 @@ def test_long_evaluations_go_one_per_report_short_ones_share_a_message():
     assert batch_size(None) == 1  # nothing known yet
     assert batch_size(0.38) == 1  # a full-length darwin-e16 evaluation
     assert batch_size(BATCH_S) == 1
-    assert batch_size(0.01) == 5  # ~50 ms of evaluation per report
-    assert batch_size(0.012) == 4
+    assert batch_size(0.01) == 10  # ~100 ms of evaluation per report
+    assert batch_size(0.012) == 8
     assert batch_size(0.0) == MAX_BATCH and batch_size(1e-5) == MAX_BATCH
     assert batch_size(0.01, batch_s=0.0) == 1  # batching off

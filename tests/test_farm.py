@@ -215,6 +215,7 @@ def test_reports_carry_batches_of_results_and_ask_for_more(procs, tmp_path):
     try:
         (got,) = ask("get_task", count=3, wait_s=0.0)
         assert got["type"] == "tasks" and len(got["tasks"]) == 3
+        assert got["hold"] == 56 // 3  # the one worker's share of a third of the grid
         assert len({t["individual"] for t in got["tasks"]}) == 3
         t0, t1, t2 = got["tasks"]
         assert probe.status("batch")["in_flight"] == 3
@@ -228,6 +229,10 @@ def test_reports_carry_batches_of_results_and_ask_for_more(procs, tmp_path):
         replies = ask("report", next=2, results=[result(t2, 0.5)])
         assert [r["type"] for r in replies] == ["tasks", "ack"] and len(replies[0]["tasks"]) == 2
         assert replies[1]["acks"] == [{"task_id": t2["task_id"], "status": "applied"}]
+        # No worker gets more than its share, whatever it asks for.
+        (more,) = ask("get_task", count=wire.MAX_BATCH, wait_s=0.0)
+        assert len(more["tasks"]) == more["hold"] - 2  # it holds two already
+        assert [r["type"] for r in ask("get_task", count=1, wait_s=0.0)] == ["none"]
         for kind, fields, field in (("get_task", {"count": wire.MAX_BATCH + 1}, "get_task.count"),
                                     ("get_task", {"count": 0}, "get_task.count"),
                                     ("report", {"next": -1, "results": []}, "report.next")):

@@ -157,3 +157,24 @@ def test_status_marks_cells_and_numbers_events():
     assert numbers == list(range(1, status["event_count"] + 1))
     later = s.status(2.0, "f", "e", events_after=numbers[-2])
     assert [n for n, _, _ in later["events"]] == numbers[-1:]
+
+
+def test_a_worker_may_hold_its_share_of_a_third_of_the_grid_and_at_least_two():
+    t = GenomeTemplate(np.full(4, -1.0), np.full(4, 1.0), np.ones(4, bool), "t")
+    s = Scheduler(GridTournament(t, ConservativeGaussMutator(), 7, 8, np.random.default_rng(0)), StopCondition(),
+                  started=0.0)
+    s.seen("a", "h", 0.0)
+    assert s.hold_cap(0.0) == 18 and s.allowance("a", 0.0) == 18  # alone: 56 // 3
+    held = [s.request("a", "h", 0.0) for _ in range(5)]
+    assert s.allowance("a", 0.0) == 13
+    for w in "bcdefghij":
+        s.seen(w, "h", 0.5)
+    assert s.hold_cap(0.5) == 18  # recomputed once a second, not per request
+    assert s.hold_cap(1.5) == 2 and s.allowance("a", 1.5) == -3 and s.allowance("b", 1.5) == 2
+    s.report(result(held[0]), 1.6)
+    assert s.allowance("a", 1.6) == -2  # a result given back frees one
+    s.worker_gone("a", 1.7)  # its leases revoked: nothing held
+    assert s.allowance("a", 1.7) == 2
+    for w in "bcdefghi":
+        s.worker_gone(w, 2.0)
+    assert s.hold_cap(3.0) == 18  # only "j" is left: 56 // 3

@@ -34,7 +34,7 @@ GET_TIMEOUT_S = 10.0  # above the server's longest long poll
 REPORT_GIVE_UP_S = 600.0
 FARM_GONE_S = 15.0  # with --once, a farm gone from the router this long counts as over
 STOP_REPORT_S = 10.0  # a stopping worker waits this long for its last acknowledgements
-BATCH_S = 0.05  # a report carries about this much evaluation time (see Worker._batch)
+BATCH_S = 0.1  # a report carries about this much evaluation time (see batch_size)
 MAX_BATCH = 16  # results per report, at most (a no-op evaluation would otherwise ask for wire.MAX_BATCH)
 
 
@@ -72,6 +72,7 @@ class Worker:
         self.unacked: list[_Pending] = []  # reports not yet acknowledged
         self.batch_s = batch_s  # evaluation time a report carries, about
         self._eval_s: float | None = None  # recent evaluation time (a moving average)
+        self._cap = MAX_BATCH + prefetch  # tasks the server lets this worker hold (it says so with each batch)
         self._turn = 0
         # With --farm, only that farm's keys (an access-control list may allow no others).
         self._pinger = session.declare_queryable(f"evofarm/{farm or '*'}/ping/{worker_id}", self._on_ping)
@@ -211,11 +212,12 @@ class Worker:
         return answer
 
     def _batch(self) -> int:
-        return batch_size(self._eval_s, self.batch_s)
+        return min(batch_size(self._eval_s, self.batch_s), max(1, self._cap - self.prefetch))
 
     def _hold(self) -> int:
-        """Tasks to hold: a batch, and `prefetch` more to evaluate while the next ones come."""
-        return self._batch() + self.prefetch
+        """Tasks to hold: a batch, and `prefetch` more to evaluate while the next ones come
+        (no more than the server's cap, its share of the grid for this worker)."""
+        return min(self._batch() + self.prefetch, self._cap)
 
     def _work(self, farm: str, first: dict[str, Any]) -> None:
         """Evaluates tasks of one farm while the server keeps sending them.
@@ -224,6 +226,7 @@ class Worker:
         `_hold()` in hand, so while the worker evaluates what it holds the next ones are on
         their way and it never waits for a round trip.
         """
+        self._cap = first.get("hold", self._cap)
         ready = deque((first["experiment"], t) for t in first["tasks"])
         done: list[tuple[int, dict[str, Any]]] = []  # (individual, result) not yet sent
         waiting: list[_Pending] = []  # reports whose tasks have not come yet
@@ -336,6 +339,7 @@ class Worker:
             return
         if msg["type"] == "tasks":
             pending.next = [(msg["experiment"], t) for t in msg["tasks"]]
+            self._cap = msg.get("hold", self._cap)
         elif msg["type"] == "ack":
             self._acked(pending, msg["acks"])
         else:

@@ -5,6 +5,8 @@
               (the limit) and by a concurrent.futures process pool, generation by generation of
               grid-size batches (what a user would write instead); the order alternates between
               rounds; median ratio over rounds
+  interleaved the farm and the limit in short alternating segments (the farm paused while the
+              limit runs): the same comparison with this machine's drift cancelled
   synthetic   10 ms and no-op evaluations through the real server and Zenoh: efficiency and
               task round trips per second
   capacity    hundreds of simulated workers whose evaluation returns at once: round trips per
@@ -19,7 +21,7 @@
   busy        whether a farm's workers wait: each worker's evaluations and mean evaluation time
               over a window (from status), the share of the wall time they spent evaluating
 
-Run: .venv/bin/python -m tests.benchmarks.bench_farm efficiency|synthetic|capacity|cost|generations|checkpoint|busy [options]
+Run: .venv/bin/python -m tests.benchmarks.bench_farm efficiency|interleaved|synthetic|capacity|cost|generations|checkpoint|busy [options]
 """
 
 from __future__ import annotations
@@ -229,6 +231,93 @@ def cmd_efficiency(args) -> None:
             "rounds": [{k: (round(v, 2) if isinstance(v, float) else v) for k, v in r.items()} for r in rounds],
             **summary(rounds), "by_order": by_order,
         }), flush=True)
+
+
+def _control(session, farm: str, token: str, action: str) -> None:
+    from evofarm.common import wire
+
+    payload = wire.encode("control", action=action, token=token)
+    replies = [wire.decode(r.ok.payload.to_bytes()) for r in session.get(f"evofarm/{farm}/control", payload=payload,
+                                                                          timeout=5.0) if r.ok is not None]
+    if not replies or replies[0]["type"] != "control_ok":
+        raise RuntimeError(f"control {action} failed: {replies}")
+
+
+def _limit_rate(pool, spec: str, genomes) -> float:
+    t0 = time.perf_counter()
+    list(pool.map(_pool_eval, [(spec, np.asarray(g)) for g in genomes]))
+    return len(genomes) / (time.perf_counter() - t0)
+
+
+def cmd_interleaved(args) -> None:
+    """The farm and the limit in short alternating segments, so that this machine's drift over
+    minutes weighs on both alike. One farm (server + N workers) and one pool of N processes
+    (the limit: each takes the next genome as soon as it is free) live through the whole run;
+    while one side runs the other waits, its processes idle (the farm paused with a control
+    message: its workers finish what they hold, then long-poll). Each farm segment's
+    evaluations are timed from status samples; the limit then evaluates exactly those genomes
+    (read from the journal). The order within a pair alternates (limit first: the previous
+    farm segment's genomes). Reported: the ratio of the totals, and the median and range of
+    the per-pair ratios."""
+    from evofarm.server.run_store import RunStore
+
+    port, tmp = free_port(), Path(tempfile.mkdtemp(prefix="bench-inter-"))
+    run_dir = tmp / "run"
+    server = subprocess.Popen(
+        [EVOFARM, "server", args.experiment, "--listen", f"tcp/127.0.0.1:{port}", "--run-dir", str(run_dir),
+         "--farm", "bench", "--seed", "1"], stdout=subprocess.DEVNULL, stderr=open(tmp / "server.err", "w"),
+        start_new_session=True)
+    workers = subprocess.Popen([EVOFARM, "worker", "--procs", str(args.workers), "--connect", f"tcp/127.0.0.1:{port}",
+                                "--farm", "bench"], stdout=subprocess.DEVNULL, stderr=open(tmp / "workers.err", "w"),
+                               start_new_session=True)
+    session = _probe(port)
+    pool = cf.ProcessPoolExecutor(args.workers, mp_context=mp.get_context("spawn"))
+    try:
+        while _status(session, "bench") is None:
+            time.sleep(0.2)
+        token = RunStore(run_dir).control_token()
+
+        def farm_segment():
+            _control(session, "bench", token, "resume")
+            st = _status(session, "bench")
+            while st["evaluations"] < st_before["evaluations"] + 2 * args.workers:  # every worker busy again
+                time.sleep(0.05)
+                st = _status(session, "bench")
+            t0, e0 = time.perf_counter(), st["evaluations"]
+            time.sleep(args.seconds)
+            st = _status(session, "bench")
+            t1, e1 = time.perf_counter(), st["evaluations"]
+            _control(session, "bench", token, "pause")
+            while _status(session, "bench")["in_flight"]:  # the held tasks finish
+                time.sleep(0.05)
+            return (e1 - e0) / (t1 - t0), evaluated_genomes(run_dir, (e0, e1))
+
+        st_before = _status(session, "bench")
+        _, genomes = farm_segment()  # warm-up: workers registered, evaluators made
+        list(pool.map(_pool_eval, [(args.experiment, np.asarray(genomes[0]))] * args.workers * 2))
+        pairs = []
+        for k in range(args.pairs):
+            st_before = _status(session, "bench")
+            if k % 2:
+                limit = _limit_rate(pool, args.experiment, genomes)
+                farm, genomes = farm_segment()
+            else:
+                farm, genomes = farm_segment()
+                limit = _limit_rate(pool, args.experiment, genomes)
+            pairs.append({"farm": round(farm, 2), "limit": round(limit, 2), "evaluations": len(genomes),
+                          "farm_first": k % 2 == 0})
+            print(json.dumps(pairs[-1]), file=sys.stderr, flush=True)
+        ratios = sorted(p["farm"] / p["limit"] for p in pairs)
+        farm_time = sum(p["evaluations"] / p["farm"] for p in pairs)
+        limit_time = sum(p["evaluations"] / p["limit"] for p in pairs)
+        print(json.dumps({"experiment": args.experiment, "workers": args.workers, "pairs": pairs,
+                          "farm_over_limit_total": round(limit_time / farm_time, 3),
+                          "farm_over_limit_median": round(statistics.median(ratios), 3),
+                          "farm_over_limit_range": [round(ratios[0], 3), round(ratios[-1], 3)]}))
+    finally:
+        pool.shutdown(cancel_futures=True)
+        session.close()
+        stop_all((workers, server), tmp)
 
 
 # ---- synthetic evaluations ---------------------------------------------------------------------------
@@ -567,6 +656,12 @@ def main(argv=None) -> None:
     p.add_argument("--experiments", nargs="+", default=["darwin-e16"])
     p.add_argument("--rounds", type=int, default=3, help="rounds of farm, limit and pool, back to back")
     p.set_defaults(func=cmd_efficiency)
+    p = sub.add_parser("interleaved")
+    p.add_argument("experiment", nargs="?", default="tests/benchmarks/full-length.toml")
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--pairs", type=int, default=10, help="farm and limit segments, alternating")
+    p.add_argument("--seconds", type=float, default=15.0, help="length of a farm segment")
+    p.set_defaults(func=cmd_interleaved)
     p = sub.add_parser("synthetic")
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--rounds", type=int, default=3)
