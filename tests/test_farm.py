@@ -282,6 +282,27 @@ def test_two_farms_on_one_router_served_by_one_fleet(procs, tmp_path):
         assert len(set(re.findall(r"worker (\S+) joined", events))) == 2, "the same two workers served both"
 
 
+def test_one_worker_serves_two_busy_farms_in_turn(procs, tmp_path):
+    port = free_port()
+    router = Proc(["router", "--listen", endpoint(port)], tmp_path, "router")
+    procs.append(router)
+    router.wait_for("router listening")
+    for farm in ("turn-a", "turn-b"):
+        server(procs, tmp_path, "darwin-e16", farm, port, "--max-evaluations", "100000", connect=True, name=farm)
+    workers(procs, tmp_path, port, 1)
+    probe = Probe(port)
+    try:
+        # Both keep getting work: neither waits for the other to finish (they never would here).
+        for farm in ("turn-a", "turn-b"):
+            probe.wait_status(farm, lambda s: s["evaluations"] >= 40, timeout=60, what="40 evaluations")
+        a, b = (probe.status(f)["evaluations"] for f in ("turn-a", "turn-b"))
+        later = {f: probe.wait_status(f, lambda s, n=n: s["evaluations"] >= n + 20, timeout=30, what="more evaluations")
+                 for f, n in (("turn-a", a), ("turn-b", b))}
+        assert all(st["finished"] is None for st in later.values())
+    finally:
+        probe.close()
+
+
 def test_sigterm_hands_the_task_back(procs, tmp_path):
     port = free_port()
     exp = experiment_file(tmp_path, "slow", SLOW.format(timeout=20))

@@ -33,6 +33,7 @@ log = logging.getLogger("evofarm.worker")
 GET_TIMEOUT_S = 10.0  # above the server's longest long poll
 REPORT_GIVE_UP_S = 600.0
 FARM_GONE_S = 15.0  # with --once, a farm gone from the router this long counts as over
+FARM_TURN_S = 2.0  # serving several farms, a worker takes tasks from one for this long, then the next
 STOP_REPORT_S = 10.0  # a stopping worker waits this long for its last acknowledgements
 BATCH_S = 0.1  # a report carries about this much evaluation time (see batch_size)
 MAX_BATCH = 16  # results per report, at most (a no-op evaluation would otherwise ask for wire.MAX_BATCH)
@@ -161,7 +162,7 @@ class Worker:
                 if answer is None:
                     continue
                 if answer["type"] == "tasks":
-                    self._work(farm, answer)
+                    self._work(farm, answer, None if len(farms) == 1 else FARM_TURN_S)
                     worked = True
                 elif answer["type"] == "done":
                     log.info("worker %s: farm %s is done (%s)", self.id, farm, answer["reason"])
@@ -219,13 +220,15 @@ class Worker:
         (no more than the server's cap, its share of the grid for this worker)."""
         return min(self._batch() + self.prefetch, self._cap)
 
-    def _work(self, farm: str, first: dict[str, Any]) -> None:
-        """Evaluates tasks of one farm while the server keeps sending them.
+    def _work(self, farm: str, first: dict[str, Any], turn_s: float | None = None) -> None:
+        """Evaluates tasks of one farm while the server keeps sending them (with several farms
+        to serve, for ``turn_s``: then it asks for no more and finishes what it holds).
 
         Results go back in batches (`_batch`); each report asks for as many tasks as keep
         `_hold()` in hand, so while the worker evaluates what it holds the next ones are on
         their way and it never waits for a round trip.
         """
+        turn_ends = None if turn_s is None else time.monotonic() + turn_s
         self._cap = first.get("hold", self._cap)
         ready = deque((first["experiment"], t) for t in first["tasks"])
         done: list[tuple[int, dict[str, Any]]] = []  # (individual, result) not yet sent
@@ -241,7 +244,8 @@ class Worker:
                 done.append(self._evaluate(farm, *ready.popleft()))
                 continue
             if done and (len(done) >= self._batch() or not waiting):  # full, or no more tasks coming: report
-                want = 0 if self.stopping else max(0, self._hold() - len(ready) - owed)
+                over = self.stopping or (turn_ends is not None and time.monotonic() > turn_ends)
+                want = 0 if over else max(0, self._hold() - len(ready) - owed)
                 pending = self._report(farm, done, want)
                 done = []
                 if want:
