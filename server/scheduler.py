@@ -166,7 +166,8 @@ class Scheduler:
         self.next_task_id += 1
         self.leases[task.task_id] = Lease(task.task_id, ind.id, worker, task.token, now, now)
         self._held[worker] += 1
-        info.state, info.task_id, info.frame = "evaluating", task.task_id, 0
+        if info.task_id is None:  # otherwise this one waits behind what it is evaluating
+            info.state, info.task_id, info.frame = "evaluating", task.task_id, 0
         self.counters["tasks_issued"] += 1
         return task
 
@@ -225,7 +226,11 @@ class Scheduler:
         del self.leases[task_id]
         self._held[worker] -= 1
         self._done_tasks.add(task_id)
-        info.state, info.task_id = "idle", None
+        if not self._held[worker]:
+            info.state, info.task_id = "idle", None
+        elif info.task_id == task_id:  # it evaluates what it holds in the order given: the oldest next
+            info.task_id = min(t for t, lease in self.leases.items() if lease.worker == worker)
+            info.frame = 0
         if self.finished:
             self.counters["after_finish"] += 1
             return ReportOutcome("finished")  # the run is over: its numbers stay what they were
@@ -317,6 +322,7 @@ class Scheduler:
                 lease.last_pong = now
                 if lease.task_id == task_id:
                     lease.frame = info.frame = frame
+                    info.task_id = task_id
 
     def to_ping(self) -> list[tuple[str, int]]:
         """(worker, task id) of every lease holder."""

@@ -178,3 +178,17 @@ def test_a_worker_may_hold_its_share_of_a_third_of_the_grid_and_at_least_two():
     for w in "bcdefghi":
         s.worker_gone(w, 2.0)
     assert s.hold_cap(3.0) == 18  # only "j" is left: 56 // 3
+
+
+def test_a_worker_holding_a_batch_is_evaluating_its_oldest_task_until_it_has_none():
+    s = make()
+    t1, t2, t3 = (s.request("a", "h", 0.0) for _ in range(3))
+    w = s.workers["a"]
+    assert (w.state, w.task_id) == ("evaluating", t1.task_id)
+    s.report(result(t1), 1.0)
+    assert (w.state, w.task_id) == ("evaluating", t2.task_id)
+    s.pong("a", "h", t3.task_id, 7, 1.5)  # it says what it evaluates, and how far
+    assert (w.task_id, w.frame) == (t3.task_id, 7)
+    s.report(result(t3), 2.0)
+    s.report(result(t2), 2.0)
+    assert (w.state, w.task_id) == ("idle", None)

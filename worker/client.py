@@ -36,7 +36,7 @@ FARM_GONE_S = 15.0  # with --once, a farm gone from the router this long counts 
 FARM_TURN_S = 2.0  # serving several farms, a worker takes tasks from one for this long, then the next
 STOP_REPORT_S = 10.0  # a stopping worker waits this long for its last acknowledgements
 BATCH_S = 0.1  # a report carries about this much evaluation time (see batch_size)
-MAX_BATCH = 16  # results per report, at most (a no-op evaluation would otherwise ask for wire.MAX_BATCH)
+MAX_RESULTS = 16  # results per report, at most (the wire allows wire.MAX_BATCH)
 
 
 class Interrupted(Exception):
@@ -73,7 +73,7 @@ class Worker:
         self.unacked: list[_Pending] = []  # reports not yet acknowledged
         self.batch_s = batch_s  # evaluation time a report carries, about
         self._eval_s: float | None = None  # recent evaluation time (a moving average)
-        self._cap = MAX_BATCH + prefetch  # tasks the server lets this worker hold (it says so with each batch)
+        self._cap = MAX_RESULTS + prefetch  # tasks the server lets this worker hold (it says so with each batch)
         self._turn = 0
         # With --farm, only that farm's keys (an access-control list may allow no others).
         self._pinger = session.declare_queryable(f"evofarm/{farm or '*'}/ping/{worker_id}", self._on_ping)
@@ -433,12 +433,12 @@ class _Pending:
 
 
 def batch_size(eval_s: float | None, batch_s: float = BATCH_S) -> int:
-    """Results per report: about ``batch_s`` of evaluation, at most MAX_BATCH. Long evaluations
+    """Results per report: about ``batch_s`` of evaluation, at most MAX_RESULTS. Long evaluations
     go one per report; short ones share a message, whose cost on both sides is most of a
     no-op round trip. Before the first evaluation (``eval_s`` None) one."""
     if eval_s is None:
         return 1
-    return max(1, min(MAX_BATCH, int(batch_s / max(eval_s, 1e-6))))
+    return max(1, min(MAX_RESULTS, int(batch_s / max(eval_s, 1e-6))))
 
 
 def _plain(d: dict[str, Any]) -> dict[str, Any]:
