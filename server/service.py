@@ -42,6 +42,7 @@ class ServiceSettings:
     long_poll_s: float = 5.0
     finish_grace_s: float = 1.0  # keep answering "done" this long after the stop condition
     checkpoint_every: int = 560  # tournaments (ten progress rows of a 7x8 grid)
+    checkpoint_min_s: float = 5.0  # and at most this often: a checkpoint costs the one thread ~35 ms
     batch: int = 64  # messages handled per journal fsync, at most
     commit_window_s: float = 0.01  # results wait this long for others to share their fsync (acks only; next tasks go at once)
     feed_interval_s: float = 0.5  # the state feed's period (bounded whatever the number of dashboards)
@@ -79,6 +80,7 @@ class FarmService:
         self.session, self.farm, self.experiment, self.journal = session, farm, experiment, journal
         self.deferred: list[tuple[int, zenoh.Query, dict[str, Any]]] = []  # (journal seq, query, ack) waiting for the disk
         self._last_checkpoint = scheduler.strategy.tournaments
+        self._last_checkpoint_at = clock()
         self._journal_at_start = journal.count
         self.scheduler, self.store, self.settings, self.clock = scheduler, store, settings, clock
         self.keys = keys(farm)
@@ -138,7 +140,8 @@ class FarmService:
                 else:
                     still.append((seq, query, fields))
             self.deferred = still
-        if self.scheduler.strategy.tournaments - self._last_checkpoint >= self.settings.checkpoint_every:
+        if (self.scheduler.strategy.tournaments - self._last_checkpoint >= self.settings.checkpoint_every
+                and now - self._last_checkpoint_at >= self.settings.checkpoint_min_s):
             self.checkpoint(now)
 
     def checkpoint(self, now: float) -> None:
@@ -151,7 +154,7 @@ class FarmService:
             "strategy": s.strategy.state_dict(),
             "counters": dict(s.counters),
         })
-        self._last_checkpoint = s.strategy.tournaments
+        self._last_checkpoint, self._last_checkpoint_at = s.strategy.tournaments, now
         self._write_best(now)
         s.event(now, f"checkpoint written at {s.strategy.tournaments} tournaments")
         self._flush_events()

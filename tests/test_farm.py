@@ -247,6 +247,29 @@ def test_reports_carry_batches_of_results_and_ask_for_more(procs, tmp_path):
     assert srv.wait(60) == 0
 
 
+def test_checkpoints_come_at_most_every_few_seconds_however_fast_results_come(procs, tmp_path):
+    """With no-op evaluations 560 tournaments take well under a second; a checkpoint (~35 ms on
+    the server's one thread) then waits for checkpoint_min_s (5 s) since the last one."""
+    port = free_port()
+    srv = server(procs, tmp_path, "darwin-e16", "fast", port, "--max-evaluations", "12000")
+    started = time.monotonic()
+    fast = subprocess.Popen(
+        [str(Path(EVOFARM).with_name("python")), "-m", "tests.benchmarks.bench_farm", "synthetic-worker",
+         "--eval-ms", "0", "--connect", endpoint(port), "--farm", "fast"],
+        cwd=Path(__file__).resolve().parents[1], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        stdin=subprocess.DEVNULL, start_new_session=True)
+    try:
+        assert srv.wait(120) == 0
+        wall = time.monotonic() - started
+    finally:
+        os.killpg(fast.pid, signal.SIGTERM)
+        fast.wait(30)
+    events = (tmp_path / "fast" / "events.log").read_text()
+    written = re.findall(r"checkpoint written at (\d+) tournaments", events)
+    assert written and int(written[-1]) >= 5000  # the run itself: ~6,000 tournaments (10 intervals of 560)
+    assert len(written) <= 2 + wall / 5.0, (len(written), wall)
+
+
 def test_a_genome_that_breaks_the_simulation_is_retried_then_marked_failed(procs, tmp_path):
     port = free_port()
     # Time constants of 1e-300 make the Euler step overflow within 3 frames: every evaluation raises.

@@ -47,6 +47,26 @@ import numpy as np
 EVOFARM = str(Path(sys.executable).with_name("evofarm"))
 
 
+class Steal:
+    """The share of CPU time the hypervisor gave to others while a benchmark ran (the "steal"
+    column of /proc/stat): this VM's speed swings with it, so benchmarks print it alongside."""
+
+    def __init__(self):
+        self.start = self._read()
+
+    @staticmethod
+    def _read() -> tuple[int, int]:
+        try:
+            fields = [int(x) for x in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
+        except (OSError, ValueError):
+            return 0, 0
+        return fields[7] if len(fields) > 7 else 0, sum(fields[:8])
+
+    def share(self) -> float | None:
+        (s0, t0), (s1, t1) = self.start, self._read()
+        return round((s1 - s0) / (t1 - t0), 3) if t1 > t0 else None
+
+
 def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -196,7 +216,7 @@ def cmd_efficiency(args) -> None:
     for spec in args.experiments:
         exp = _load(spec)
         size = exp.evolution.rows * exp.evolution.cols
-        rounds, previous = [], None
+        rounds, previous, steal = [], None, Steal()
 
         def farm():
             keep = Path(tempfile.mkdtemp(prefix="bench-eff-"))
@@ -229,7 +249,7 @@ def cmd_efficiency(args) -> None:
         print(json.dumps({
             "experiment": spec, "workers": args.workers, "evaluations": args.evaluations,
             "rounds": [{k: (round(v, 2) if isinstance(v, float) else v) for k, v in r.items()} for r in rounds],
-            **summary(rounds), "by_order": by_order,
+            **summary(rounds), "by_order": by_order, "cpu_steal_share": steal.share(),
         }), flush=True)
 
 
@@ -272,6 +292,7 @@ def cmd_interleaved(args) -> None:
                                start_new_session=True)
     session = _probe(port)
     pool = cf.ProcessPoolExecutor(args.workers, mp_context=mp.get_context("spawn"))
+    steal = Steal()
     try:
         while _status(session, "bench") is None:
             time.sleep(0.2)
@@ -313,7 +334,8 @@ def cmd_interleaved(args) -> None:
         print(json.dumps({"experiment": args.experiment, "workers": args.workers, "pairs": pairs,
                           "farm_over_limit_total": round(limit_time / farm_time, 3),
                           "farm_over_limit_median": round(statistics.median(ratios), 3),
-                          "farm_over_limit_range": [round(ratios[0], 3), round(ratios[-1], 3)]}))
+                          "farm_over_limit_range": [round(ratios[0], 3), round(ratios[-1], 3)],
+                          "cpu_steal_share": steal.share()}))
     finally:
         pool.shutdown(cancel_futures=True)
         session.close()
@@ -388,7 +410,7 @@ def cmd_synthetic(args) -> None:
     """Rounds of: the ideal (busy loops in N processes), the farm with 10 ms evaluations, the
     farm with no-op ones; the efficiency is the median of the rounds' farm/ideal ratios (this
     machine's speed drifts over minutes: an ideal measured once gave 118/s and 200/s an hour apart)."""
-    rounds = []
+    rounds, steal = [], Steal()
     for _ in range(args.rounds):
         ideal10 = _synthetic_ideal(args.workers, 10.0)
         farm10 = farm_rate("darwin-e16", args.workers, 1000, _synthetic_fleet_cmd(args.workers, 10.0))["rate"]
@@ -400,7 +422,7 @@ def cmd_synthetic(args) -> None:
     print(json.dumps({"workers": args.workers, "rounds": rounds,
                       "efficiency_10ms_median": round(statistics.median(eff), 3),
                       "efficiency_10ms_range": [round(eff[0], 3), round(eff[-1], 3)],
-                      "noop_round_trips_per_s_median": statistics.median(noops)}))
+                      "noop_round_trips_per_s_median": statistics.median(noops), "cpu_steal_share": steal.share()}))
 
 
 # ---- capacity ----------------------------------------------------------------------------------------
