@@ -6,7 +6,8 @@ experiment once by hash and keeps one evaluator per experiment. While it simulat
 queryable (``evofarm/*/ping/<worker>``) answers the server with the task and frame reached.
 Results go back in batches of about BATCH_S of evaluation; a report's first reply carries the
 next tasks, its second the acknowledgements; reports are retried until acknowledged. On
-SIGTERM or Ctrl-C the current task is handed back ("released") so it is requeued at once.
+SIGTERM or Ctrl-C the results made are sent and the tasks held (the current one included) are
+handed back ("released"), so they are requeued at once.
 """
 
 from __future__ import annotations
