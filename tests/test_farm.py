@@ -107,6 +107,34 @@ def test_killed_worker_is_lost_and_its_individual_evaluated_by_another(procs, tm
     assert "restarting" in victim.text(), "the spawner restarts the killed process"
 
 
+def test_a_killed_worker_holding_a_batch_loses_none_of_it(procs, tmp_path):
+    """darwin-e16's early evaluations are short: a worker holds several tasks at once. Killed,
+    every one of them is requeued and evaluated by the other worker; the run finishes."""
+    port = free_port()
+    srv = server(procs, tmp_path, "darwin-e16", "batchkill", port, "--max-evaluations", "600")
+    victim = workers(procs, tmp_path, port, 1, name="victim")
+    workers(procs, tmp_path, port, 1, name="other")
+    probe = Probe(port)
+    try:
+        status = probe.wait_status("batchkill", lambda s: s["evaluations"] >= 100 and s["in_flight"] >= 4, timeout=60,
+                                   what="several tasks out")
+        (child,) = children(victim.pid)
+        os.kill(child, signal.SIGKILL)
+        status = probe.wait_status("batchkill", lambda s: s["counters"].get("lost_leases", 0) >= 2, timeout=10,
+                                   what="the victim's leases revoked")
+    finally:
+        probe.close()
+    assert srv.wait(120) == 0
+    events = (tmp_path / "batchkill" / "events.log").read_text()
+    lost = re.findall(r"worker \S+ lost \(its session closed\); individual (\d+) requeued", events)
+    assert len(lost) >= 2, events[-3000:]  # more than the one it was evaluating
+    for ind in lost:
+        assert re.search(rf"individual {ind} evaluated by \S+ after 1 lost or failed attempt", events), ind
+    records = journal.read(tmp_path / "batchkill" / "journal.bin").records
+    applied = [r["i"] for r in records if r.get("k") == "result"]
+    assert len(applied) == len(set(applied)) == 600  # each counted once
+
+
 def test_hung_worker_is_lost_after_the_pong_timeout(procs, tmp_path):
     srv, victim, probe = _farm_with_a_victim(procs, tmp_path, "hung", pong_timeout=3, evaluations=10)
     try:
