@@ -189,21 +189,18 @@ def evaluated_genomes(run_dir: Path, window: tuple[int, int]) -> list[list[float
 def ideal_on(spec: str, n: int, genomes) -> float:
     """The limit: n processes evaluating the same genomes the farm did, each taking the next one
     as soon as it is free (no network, no generations, perfect balance)."""
-    with cf.ProcessPoolExecutor(n, mp_context=mp.get_context("spawn")) as pool:
-        list(pool.map(_pool_eval, [(spec, np.asarray(genomes[0]))] * n * 2))  # warm up
-        t0 = time.perf_counter()
-        list(pool.map(_pool_eval, [(spec, np.asarray(g)) for g in genomes]))
-        return len(genomes) / (time.perf_counter() - t0)
+    return _fresh_pool_rate(spec, n, genomes)
 
 
 def pool_on(spec: str, n: int, genomes, generation: int) -> float:
     """A process pool evaluating the same genomes generation by generation (waits for each)."""
+    return _fresh_pool_rate(spec, n, genomes, generation)
+
+
+def _fresh_pool_rate(spec: str, n: int, genomes, generation: int | None = None) -> float:
     with cf.ProcessPoolExecutor(n, mp_context=mp.get_context("spawn")) as pool:
-        list(pool.map(_pool_eval, [(spec, np.asarray(genomes[0]))] * n * 2))
-        t0 = time.perf_counter()
-        for k in range(0, len(genomes), generation):
-            list(pool.map(_pool_eval, [(spec, np.asarray(g)) for g in genomes[k : k + generation]]))
-        return len(genomes) / (time.perf_counter() - t0)
+        list(pool.map(_pool_eval, [(spec, np.asarray(genomes[0]))] * n * 2))  # warm up
+        return _limit_rate(pool, spec, genomes, generation)
 
 
 def cmd_efficiency(args) -> None:
@@ -263,9 +260,12 @@ def _control(session, farm: str, token: str, action: str) -> None:
         raise RuntimeError(f"control {action} failed: {replies}")
 
 
-def _limit_rate(pool, spec: str, genomes) -> float:
+def _limit_rate(pool, spec: str, genomes, generation: int | None = None) -> float:
+    """Genomes per second through ``pool``: all at once (the limit), or generation by generation."""
+    step = generation or len(genomes)
     t0 = time.perf_counter()
-    list(pool.map(_pool_eval, [(spec, np.asarray(g)) for g in genomes]))
+    for k in range(0, len(genomes), step):
+        list(pool.map(_pool_eval, [(spec, np.asarray(g)) for g in genomes[k : k + step]]))
     return len(genomes) / (time.perf_counter() - t0)
 
 
@@ -276,8 +276,9 @@ def cmd_interleaved(args) -> None:
     while one side runs the other waits, its processes idle (the farm paused with a control
     message: its workers finish what they hold, then long-poll). Each farm segment's
     evaluations are timed from status samples; the limit then evaluates exactly those genomes
-    (read from the journal). The order within a pair alternates (limit first: the previous
-    farm segment's genomes). Reported: the ratio of the totals, and the median and range of
+    (read from the journal), and the same pool generation by generation (grid-size batches: the
+    generational pool). The order within a pair alternates (limit and pool first: the previous
+    farm segment's genomes). Reported: the ratios of the totals, and the median and range of
     the per-pair ratios."""
     from evofarm.server.run_store import RunStore
 
@@ -316,26 +317,30 @@ def cmd_interleaved(args) -> None:
         st_before = _status(session, "bench")
         _, genomes = farm_segment()  # warm-up: workers registered, evaluators made
         list(pool.map(_pool_eval, [(args.experiment, np.asarray(genomes[0]))] * args.workers * 2))
+        exp = _load(args.experiment)
+        size = exp.evolution.rows * exp.evolution.cols
         pairs = []
         for k in range(args.pairs):
             st_before = _status(session, "bench")
             if k % 2:
                 limit = _limit_rate(pool, args.experiment, genomes)
+                generational = _limit_rate(pool, args.experiment, genomes, size)
                 farm, genomes = farm_segment()
             else:
                 farm, genomes = farm_segment()
                 limit = _limit_rate(pool, args.experiment, genomes)
-            pairs.append({"farm": round(farm, 2), "limit": round(limit, 2), "evaluations": len(genomes),
-                          "farm_first": k % 2 == 0})
+                generational = _limit_rate(pool, args.experiment, genomes, size)
+            pairs.append({"farm": round(farm, 2), "limit": round(limit, 2), "pool": round(generational, 2),
+                          "evaluations": len(genomes), "farm_first": k % 2 == 0})
             print(json.dumps(pairs[-1]), file=sys.stderr, flush=True)
-        ratios = sorted(p["farm"] / p["limit"] for p in pairs)
+        out = {"experiment": args.experiment, "workers": args.workers, "pairs": pairs}
         farm_time = sum(p["evaluations"] / p["farm"] for p in pairs)
-        limit_time = sum(p["evaluations"] / p["limit"] for p in pairs)
-        print(json.dumps({"experiment": args.experiment, "workers": args.workers, "pairs": pairs,
-                          "farm_over_limit_total": round(limit_time / farm_time, 3),
-                          "farm_over_limit_median": round(statistics.median(ratios), 3),
-                          "farm_over_limit_range": [round(ratios[0], 3), round(ratios[-1], 3)],
-                          "cpu_steal_share": steal.share()}))
+        for side in ("limit", "pool"):
+            ratios = sorted(p["farm"] / p[side] for p in pairs)
+            out[f"farm_over_{side}_total"] = round(sum(p["evaluations"] / p[side] for p in pairs) / farm_time, 3)
+            out[f"farm_over_{side}_median"] = round(statistics.median(ratios), 3)
+            out[f"farm_over_{side}_range"] = [round(ratios[0], 3), round(ratios[-1], 3)]
+        print(json.dumps({**out, "cpu_steal_share": steal.share()}))
     finally:
         pool.shutdown(cancel_futures=True)
         session.close()
