@@ -146,13 +146,9 @@ class GenomeTemplate:
         inside = (values >= self.lo) & (values <= self.hi)  # NaN is never inside
         if inside.all():
             return Genome(values, self.lo, self.hi, self.mutable, self.layout)
-        if not np.all(np.isfinite(values)):
-            bad = int(np.flatnonzero(~np.isfinite(values))[0])
+        finite = np.isfinite(values)
+        if not finite.all():
+            bad = int(np.flatnonzero(~finite)[0])
             raise ValidationError(f"genome locus {bad} is not finite ({values[bad]!r})")
-        outside = (values < self.lo) | (values > self.hi)
-        if np.any(outside):
-            bad = int(np.flatnonzero(outside)[0])
-            raise ValidationError(
-                f"genome locus {bad} = {values[bad]!r} is outside [{self.lo[bad]}, {self.hi[bad]}]"
-            )
-        return self.make(values)
+        bad = int(np.flatnonzero(~inside)[0])
+        raise ValidationError(f"genome locus {bad} = {values[bad]!r} is outside [{self.lo[bad]}, {self.hi[bad]}]")
