@@ -77,7 +77,11 @@ class Grid:
 
     def window_ready(self, anchor: int) -> bool:
         cells = self.cells
-        return all(cells[i].evaluated for i in self._windows[anchor])
+        for i in self._windows[anchor]:  # `evaluated`, spelled out: this runs four times per result
+            c = cells[i]
+            if c.fitness is None and not c.failed:
+                return False
+        return True
 
     def _window(self, anchor: int) -> tuple[int, int, int, int]:
         r, c = self.position(anchor)

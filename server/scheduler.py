@@ -110,7 +110,7 @@ class Scheduler:
     _tried_on: dict[int, set[str]] = field(default_factory=dict)
     _done_tasks: set[int] = field(default_factory=set)
     _revoked: set[int] = field(default_factory=set)
-    _held: Counter = field(default_factory=Counter)  # leases per worker
+    _held: dict[str, dict[int, None]] = field(default_factory=dict)  # task ids each worker holds, oldest first
     _cap: tuple[float, int] = (float("-inf"), 2)  # (when computed, tasks a worker may hold)
 
     # ---- workers ---------------------------------------------------------------------------
@@ -165,7 +165,7 @@ class Scheduler:
         task = Task(self.next_task_id, ind.id, secrets.token_hex(8), ind.genome)
         self.next_task_id += 1
         self.leases[task.task_id] = Lease(task.task_id, ind.id, worker, task.token, now, now)
-        self._held[worker] += 1
+        self._held.setdefault(worker, {})[task.task_id] = None
         if info.task_id is None:  # otherwise this one waits behind what it is evaluating
             info.state, info.task_id, info.frame = "evaluating", task.task_id, 0
         self.counters["tasks_issued"] += 1
@@ -185,7 +185,7 @@ class Scheduler:
 
     def allowance(self, worker: str, now: float) -> int:
         """How many more tasks ``worker`` may take now (see `hold_cap`)."""
-        return self.hold_cap(now) - self._held[worker]
+        return self.hold_cap(now) - len(self._held.get(worker, ()))
 
     def _ask_for(self, worker: str):
         """Next individual, skipping retries already tried on this worker while others can take them."""
@@ -224,12 +224,13 @@ class Scheduler:
             self.event(now, f"forged report for task {task_id} from {worker} ignored")
             return ReportOutcome("forged")
         del self.leases[task_id]
-        self._held[worker] -= 1
+        held = self._held[worker]
+        del held[task_id]
         self._done_tasks.add(task_id)
-        if not self._held[worker]:
+        if not held:
             info.state, info.task_id = "idle", None
         elif info.task_id == task_id:  # it evaluates what it holds in the order given: the oldest next
-            info.task_id = min(t for t, lease in self.leases.items() if lease.worker == worker)
+            info.task_id = next(iter(held))  # task ids only grow: the first is the oldest
             info.frame = 0
         if self.finished:
             self.counters["after_finish"] += 1
@@ -346,7 +347,7 @@ class Scheduler:
 
     def _revoke(self, lease: Lease, now: float, why: str) -> None:
         del self.leases[lease.task_id]
-        self._held[lease.worker] -= 1
+        del self._held[lease.worker][lease.task_id]
         self._revoked.add(lease.task_id)
         info = self.workers.get(lease.worker)
         if info is not None:

@@ -86,3 +86,65 @@ def test_mutation_uses_only_the_given_generator(centred):
     a = ConservativeGaussMutator()(centred, np.random.default_rng(7))
     b = ConservativeGaussMutator()(centred, np.random.default_rng(7))
     assert a == b and a is not centred
+
+
+def _one_locus_at_a_time(genome, rng, m):
+    """The seed's rule written out per locus in plain floats, with the draws the mutator is
+    bound to (a run's journal replays only if they never change): n uniforms for "mutates", n for
+    the case, n uniforms in [-1, 1), n standard normals."""
+    n = len(genome)
+    mutates, case, uniform, gauss = rng.random(n), rng.random(n), rng.uniform(-1.0, 1.0, n), rng.standard_normal(n)
+    out = []
+    for i in range(n):
+        v, lo, hi = float(genome.values[i]), float(genome.lo[i]), float(genome.hi[i])
+        if mutates[i] < m.rate and genome.mutable[i]:
+            if case[i] < m.p_small:
+                step = uniform[i] * m.small
+            elif case[i] < m.p_small + m.p_medium:
+                step = uniform[i] * m.medium
+            else:
+                step = gauss[i] * m.sigma
+            v = v + step * (hi - lo)
+        if not hi > lo:
+            v = lo
+        while v < lo or v > hi:
+            v = 2.0 * lo - v if v < lo else 2.0 * hi - v
+        out.append(v)
+    return np.array(out)
+
+
+def _layouts(rng, count):
+    for k in range(count):
+        n = int(rng.integers(1, 400))
+        lo = rng.uniform(-3.0, 1.0, n)
+        hi = lo + rng.choice([0.0, 0.02, 2.0], n, p=[0.05, 0.15, 0.8])  # empty and narrow ranges too
+        t = GenomeTemplate(lo, hi, rng.random(n) < 0.9, "t")
+        parents = [t.random(rng) for _ in range(int(rng.integers(1, 4)))]
+        if k % 4 == 0:  # a parent outside its bounds (a hand-made genome) is mirrored in, hit or not
+            parents[0] = t.make(np.where(rng.random(n) < 0.1, rng.uniform(-9.0, 9.0, n), parents[0].values))
+        yield parents
+
+
+@pytest.mark.parametrize("settings", [{}, {"sigma": 3.0, "rate": 1.0}, {"p_small": 0.0, "p_medium": 0.5}])
+def test_children_are_bit_for_bit_the_seeds_rule_one_call_or_many(settings):
+    m = ConservativeGaussMutator(**settings)
+    for parents in _layouts(np.random.default_rng(5), 150):
+        seed = int(np.random.default_rng(len(parents[0])).integers(1 << 31))
+        ref_rng, one_rng, many_rng = (np.random.default_rng(seed) for _ in range(3))
+        expected = [_one_locus_at_a_time(p, ref_rng, m) for p in parents]
+        singly = [m(p, one_rng) for p in parents]
+        together = m.many(parents, many_rng)
+        for want, a, b in zip(expected, singly, together):
+            assert want.tobytes() == a.values.tobytes() == b.values.tobytes()
+        assert ref_rng.random() == one_rng.random() == many_rng.random()  # the same draws, no more
+
+
+def test_many_takes_parents_of_different_layouts_one_by_one(rng):
+    a = GenomeTemplate(np.zeros(5), np.ones(5), np.ones(5, bool), "a")
+    b = GenomeTemplate(np.full(7, -2.0), np.full(7, 2.0), np.ones(7, bool), "b")
+    parents = [a.random(rng), b.random(rng), a.random(rng)]
+    m = ConservativeGaussMutator(rate=1.0)
+    together = m.many(parents, np.random.default_rng(3))
+    one_rng = np.random.default_rng(3)
+    assert [c.layout for c in together] == ["a", "b", "a"]
+    assert all(x == m(p, one_rng) for x, p in zip(together, parents))

@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any, Protocol, Sequence
 
 import numpy as np
 
@@ -23,7 +23,12 @@ from evofarm.common.genome import Genome, GenomeTemplate
 
 from ..population import Grid, Individual
 
-Mutator = Callable[[Genome, np.random.Generator], Genome]
+class Mutator(Protocol):
+    """Makes offspring genomes: ``many(parents, rng)`` must draw from ``rng`` as calls one per parent would."""
+
+    def __call__(self, genome: Genome, rng: np.random.Generator) -> Genome: ...
+
+    def many(self, parents: Sequence[Genome], rng: np.random.Generator) -> list[Genome]: ...
 
 
 @dataclass(frozen=True)
@@ -170,7 +175,7 @@ class GridTournament:
     def _after_evaluation(self, ind_id: int, outcome: TellOutcome) -> TellOutcome:
         self.evaluations += 1
         grid = self.grid
-        ready = sorted(a for a in grid.windows_of(self._cell_of[ind_id]) if grid.window_ready(a))
+        ready = sorted([a for a in grid.windows_of(self._cell_of[ind_id]) if grid.window_ready(a)])
         while ready:
             anchor = ready.pop(int(self.rng.integers(len(ready))))
             record = self._tournament(anchor)
@@ -191,8 +196,9 @@ class GridTournament:
         losers = [grid.cells[c] for c in loser_cells]
         self.tournaments += 1
         offspring = []
-        for parent, cell in zip(winners, loser_cells):
-            child = Individual(self.next_id, self.mutator(parent.genome, self.rng), (parent.id,), self.tournaments)
+        genomes = self.mutator.many([w.genome for w in winners], self.rng)  # as two calls would, in one
+        for parent, cell, genome in zip(winners, loser_cells, genomes):
+            child = Individual(self.next_id, genome, (parent.id,), self.tournaments)
             self.next_id += 1
             offspring.append(Offspring(child.id, cell, parent.id, child.genome))
             del self._cell_of[grid.cells[cell].id]
