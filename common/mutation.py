@@ -8,7 +8,7 @@ that leaves the range is mirrored at the boundary (``2*min - v``, ``2*max - v``)
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
@@ -26,7 +26,6 @@ class ConservativeGaussMutator:
     small: float = 0.01
     medium: float = 0.04
     sigma: float = 0.10
-    _bounds: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __call__(self, genome: Genome, rng: np.random.Generator) -> Genome:
         """Returns a mutated copy of ``genome``; the parent is not changed."""
@@ -40,8 +39,7 @@ class ConservativeGaussMutator:
         first = parents[0]
         if any(p.lo is not first.lo or p.hi is not first.hi or p.mutable is not first.mutable for p in parents):
             return [child for p in parents for child in self.many([p], rng)]
-        k, n = len(parents), len(first)
-        lo, hi, span, mutable, positive = self._layout(first, k)
+        k, n, lo, hi = len(parents), len(first), first.lo, first.hi
         # Per parent, in this order: n uniforms in [0, 1) for "mutates", n for the case, n for the
         # uniform step (numpy's uniform(-1, 1) is -1 + 2u of the next one: the same numbers), then
         # n standard normals. A run's RNG stream, and its journal's replay, depend on this order.
@@ -50,37 +48,19 @@ class ConservativeGaussMutator:
             rng.random(out=u[row])
             rng.standard_normal(out=gauss[row])
         hit, case, uniform = u[:, :n] < self.rate, u[:, n:2 * n], 2.0 * u[:, 2 * n:] - 1.0
-        hit &= mutable
+        hit &= first.mutable
         step = gauss * self.sigma  # then the uniform cases over it (putmask: cheaper than where)
         np.putmask(step, case < self.p_small + self.p_medium, uniform * self.medium)
         np.putmask(step, case < self.p_small, uniform * self.small)
-        step *= span
+        step *= hi - lo
         values = np.array([p.values for p in parents], dtype=np.float64)
-        values = np.where(hit, values + step, values)
-        if not positive:
-            values = np.where(hi > lo, values, lo)
-        return [p.with_values(v) for p, v in zip(parents, _fold(values, lo, hi))]
-
-    def _layout(self, genome: Genome, k: int) -> tuple:
-        """The layout's bounds as k rows (made once per layout and k: tiling costs as much as an
-        operation), and whether every range is non-empty."""
-        key = (id(genome.lo), id(genome.hi), id(genome.mutable), k)
-        got = self._bounds.get(key)
-        if got is None:  # it holds the arrays: their ids stay theirs
-            if len(self._bounds) > 64:
-                self._bounds.clear()
-            rows = [np.tile(a, (k, 1)) for a in (genome.lo, genome.hi, genome.hi - genome.lo, genome.mutable)]
-            got = self._bounds[key] = (genome.lo, genome.hi, genome.mutable, *rows, bool(np.all(genome.hi > genome.lo)))
-        return got[3:]
+        return [p.with_values(v) for p, v in zip(parents, mirror(np.where(hit, values + step, values), lo, hi))]
 
 
 def mirror(values: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """Mirrors values at the bounds, repeatedly, until every value lies in [lo, hi]."""
-    return _fold(np.where(hi > lo, values, lo), lo, hi)  # an empty range has one value: mirroring would never end (a copy)
-
-
-def _fold(v: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """Reflects ``v`` (changed in place) at the bounds until it is inside them."""
+    """Mirrors values (one genome's, or rows of several) at the bounds, repeatedly, until every
+    value lies in [lo, hi]."""
+    v = np.where(hi > lo, values, lo)  # an empty range has one value; mirroring would never end
     while True:
         below, above = v < lo, v > hi
         if not np.count_nonzero(below | above):
