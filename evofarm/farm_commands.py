@@ -165,10 +165,6 @@ def _serve(args: argparse.Namespace, out: TextIO, mode: str, listen, connect, sp
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
     progress = Progress(out)
     where = ", ".join(listen or connect or [])
-    out.write(f"farm {run.farm}: {run.experiment.summary()}\nrun directory {run.store.path}; "
-              f"{'listening on' if mode == 'router' else 'connected to'} {where}\n"
-              f"control token in {run.store.token_file}\n")
-    out.flush()
     last_check = 0.0
     app = None
 
@@ -188,6 +184,11 @@ def _serve(args: argparse.Namespace, out: TextIO, mode: str, listen, connect, sp
             if spawner is not None:
                 spawner.conn["log_file"] = str(run.store.path / "workers.log")
         service.start()
+        # Once the farm's keys are declared: who waits for this line (a script, the tests) may ask at once.
+        out.write(f"farm {run.farm}: {run.experiment.summary()}\nrun directory {run.store.path}; "
+                  f"{'listening on' if mode == 'router' else 'connected to'} {where}\n"
+                  f"control token in {run.store.token_file}\n")
+        out.flush()
         if spawner is not None:
             spawner.start()
         if dashboard:
