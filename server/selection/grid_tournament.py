@@ -23,6 +23,7 @@ from evofarm.common.genome import Genome, GenomeTemplate
 
 from ..population import Grid, Individual
 
+
 class Mutator(Protocol):
     """Makes offspring genomes: ``many(parents, rng)`` must draw from ``rng`` as calls one per parent would."""
 
