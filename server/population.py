@@ -77,9 +77,8 @@ class Grid:
 
     def window_ready(self, anchor: int) -> bool:
         cells = self.cells
-        for i in self._windows[anchor]:  # `evaluated`, spelled out: this runs four times per result
-            c = cells[i]
-            if c.fitness is None and not c.failed:
+        for i in self._windows[anchor]:  # a loop, not all() over a generator: this runs four times per result
+            if not cells[i].evaluated:
                 return False
         return True
 
