@@ -121,7 +121,7 @@ class RunStore:
             if token:
                 os.chmod(path, 0o600)
                 return token
-        token = secrets.token_urlsafe(24)
+        token = secrets.token_hex(24)  # hex: never a leading '-', which `--token VALUE` would take for an option
         fd = os.open(path.with_name(path.name + ".tmp"), os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
         with os.fdopen(fd, "w") as f:
             f.write(token + "\n")

@@ -116,3 +116,18 @@ def test_a_farm_pattern_is_refused_before_anything_is_sent():
         done = subprocess.run([EVOFARM, *command, "--farm", "*", "--connect", endpoint(free_port())],
                               capture_output=True, text=True, timeout=30, stdin=subprocess.DEVNULL)
         assert done.returncode == 2 and "--farm" in done.stderr and "Traceback" not in done.stderr
+
+
+def test_control_tokens_can_follow_the_token_option(tmp_path):
+    """A token is passed as `--token VALUE`: one that began with '-' (url-safe base64 did, about
+    one run in 64) was taken for an option, and `evofarm control` refused it."""
+    from evofarm.server.run_store import RunStore
+
+    tokens = []
+    for i in range(200):
+        (tmp_path / str(i)).mkdir()
+        store = RunStore(tmp_path / str(i))
+        tokens.append(store.control_token())
+        assert store.control_token() == tokens[-1]  # made once, then read back
+    assert all(t[0] != "-" and len(t) == 48 and set(t) <= set("0123456789abcdef") for t in tokens)
+    assert len(set(tokens)) == len(tokens)
