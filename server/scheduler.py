@@ -189,14 +189,17 @@ class Scheduler:
 
     def _ask_for(self, worker: str):
         """Next individual, skipping retries already tried on this worker while others can take them."""
-        live = [w.id for w in self.workers.values()
-                if w.state not in ("lost", "gone") and w.id != worker and w.host not in self.drained]
+        live = None  # the other live workers, listed only when a retry comes up (O(workers))
         skipped, chosen = [], None
         while (ind := self.strategy.ask()) is not None:
             tried = self._tried_on.get(ind.id, ())
-            if worker in tried and len(skipped) < 64 and any(w not in tried for w in live):
-                skipped.append(ind)  # another live worker has not tried it yet: leave it for them
-                continue
+            if worker in tried and len(skipped) < 64:
+                if live is None:
+                    live = [w.id for w in self.workers.values()
+                            if w.state not in ("lost", "gone") and w.id != worker and w.host not in self.drained]
+                if any(w not in tried for w in live):
+                    skipped.append(ind)  # another live worker has not tried it yet: leave it for them
+                    continue
             chosen = ind
             break
         for ind in reversed(skipped):
@@ -318,12 +321,12 @@ class Scheduler:
         ahead of the one it evaluates); the frame is that of ``task_id``."""
         info = self.seen(worker, host, now)
         info.last_pong = now
-        for lease in self.leases.values():
-            if lease.worker == worker:
-                lease.last_pong = now
-                if lease.task_id == task_id:
-                    lease.frame = info.frame = frame
-                    info.task_id = task_id
+        for held in self._held.get(worker, ()):
+            lease = self.leases[held]
+            lease.last_pong = now
+            if held == task_id:
+                lease.frame = info.frame = frame
+                info.task_id = task_id
 
     def to_ping(self) -> list[tuple[str, int]]:
         """(worker, task id) of every lease holder."""
@@ -339,8 +342,8 @@ class Scheduler:
     def worker_gone(self, worker: str, now: float) -> None:
         """The worker's session closed (its liveliness token went away)."""
         info = self.workers.get(worker)
-        for lease in [lease for lease in self.leases.values() if lease.worker == worker]:
-            self._revoke(lease, now, "its session closed")
+        for task_id in list(self._held.get(worker, ())):
+            self._revoke(self.leases[task_id], now, "its session closed")
         if info is not None and info.state != "lost":
             info.state = "gone"
             info.task_id = None
