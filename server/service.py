@@ -433,11 +433,14 @@ class FarmService:
         if not (sched.finished or (sched.strategy.pending and not sched.paused) or deadlines):
             return
         still = []
-        for deadline, query, msg in self.waiting:
+        for i, (deadline, query, msg) in enumerate(self.waiting):
             if sched.finished:
                 answer = "done"
             elif sched.strategy.pending and not sched.paused:
                 answer = self._hand_out(msg["worker"], msg["host"], msg.get("count", 1), now)
+            elif not deadlines:  # nothing more to hand out: the rest wait as they were
+                still.extend(self.waiting[i:])
+                break
             else:
                 answer = "none"
             if isinstance(answer, list):
