@@ -92,6 +92,7 @@ class FarmService:
         self._entities: list[Any] = []
         self._last_ping = 0.0
         self._last_deadline_check = 0.0
+        self._pings: list = []  # reply channels of the pings in flight, read on the periodic tick
         self._events_seen = 0
         self.started_wall = time.time()
         self.control_token = control_token
@@ -383,7 +384,7 @@ class FarmService:
     def _periodic(self, now: float) -> None:
         if now - self._last_ping >= self.settings.ping_interval_s:
             self._last_ping = now
-            self._ping_all()
+            self._ping_all(now)
             if self.scheduler.expire(now):
                 self._serve_waiting(now)
         if now - self._last_best_write >= self.settings.best_interval_s:
@@ -391,9 +392,11 @@ class FarmService:
         if now - self._last_feed >= self.settings.feed_interval_s:
             self._last_feed = now
             self._publish_state(now)
-        if self.waiting and now - self._last_deadline_check >= 0.05:
+        if now - self._last_deadline_check >= 0.05:
             self._last_deadline_check = now
-            self._serve_waiting(now, deadlines=True)
+            self._read_pongs(now)
+            if self.waiting:
+                self._serve_waiting(now, deadlines=True)
         self._flush_events()
 
     def _publish_state(self, now: float) -> None:
@@ -408,20 +411,33 @@ class FarmService:
         except Exception as err:  # the session is closing
             log.debug("state feed put failed: %s", err)
 
-    def _ping_all(self) -> None:
+    def _ping_all(self, now: float) -> None:
+        """Pings every lease holder. The pongs wait in one channel per ping until `_read_pongs`
+        (a callback handler would start a Python thread per ping: ~0.3 ms more CPU each, 8 %
+        of a core with 500 workers, measured with zenoh-python 1.10)."""
+        self._read_pongs(now)
         ping = wire.encode("ping", farm=self.farm)
         for worker in {w for w, _ in self.scheduler.to_ping()}:
             try:
-                self.session.get(
-                    f"{self.keys['ping']}/{worker}", self._on_ping_reply, payload=ping,
+                self._pings.append(self.session.get(
+                    f"{self.keys['ping']}/{worker}", zenoh.handlers.FifoChannel(2), payload=ping,
                     timeout=self.settings.ping_interval_s,
-                )
+                ))
             except Exception as err:
                 log.debug("ping to %s failed: %s", worker, err)
 
-    def _on_ping_reply(self, reply: zenoh.Reply) -> None:
-        if reply.ok is not None:  # an error reply (timeout) is just a missing pong
-            self.inbox.put(("pong", reply.ok.payload.to_bytes()))
+    def _read_pongs(self, now: float) -> None:
+        """Handles the pongs that have come; forgets the pings whose query has ended."""
+        still = []
+        for replies in self._pings:
+            try:
+                while (reply := replies.try_recv()) is not None:
+                    if reply.ok is not None:  # an error reply (timeout) is just a missing pong
+                        self._handle("pong", reply.ok.payload.to_bytes(), now)
+            except zenoh.ZError:  # the channel is empty and its query over
+                continue
+            still.append(replies)
+        self._pings = still
 
     def _serve_waiting(self, now: float, deadlines: bool = False) -> None:
         """Answers held task queries: with work while there is some pending, "none" when their wait
