@@ -8,6 +8,7 @@ description), never Python objects: the bounds and flags come from the layout on
 
 from __future__ import annotations
 
+import base64
 import hashlib
 import json
 from dataclasses import dataclass
@@ -26,9 +27,17 @@ def pack_values(values: np.ndarray) -> bytes:
     return np.asarray(values, dtype=np.float64).astype(WIRE_DTYPE, copy=False).tobytes()
 
 
-def unpack_values(raw: bytes | list[float]) -> np.ndarray:
-    """Genome values from `pack_values` bytes, or from a list (files, and journals written
-    before values were bytes); a new array, unchecked."""
+def values_text(values: np.ndarray) -> str:
+    """Genome values as base64 text of `pack_values` bytes: JSON files (checkpoints) keep them
+    exact at a fifteenth of the time JSON takes to write the floats one by one."""
+    return base64.b64encode(pack_values(values)).decode("ascii")
+
+
+def unpack_values(raw: bytes | str | list[float]) -> np.ndarray:
+    """Genome values from `pack_values` bytes, `values_text` text, or a list (files, and
+    journals and checkpoints written before values were bytes); a new array, unchecked."""
+    if isinstance(raw, str):
+        raw = base64.b64decode(raw, validate=True)
     if isinstance(raw, bytes):
         return np.frombuffer(raw, dtype=WIRE_DTYPE).astype(np.float64)
     return np.asarray(raw, dtype=np.float64)

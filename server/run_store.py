@@ -26,7 +26,8 @@ from .selection.grid_tournament import ProgressRow
 STATS_COLUMNS = ["tournaments", "evaluations", "max_fitness", "mean_fitness", "wall_time_s"]
 CHECKPOINT = "checkpoint.json.gz"
 PREVIOUS_CHECKPOINT = "checkpoint.prev.json.gz"
-CHECKPOINT_VERSION = 1
+CHECKPOINT_VERSION = 2  # 2: genome values as `values_text`; 1 (lists of floats) is still read
+READABLE_CHECKPOINTS = (1, 2)
 CONTROL_TOKEN = "control.token"
 
 
@@ -159,7 +160,7 @@ class RunStore:
                 continue
             try:
                 state = json.loads(gzip.decompress(path.read_bytes()))
-                if state.get("version") != CHECKPOINT_VERSION:
+                if state.get("version") not in READABLE_CHECKPOINTS:
                     raise ValueError(f"version {state.get('version')!r}")
                 out.append((name, state, None))
             except Exception as err:  # truncated, not gzip, not JSON: all mean "do not use"

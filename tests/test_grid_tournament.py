@@ -197,3 +197,32 @@ def test_state_round_trip_continues_identically():
     assert all(x.id == y.id and x.genome == y.genome and x.fitness == y.fitness
                for x, y in zip(a.grid.cells, b.grid.cells))
     assert a.best.id == b.best.id
+
+
+def test_checkpoints_written_before_values_were_text_still_load(tmp_path):
+    """A version-1 checkpoint (values as lists of floats) gives the same population as the
+    version-2 one written now (values as base64 text of float64), bit for bit."""
+    import base64
+    import gzip
+    import json
+
+    from evofarm.server.run_store import CHECKPOINT, CHECKPOINT_VERSION, RunStore
+
+    a = make(seed=5)
+    for _ in range(2):
+        evaluate_all_pending(a)
+    state = a.state_dict()
+    assert isinstance(state["cells"][0]["values"], str) and CHECKPOINT_VERSION == 2
+    old = json.loads(json.dumps(state))
+    for ind in old["cells"] + [old["best"]]:
+        ind["values"] = [float(v) for v in np.frombuffer(base64.b64decode(ind["values"]), "<f8")]
+    (tmp_path / CHECKPOINT).write_bytes(gzip.compress(json.dumps({"version": 1, "strategy": old}).encode()))
+    name, loaded, problem = RunStore(tmp_path).checkpoints()[0]
+    assert problem is None, problem
+    b = GridTournament.from_state(a.template, a.mutator, loaded["strategy"])
+    c = GridTournament.from_state(a.template, a.mutator, json.loads(json.dumps(state)))
+    for x, y, z in zip(a.grid.cells, b.grid.cells, c.grid.cells):
+        assert x.genome.values.tobytes() == y.genome.values.tobytes() == z.genome.values.tobytes()
+    assert a.best.genome.values.tobytes() == b.best.genome.values.tobytes()
+    (tmp_path / CHECKPOINT).write_bytes(gzip.compress(json.dumps({"version": 3, "strategy": old}).encode()))
+    assert "version 3" in RunStore(tmp_path).checkpoints()[0][2]

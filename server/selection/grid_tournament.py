@@ -19,7 +19,7 @@ from typing import Any, Protocol, Sequence
 
 import numpy as np
 
-from evofarm.common.genome import Genome, GenomeTemplate
+from evofarm.common.genome import Genome, GenomeTemplate, unpack_values, values_text
 
 from ..population import Grid, Individual
 
@@ -280,10 +280,11 @@ class GridTournament:
 
 
 def _individual_state(ind: Individual) -> dict[str, Any]:
-    return {"id": ind.id, "values": [float(v) for v in ind.genome.values], "parents": list(ind.parents),
+    return {"id": ind.id, "values": values_text(ind.genome.values), "parents": list(ind.parents),
             "born": ind.born, "fitness": ind.fitness, "failed": ind.failed, "details": ind.details}
 
 
 def _individual_from(template: GenomeTemplate, s: dict[str, Any]) -> Individual:
-    return Individual(s["id"], template.make(np.asarray(s["values"], dtype=np.float64)), tuple(s["parents"]),
+    # values: text (checkpoint version 2) or a list of floats (version 1)
+    return Individual(s["id"], template.make(unpack_values(s["values"])), tuple(s["parents"]),
                       s["born"], s["fitness"], s["failed"], dict(s["details"]))
