@@ -17,11 +17,12 @@
               directory timed one by one, then the schedule of N workers taking the next one
               when free (the limit) against generations of grid size (the pool), no noise
   checkpoint  what writing a run's checkpoint costs the server's thread: its JSON encoding and
-              its compression at gzip levels 1 and 6 (the state read from a run directory)
+              compression, genome values as text (now) and as floats (before), and the whole write
+  pings       what pinging N workers costs per ping: reply channels (now) against callbacks
   busy        whether a farm's workers wait: each worker's evaluations and mean evaluation time
               over a window (from status), the share of the wall time they spent evaluating
 
-Run: .venv/bin/python -m tests.benchmarks.bench_farm efficiency|interleaved|synthetic|capacity|cost|generations|checkpoint|busy [options]
+Run: .venv/bin/python -m tests.benchmarks.bench_farm efficiency|interleaved|synthetic|capacity|cost|generations|checkpoint|pings|busy [options]
 """
 
 from __future__ import annotations
@@ -38,7 +39,6 @@ import statistics
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 from pathlib import Path
 
@@ -434,68 +434,56 @@ def cmd_synthetic(args) -> None:
 
 
 def _capacity_process(port: int, farm: str, n: int, seconds: float, out) -> None:
-    """n simulated workers (threads) sharing one session: request, return at once, report."""
-    from evofarm.common import wire
+    """n simulated workers sharing one session, driven by one thread (threads blocking in
+    their own queries cost this 2-core machine more than the server they load): each one asks,
+    returns at once and reports, its report asking for the next task."""
+    import queue
 
-    session = _probe(port)
-    latencies: list[float] = []
-    counts = [0] * n
-    stop_at = time.perf_counter() + seconds
-
-    def one(i):
-        wid = f"cap-{os.getpid()}-{i}"
-        ask = wire.encode("get_task", worker=wid, host="bench", wait_s=1.0)
-        task = None
-        while time.perf_counter() < stop_at:
-            t0 = time.perf_counter()
-            if task is None:
-                msg = _ask(session, f"evofarm/{farm}/task", ask)
-                if msg is None or msg["type"] != "tasks":
-                    continue
-                task = msg["tasks"][0]
-            report = wire.encode("report", worker=wid, host="bench", next=1, results=[
-                {"task_id": task["task_id"], "lease": task["lease"], "outcome": "result", "fitness": 1.0}])
-            # Dispatch latency: report sent -> next task received (the first of the report's two replies).
-            task = _first_task(session, f"evofarm/{farm}/result", report)
-            latencies.append(time.perf_counter() - t0)
-            counts[i] += 1
-
-    threads = [threading.Thread(target=one, args=(i,)) for i in range(n)]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join()
-    session.close()
-    out.put((sum(counts), latencies))
-
-
-def _first_task(session, key, payload):
     import zenoh
 
     from evofarm.common import wire
 
-    got, done = {}, threading.Event()
+    session = _probe(port)
+    events: queue.SimpleQueue = queue.SimpleQueue()  # (worker, query number, reply bytes or None: it ended)
+    gen = [0] * n  # each worker's current query: events of its older ones are stale
+    sent = [0.0] * n  # when its last report went
+    latencies: list[float] = []
+    count, stop_at = 0, time.perf_counter() + seconds
+    ids = [f"cap-{os.getpid()}-{i}" for i in range(n)]
+    asks = [wire.encode("get_task", worker=w, host="bench", wait_s=1.0) for w in ids]
 
-    def on_reply(reply):
-        if reply.ok is not None:
-            msg = wire.decode(reply.ok.payload.to_bytes())
-            if msg["type"] == "tasks" and "task" not in got:
-                got["task"] = msg["tasks"][0]
-                done.set()
+    def query(i: int, key: str, payload: bytes) -> None:
+        gen[i] += 1
+        g = gen[i]
+        session.get(key, zenoh.handlers.Callback(
+            lambda r: events.put((i, g, r.ok.payload.to_bytes() if r.ok is not None else b"")),
+            lambda: events.put((i, g, None))), payload=payload, timeout=5.0, consolidation=zenoh.ConsolidationMode.NONE)
 
-    session.get(key, zenoh.handlers.Callback(on_reply, done.set), payload=payload, timeout=5.0,
-                consolidation=zenoh.ConsolidationMode.NONE)
-    done.wait(6.0)
-    return got.get("task")
-
-
-def _ask(session, key, payload):
-    from evofarm.common import wire
-
-    for reply in session.get(key, payload=payload, timeout=5.0):
-        if reply.ok is not None:
-            return wire.decode(reply.ok.payload.to_bytes())
-    return None
+    for i in range(n):
+        query(i, f"evofarm/{farm}/task", asks[i])
+    while time.perf_counter() < stop_at:
+        try:
+            i, g, data = events.get(timeout=0.5)
+        except queue.Empty:
+            continue
+        if g != gen[i] or data == b"":
+            continue
+        if data is None:  # the query ended without a task (a "none", or a report answered by its ack only)
+            query(i, f"evofarm/{farm}/task", asks[i])
+            continue
+        msg = wire.decode(data)
+        if msg["type"] != "tasks":
+            continue
+        now = time.perf_counter()
+        if sent[i]:  # dispatch latency: its report sent -> its next task received (however it came)
+            latencies.append(now - sent[i])
+        task = msg["tasks"][0]
+        sent[i] = now
+        count += 1
+        query(i, f"evofarm/{farm}/result", wire.encode("report", worker=ids[i], host="bench", next=1, results=[
+            {"task_id": task["task_id"], "lease": task["lease"], "outcome": "result", "fitness": 1.0}]))
+    session.close()
+    out.put((count, latencies))
 
 
 def cmd_capacity(args) -> None:
@@ -622,22 +610,92 @@ def cmd_generations(args) -> None:
 
 
 def cmd_checkpoint(args) -> None:
-    """Times the parts of `RunStore.write_checkpoint` on a run's stored state (best of 3 x 10)."""
+    """Times what `RunStore.write_checkpoint` does with a run's state (rebuilt from its run
+    directory, best of 3 x 10), side by side: genome values as text (version 2, now) and as
+    lists of floats (version 1); then the whole write, fsyncs included (median of 20)."""
     import gzip
     import timeit
 
+    from evofarm.common.genome import unpack_values
     from evofarm.server.run_store import RunStore
+    from evofarm.server.runner import read_run
 
-    found = RunStore(Path(args.run)).checkpoints()
-    if not found or found[0][1] is None:
-        raise SystemExit(f"{args.run}: " + (f"{found[0][0]}: {found[0][2]}" if found else "no checkpoint"))
-    state = found[0][1]
+    state = {"journal_records": 0, "strategy": read_run(Path(args.run)).strategy.state_dict()}
+    floats = json.loads(json.dumps(state))
+    for ind in floats["strategy"]["cells"] + [floats["strategy"]["best"]]:
+        if ind is not None:
+            ind["values"] = unpack_values(ind["values"]).tolist()
     best = lambda f: min(timeit.repeat(f, number=10, repeat=3)) / 10 * 1000  # noqa: E731
-    encoded = json.dumps(state).encode()
-    out = {"run": args.run, "json_bytes": len(encoded), "json_ms": round(best(lambda: json.dumps(state)), 2)}
-    for level in (1, 6):
-        out[f"gzip{level}_ms"] = round(best(lambda: gzip.compress(encoded, compresslevel=level)), 2)
-        out[f"gzip{level}_bytes"] = len(gzip.compress(encoded, compresslevel=level))
+    out = {"run": args.run, "genomes": len(state["strategy"]["cells"])}
+    for name, st in (("text", state), ("floats", floats)):
+        encoded = json.dumps(st).encode()
+        out[name] = {"json_bytes": len(encoded), "json_ms": round(best(lambda: json.dumps(st)), 2),
+                     "gzip1_ms": round(best(lambda: gzip.compress(encoded, compresslevel=1)), 2),
+                     "gzip1_bytes": len(gzip.compress(encoded, compresslevel=1))}
+    store = RunStore(Path(tempfile.mkdtemp(prefix="bench-ckpt-")))
+    writes = []
+    for _ in range(20):
+        t0 = time.perf_counter()
+        store.write_checkpoint(state)
+        writes.append(1000 * (time.perf_counter() - t0))
+    shutil.rmtree(store.path, ignore_errors=True)
+    out["write_ms_median"] = round(statistics.median(writes), 2)
+    print(json.dumps(out))
+
+
+def cmd_pings(args) -> None:
+    """What a round of pings costs this process, per ping, with the pongs read two ways side by
+    side: a channel per ping (what the server does) and a callback handler (a Python thread per
+    get in zenoh-python). N queryables on a second session answer at once."""
+    import queue
+
+    import zenoh
+
+    from evofarm.zenoh_session import make_config
+
+    port = free_port()
+    router = zenoh.open(make_config("router", listen=[f"tcp/127.0.0.1:{port}"]))
+    peer = _probe(port)
+    answer = [peer.declare_queryable(f"bench/ping/w{i}", lambda q: (q.reply(q.key_expr, b"pong"), q.drop()))
+              for i in range(args.workers)]
+    pongs: queue.SimpleQueue = queue.SimpleQueue()
+
+    def on_reply(reply):
+        if reply.ok is not None:
+            pongs.put(reply.ok.payload.to_bytes())
+
+    def one_round(way: str) -> None:
+        channels = []
+        for i in range(args.workers):
+            handler = zenoh.handlers.FifoChannel(2) if way == "channel" else on_reply
+            channels.append(router.get(f"bench/ping/w{i}", handler, payload=b"ping", timeout=2.0))
+        time.sleep(0.3)
+        if way == "channel":
+            for replies in channels:
+                try:
+                    while (reply := replies.try_recv()) is not None:
+                        on_reply(reply)
+                except zenoh.ZError:  # empty and over
+                    pass
+
+    out = {"pinged": args.workers, "rounds": args.rounds}
+    try:
+        time.sleep(1.0)
+        for way in ("channel", "callback") * 2:
+            before, got = time.process_time(), 0
+            for _ in range(args.rounds):
+                one_round(way)
+            while not pongs.empty():
+                pongs.get()
+                got += 1
+            cost = 1000 * (time.process_time() - before) / (args.workers * args.rounds)
+            out.setdefault(f"{way}_ms_per_ping", []).append(round(cost, 3))
+            out[f"{way}_pongs"] = got
+    finally:
+        for q in answer:
+            q.undeclare()
+        peer.close()
+        router.close()
     print(json.dumps(out))
 
 
@@ -709,8 +767,12 @@ def main(argv=None) -> None:
     p.add_argument("--evaluations", type=int, default=600, help="the run's last N evaluations")
     p.set_defaults(func=cmd_generations)
     p = sub.add_parser("checkpoint")
-    p.add_argument("run", help="a run directory with a checkpoint")
+    p.add_argument("run", help="a run directory")
     p.set_defaults(func=cmd_checkpoint)
+    p = sub.add_parser("pings")
+    p.add_argument("--workers", type=int, default=500)
+    p.add_argument("--rounds", type=int, default=6)
+    p.set_defaults(func=cmd_pings)
     p = sub.add_parser("busy")
     p.add_argument("experiment", nargs="?", default="tests/benchmarks/full-length.toml")
     p.add_argument("--workers", type=int, default=2)
