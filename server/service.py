@@ -50,6 +50,23 @@ class ServiceSettings:
     best_interval_s: float = 1.0  # best.json is rewritten at most this often (and at checkpoints)
 
 
+def take(inbox: queue.SimpleQueue, timeout: float) -> Any:
+    """``inbox.get(timeout=timeout)``, safe from a CPython 3.11 bug: a get that finds the queue
+    empty and its lock free, and whose deadline passes before it looks again (its thread was
+    descheduled meanwhile), waits with no timeout, until the next put (6 and 9 of 20,000 gets
+    of 2 µs on a loaded machine, none through this; `tests/benchmarks/simplequeue_probe.py`). A
+    get_nowait first leaves the lock taken, so the timed wait is a real one; with one consumer
+    nothing frees it in between.
+
+    Raises:
+        queue.Empty: nothing came within the timeout.
+    """
+    try:
+        return inbox.get_nowait()
+    except queue.Empty:
+        return inbox.get(timeout=timeout)
+
+
 def keys(farm: str) -> dict[str, str]:
     base = f"evofarm/{farm}"
     return {
@@ -202,7 +219,7 @@ class FarmService:
         """Handles what arrived (up to a batch), the periodic work and the acknowledgements."""
         batch = []
         try:
-            batch.append(self.inbox.get(timeout=0.05))
+            batch.append(take(self.inbox, 0.05))
             while len(batch) < self.settings.batch:
                 batch.append(self.inbox.get_nowait())
         except queue.Empty:
