@@ -133,9 +133,13 @@ class RunStore:
 
     def write_checkpoint(self, state: dict) -> None:
         """Writes the state compressed and atomically; the previous checkpoint is kept as a fallback."""
-        # Level 1: a fifth of level 6's time for ~20 % more bytes (this runs on the server's one
-        # thread; `bench_farm checkpoint RUN_DIR` measures it).
-        data = gzip.compress(json.dumps({"version": CHECKPOINT_VERSION, **state}).encode(), compresslevel=1)
+        self.write_encoded_checkpoint(encode_checkpoint(state))
+
+    def write_encoded_checkpoint(self, encoded: bytes) -> None:
+        """Writes `encode_checkpoint` output. The server calls it on a thread of its own: the
+        compression and the fsyncs release the GIL, and took a 32x32 grid's ~150 ms."""
+        # Level 1: a fifth of level 6's time for ~20 % more bytes (`bench_farm checkpoint RUN_DIR`).
+        data = gzip.compress(encoded, compresslevel=1)
         tmp = self.path / (CHECKPOINT + ".tmp")
         with open(tmp, "wb") as f:
             f.write(data)
@@ -171,6 +175,13 @@ class RunStore:
         stamp = time.strftime("%Y-%m-%dT%H:%M:%S")
         with open(self.path / "events.log", "a") as f:
             f.write(f"{stamp} {text}\n")
+
+
+def encode_checkpoint(state: dict) -> bytes:
+    """A checkpoint's JSON: a snapshot of ``state`` when called. (Encoding it on another thread
+    would not spare the server's: one `json.dumps` call holds the GIL throughout, and encoding
+    in pieces kept the server's thread waiting for the GIL longer, measured.)"""
+    return json.dumps({"version": CHECKPOINT_VERSION, **state}).encode()
 
 
 def individual_record(ind: Individual, tournaments: int | None = None, evaluations: int | None = None) -> dict[str, Any]:

@@ -21,6 +21,7 @@ import secrets
 import socket
 import threading
 import time
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any, Callable
 
@@ -30,7 +31,7 @@ from evofarm.common.errors import ValidationError
 from evofarm.common.experiment import Experiment
 from evofarm.common import versions, wire
 
-from .run_store import RunStore, individual_record
+from .run_store import RunStore, encode_checkpoint, individual_record
 from .scheduler import ReportOutcome, Scheduler, Task
 
 log = logging.getLogger("evofarm.server")
@@ -41,7 +42,9 @@ class ServiceSettings:
     ping_interval_s: float = 2.0
     long_poll_s: float = 5.0
     finish_grace_s: float = 1.0  # keep answering "done" this long after the stop condition
-    checkpoint_every: int = 560  # tournaments (ten progress rows of a 7x8 grid)
+    # Tournaments between checkpoints; None: ten progress rows, 10x the grid's cells (560 on 7x8):
+    # a checkpoint's cost grows with the grid, and so does the time between them.
+    checkpoint_every: int | None = None
     checkpoint_min_s: float = 5.0  # and at most this often: a checkpoint costs the one thread ~35 ms
     batch: int = 64  # messages handled per journal fsync, at most
     commit_window_s: float = 0.01  # results wait this long for others to share their fsync (acks only; next tasks go at once)
@@ -98,6 +101,7 @@ class FarmService:
         self.deferred: list[tuple[int, zenoh.Query, dict[str, Any]]] = []  # (journal seq, query, ack) waiting for the disk
         self._last_checkpoint = scheduler.strategy.tournaments
         self._last_checkpoint_at = clock()
+        self._checkpoint_every = settings.checkpoint_every or 10 * len(scheduler.strategy.grid)
         self._journal_at_start = journal.count
         self.scheduler, self.store, self.settings, self.clock = scheduler, store, settings, clock
         self.keys = keys(farm)
@@ -110,6 +114,8 @@ class FarmService:
         self._last_ping = 0.0
         self._last_deadline_check = 0.0
         self._pings: list = []  # reply channels of the pings in flight, read on the periodic tick
+        self._checkpoint_writer = ThreadPoolExecutor(1, thread_name_prefix="checkpoint")
+        self._checkpointing: tuple[int, Future] | None = None  # (tournaments, its write) not yet landed
         self._events_seen = 0
         self.started_wall = time.time()
         self.control_token = control_token
@@ -158,23 +164,39 @@ class FarmService:
                 else:
                     still.append((seq, query, fields))
             self.deferred = still
-        if (self.scheduler.strategy.tournaments - self._last_checkpoint >= self.settings.checkpoint_every
+        if (self.scheduler.strategy.tournaments - self._last_checkpoint >= self._checkpoint_every
                 and now - self._last_checkpoint_at >= self.settings.checkpoint_min_s):
             self.checkpoint(now)
+        self._checkpoint_landed(now)
 
-    def checkpoint(self, now: float) -> None:
-        """Writes the whole state (after the journal it refers to is on disk)."""
+    def checkpoint(self, now: float, wait: bool = False) -> None:
+        """Writes the whole state (after the journal it refers to is on disk): encoded here,
+        compressed and written by the checkpoint thread (``wait``: this one waits for it). One
+        write at a time, in order."""
         self.journal.sync()
         s = self.scheduler
-        self.store.write_checkpoint({
+        encoded = encode_checkpoint({
             "journal_records": self.journal.count,
             "elapsed_s": round(s.elapsed(now), 3),
             "strategy": s.strategy.state_dict(),
             "counters": dict(s.counters),
         })
+        self._checkpoint_landed(now, wait=True)  # the one before, if still being written
+        self._checkpointing = (s.strategy.tournaments,
+                               self._checkpoint_writer.submit(self.store.write_encoded_checkpoint, encoded))
         self._last_checkpoint, self._last_checkpoint_at = s.strategy.tournaments, now
         self._write_best(now)
-        s.event(now, f"checkpoint written at {s.strategy.tournaments} tournaments")
+        if wait:
+            self._checkpoint_landed(now, wait=True)
+
+    def _checkpoint_landed(self, now: float, wait: bool = False) -> None:
+        """Logs the checkpoint being written once it is on disk (a failed write raises here)."""
+        if self._checkpointing is None or not (wait or self._checkpointing[1].done()):
+            return
+        tournaments, future = self._checkpointing
+        self._checkpointing = None
+        future.result()
+        self.scheduler.event(now, f"checkpoint written at {tournaments} tournaments")
         self._flush_events()
 
     def close(self) -> None:
@@ -185,7 +207,8 @@ class FarmService:
         self._make_durable(now)
         appended = self.journal.count - self._journal_at_start
         self.scheduler.event(now, f"journal: {appended} records in {self.journal.syncs} fsyncs this session")
-        self.checkpoint(now)
+        self.checkpoint(now, wait=True)
+        self._checkpoint_writer.shutdown()
         for q in [q for _, q, _ in self.waiting]:
             self._reply(q, "done", reason=self.scheduler.finished or "server stopped")
         self.waiting.clear()
@@ -375,7 +398,7 @@ class FarmService:
             message = sched.drain(host, now, action == "drain")
         elif action == "checkpoint":
             self._journal_told()
-            self.checkpoint(now)
+            self.checkpoint(now, wait=True)
             message = f"checkpoint written at {sched.strategy.tournaments} tournaments"
         else:
             self.stop_reason = "stopped on request"

@@ -226,3 +226,17 @@ def test_checkpoints_written_before_values_were_text_still_load(tmp_path):
     assert a.best.genome.values.tobytes() == b.best.genome.values.tobytes()
     (tmp_path / CHECKPOINT).write_bytes(gzip.compress(json.dumps({"version": 3, "strategy": old}).encode()))
     assert "version 3" in RunStore(tmp_path).checkpoints()[0][2]
+
+
+def test_a_state_snapshot_does_not_change_as_the_run_goes_on():
+    """A state taken for a checkpoint is a snapshot: it shares nothing with the live population."""
+    import json
+
+    s = make(seed=6)
+    evaluate_all_pending(s)
+    snapshot = s.state_dict()
+    before = json.dumps(snapshot)
+    for _ in range(4):
+        evaluate_all_pending(s)
+    assert s.tournaments > snapshot["tournaments"]
+    assert json.dumps(snapshot) == before

@@ -240,7 +240,8 @@ class GridTournament:
     # ---- state (checkpoints) -----------------------------------------------------------------
 
     def state_dict(self) -> dict[str, Any]:
-        """The whole population and RNG as plain JSON-able data; individuals out for evaluation
+        """The whole population and RNG as plain JSON-able data, a snapshot that shares nothing
+        with the live population; individuals out for evaluation
         count as pending (their leases die with the server that gave them)."""
         return {
             "rows": self.grid.rows,
@@ -281,7 +282,7 @@ class GridTournament:
 
 def _individual_state(ind: Individual) -> dict[str, Any]:
     return {"id": ind.id, "values": values_text(ind.genome.values), "parents": list(ind.parents),
-            "born": ind.born, "fitness": ind.fitness, "failed": ind.failed, "details": ind.details}
+            "born": ind.born, "fitness": ind.fitness, "failed": ind.failed, "details": dict(ind.details)}
 
 
 def _individual_from(template: GenomeTemplate, s: dict[str, Any]) -> Individual:
