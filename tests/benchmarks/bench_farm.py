@@ -9,8 +9,8 @@
               limit runs): the same comparison with this machine's drift cancelled
   synthetic   10 ms and no-op evaluations through the real server and Zenoh: efficiency and
               task round trips per second
-  capacity    hundreds of simulated workers whose evaluation returns at once: round trips per
-              second and dispatch latency (median, p99)
+  capacity    hundreds of simulated workers whose evaluation returns at once (or waits a given
+              time): round trips per second and dispatch latency (median, p99)
   cost        where the CPU goes: CPU time per result of the server's and one worker's
               threads (from /proc), with no-op or N ms evaluations
   generations what waiting for generations can cost at most: the last evaluations of a run
@@ -433,15 +433,19 @@ def cmd_synthetic(args) -> None:
 # ---- capacity ----------------------------------------------------------------------------------------
 
 
-def _capacity_process(port: int, farm: str, n: int, seconds: float, out) -> None:
+def _capacity_process(port: int, farm: str, n: int, seconds: float, eval_ms: float, out) -> None:
     """n simulated workers sharing one session, driven by one thread (threads blocking in
     their own queries cost this 2-core machine more than the server they load): each one asks,
-    returns at once and reports, its report asking for the next task."""
+    evaluates (returns at once, or waits 0.5-1.5x ``eval_ms`` without using the CPU) and
+    reports, its report asking for the next task."""
+    import heapq
     import queue
+    import random
 
     import zenoh
 
     from evofarm.common import wire
+    from evofarm.server.service import take
 
     session = _probe(port)
     events: queue.SimpleQueue = queue.SimpleQueue()  # (worker, query number, reply bytes or None: it ended)
@@ -459,11 +463,23 @@ def _capacity_process(port: int, farm: str, n: int, seconds: float, out) -> None
             lambda r: events.put((i, g, r.ok.payload.to_bytes() if r.ok is not None else b"")),
             lambda: events.put((i, g, None))), payload=payload, timeout=5.0, consolidation=zenoh.ConsolidationMode.NONE)
 
+    def report(i: int, task: dict) -> None:
+        nonlocal count
+        sent[i] = time.perf_counter()
+        count += 1
+        query(i, f"evofarm/{farm}/result", wire.encode("report", worker=ids[i], host="bench", next=1, results=[
+            {"task_id": task["task_id"], "lease": task["lease"], "outcome": "result", "fitness": 1.0}]))
+
+    rng, evaluating = random.Random(os.getpid()), []  # (when done, worker, task): a heap
     for i in range(n):
         query(i, f"evofarm/{farm}/task", asks[i])
     while time.perf_counter() < stop_at:
+        while evaluating and evaluating[0][0] <= time.perf_counter():
+            _, i, task = heapq.heappop(evaluating)
+            report(i, task)
+        wait = 0.5 if not evaluating else max(0.0, evaluating[0][0] - time.perf_counter())
         try:
-            i, g, data = events.get(timeout=0.5)
+            i, g, data = take(events, wait)  # events.get(timeout=wait) can hang (see `take`)
         except queue.Empty:
             continue
         if g != gen[i] or data == b"":
@@ -477,11 +493,11 @@ def _capacity_process(port: int, farm: str, n: int, seconds: float, out) -> None
         now = time.perf_counter()
         if sent[i]:  # dispatch latency: its report sent -> its next task received (however it came)
             latencies.append(now - sent[i])
-        task = msg["tasks"][0]
-        sent[i] = now
-        count += 1
-        query(i, f"evofarm/{farm}/result", wire.encode("report", worker=ids[i], host="bench", next=1, results=[
-            {"task_id": task["task_id"], "lease": task["lease"], "outcome": "result", "fitness": 1.0}]))
+        gen[i] += 1  # what else this query brings (its ack, its end) is stale: the worker has its task
+        if eval_ms > 0:
+            heapq.heappush(evaluating, (now + rng.uniform(0.5, 1.5) * eval_ms / 1000, i, msg["tasks"][0]))
+        else:
+            report(i, msg["tasks"][0])
     session.close()
     out.put((count, latencies))
 
@@ -497,7 +513,7 @@ def cmd_capacity(args) -> None:
     ctx = mp.get_context("spawn")
     out = ctx.Queue()
     per = args.workers // args.processes
-    procs = [ctx.Process(target=_capacity_process, args=(port, "cap", per, args.seconds, out))
+    procs = [ctx.Process(target=_capacity_process, args=(port, "cap", per, args.seconds, args.eval_ms, out))
              for _ in range(args.processes)]
     try:
         for p in procs:
@@ -512,9 +528,12 @@ def cmd_capacity(args) -> None:
     total = sum(r[0] for r in results)
     lat = sorted(x for r in results for x in r[1])
     print(json.dumps({
-        "simulated_workers": per * args.processes, "seconds": args.seconds, "round_trips_per_s": round(total / args.seconds, 1),
+        "simulated_workers": per * args.processes, "eval_ms": args.eval_ms, "seconds": args.seconds,
+        "round_trips_per_s": round(total / args.seconds, 1),
         "dispatch_latency_median_ms": round(1000 * statistics.median(lat), 2),
         "dispatch_latency_p99_ms": round(1000 * lat[int(0.99 * (len(lat) - 1))], 2),
+        "dispatch_latency_p999_ms": round(1000 * lat[int(0.999 * (len(lat) - 1))], 2),
+        "dispatch_latency_max_ms": round(1000 * lat[-1], 2),
     }))
 
 
@@ -755,6 +774,7 @@ def main(argv=None) -> None:
     p.add_argument("--workers", type=int, default=500)
     p.add_argument("--processes", type=int, default=4)
     p.add_argument("--seconds", type=float, default=10.0)
+    p.add_argument("--eval-ms", type=float, default=0.0, help="each evaluation waits 0.5-1.5x this (no CPU)")
     p.add_argument("--experiment", default=str(Path(__file__).with_name("capacity.toml")))
     p.set_defaults(func=cmd_capacity)
     p = sub.add_parser("cost")
