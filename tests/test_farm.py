@@ -136,7 +136,9 @@ def test_a_killed_worker_holding_a_batch_loses_none_of_it(procs, tmp_path):
 
 
 def test_hung_worker_is_lost_after_the_pong_timeout(procs, tmp_path):
-    srv, victim, probe = _farm_with_a_victim(procs, tmp_path, "hung", pong_timeout=3, evaluations=10)
+    # 30 evaluations: the other worker alone must not reach the stop condition before the
+    # pong timeout (with 10, ~0.35 s each, it did in ~3 s: the run ended before the loss).
+    srv, victim, probe = _farm_with_a_victim(procs, tmp_path, "hung", pong_timeout=3, evaluations=30)
     try:
         wid, child = _evaluating_child(probe, "hung", victim)
         os.kill(child, signal.SIGSTOP)  # what a network cut or a stuck simulator looks like
