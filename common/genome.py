@@ -29,7 +29,7 @@ def pack_values(values: np.ndarray) -> bytes:
 
 def values_text(values: np.ndarray) -> str:
     """Genome values as base64 text of `pack_values` bytes: JSON files (checkpoints) keep them
-    exact at a fifteenth of the time JSON takes to write the floats one by one."""
+    exact, and JSON writes them in a seventeenth of the time it takes for the floats one by one."""
     return base64.b64encode(pack_values(values)).decode("ascii")
 
 

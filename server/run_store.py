@@ -137,7 +137,7 @@ class RunStore:
 
     def write_encoded_checkpoint(self, encoded: bytes) -> None:
         """Writes `encode_checkpoint` output. The server calls it on a thread of its own: the
-        compression and the fsyncs release the GIL, and took a 32x32 grid's ~150 ms."""
+        compression and the fsyncs release the GIL (for a 32x32 grid they took ~150 ms)."""
         # Level 1: a fifth of level 6's time for ~20 % more bytes (`bench_farm checkpoint RUN_DIR`).
         data = gzip.compress(encoded, compresslevel=1)
         tmp = self.path / (CHECKPOINT + ".tmp")

@@ -45,7 +45,7 @@ class ServiceSettings:
     # Tournaments between checkpoints; None: ten progress rows, 10x the grid's cells (560 on 7x8):
     # a checkpoint's cost grows with the grid, and so does the time between them.
     checkpoint_every: int | None = None
-    checkpoint_min_s: float = 5.0  # and at most this often: a checkpoint costs the one thread ~35 ms
+    checkpoint_min_s: float = 5.0  # and at most this often (encoding one costs the one thread 1.3 ms on 7x8, 30-40 on 32x32)
     batch: int = 64  # messages handled per journal fsync, at most
     commit_window_s: float = 0.01  # results wait this long for others to share their fsync (acks only; next tasks go at once)
     feed_interval_s: float = 0.5  # the state feed's period (bounded whatever the number of dashboards)
