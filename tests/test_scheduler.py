@@ -192,3 +192,21 @@ def test_a_worker_holding_a_batch_is_evaluating_its_oldest_task_until_it_has_non
     s.report(result(t3), 2.0)
     s.report(result(t2), 2.0)
     assert (w.state, w.task_id) == ("idle", None)
+
+
+def test_a_pong_keeps_all_its_workers_leases_alive_and_no_one_elses():
+    s = make(timeout=20.0)
+    a1, a2 = s.request("a", "h", 0.0), s.request("a", "h", 0.0)
+    b1 = s.request("b", "h", 0.0)
+    s.pong("a", "h", a1.task_id, 3, 15.0)  # about the task it evaluates; the one held ahead lives too
+    assert [lease.task_id for lease in s.expire(21.0)] == [b1.task_id]
+    assert {a1.task_id, a2.task_id} <= set(s.leases) and s.leases[a1.task_id].frame == 3
+
+
+def test_a_closed_session_revokes_every_lease_of_that_worker_only():
+    s = make()
+    a1, a2 = s.request("a", "h", 0.0), s.request("a", "h", 0.0)
+    b1 = s.request("b", "h", 0.0)
+    s.worker_gone("a", 1.0)
+    assert set(s.leases) == {b1.task_id}
+    assert s.request("b", "h", 1.5).individual in (a1.individual, a2.individual), "requeued first"
