@@ -169,10 +169,10 @@ class FarmService:
             self.checkpoint(now)
         self._checkpoint_landed(now)
 
-    def checkpoint(self, now: float, wait: bool = False) -> None:
+    def checkpoint(self, now: float, wait: bool = False) -> str | None:
         """Writes the whole state (after the journal it refers to is on disk): encoded here,
         compressed and written by the checkpoint thread (``wait``: this one waits for it). One
-        write at a time, in order."""
+        write at a time, in order. Returns, when waiting, why it was not written (else None)."""
         self.journal.sync()
         s = self.scheduler
         encoded = encode_checkpoint({
@@ -186,18 +186,26 @@ class FarmService:
                                self._checkpoint_writer.submit(self.store.write_encoded_checkpoint, encoded))
         self._last_checkpoint, self._last_checkpoint_at = s.strategy.tournaments, now
         self._write_best(now)
-        if wait:
-            self._checkpoint_landed(now, wait=True)
+        return self._checkpoint_landed(now, wait=True) if wait else None
 
-    def _checkpoint_landed(self, now: float, wait: bool = False) -> None:
-        """Logs the checkpoint being written once it is on disk (a failed write raises here)."""
+    def _checkpoint_landed(self, now: float, wait: bool = False) -> str | None:
+        """Logs the checkpoint being written once it is on disk, or why it is not: nothing is
+        lost then (the journal holds the run; a resume replays it onto the older checkpoint),
+        so the run goes on and the next checkpoint tries again. Returns the failure, if one."""
         if self._checkpointing is None or not (wait or self._checkpointing[1].done()):
-            return
+            return None
         tournaments, future = self._checkpointing
         self._checkpointing = None
-        future.result()
-        self.scheduler.event(now, f"checkpoint written at {tournaments} tournaments")
+        problem = None
+        try:
+            future.result()
+        except OSError as err:
+            problem = f"checkpoint at {tournaments} tournaments not written: {err}"
+            self.scheduler.counters["checkpoint_errors"] += 1
+            log.error("%s (the journal holds the run)", problem)
+        self.scheduler.event(now, problem or f"checkpoint written at {tournaments} tournaments")
         self._flush_events()
+        return problem
 
     def close(self) -> None:
         """Makes everything durable, writes a final checkpoint and leaves the key space."""
@@ -398,8 +406,7 @@ class FarmService:
             message = sched.drain(host, now, action == "drain")
         elif action == "checkpoint":
             self._journal_told()
-            self.checkpoint(now, wait=True)
-            message = f"checkpoint written at {sched.strategy.tournaments} tournaments"
+            message = self.checkpoint(now, wait=True) or f"checkpoint written at {sched.strategy.tournaments} tournaments"
         else:
             self.stop_reason = "stopped on request"
             sched.event(now, "stop requested by a control message")

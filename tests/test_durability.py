@@ -108,6 +108,25 @@ def test_a_corrupt_newest_checkpoint_falls_back_and_the_run_goes_on(finished_run
     assert "400 evaluations reached" in done.stdout
 
 
+def test_a_checkpoint_that_cannot_be_written_is_reported_and_the_run_goes_on(finished_run, tmp_path):
+    """The checkpoint's temporary file cannot be made (a directory holds its name): each
+    checkpoint fails with one log line and an event, the run finishes, and the journal alone
+    carries it to the next resume."""
+    run_dir = copy_run(finished_run, tmp_path / "run")
+    (run_dir / "checkpoint.json.gz.tmp").mkdir()
+    done = resume_to(run_dir, 400)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "400 evaluations reached" in done.stdout
+    assert "Traceback" not in done.stderr
+    assert "not written: [Errno 21] Is a directory" in done.stderr
+    assert "tournaments not written" in (run_dir / "events.log").read_text()
+    assert len(journal_results(run_dir)) == 400
+    (run_dir / "checkpoint.json.gz.tmp").rmdir()
+    again = resume_to(run_dir, 450)
+    assert again.returncode == 0 and "450 evaluations reached" in again.stdout, again.stderr[-2000:]
+    assert RunStore(run_dir).checkpoints()[0][1]["strategy"]["evaluations"] == 450
+
+
 def test_resume_rebuilds_exactly_what_the_journal_says(finished_run, tmp_path):
     run_dir = copy_run(finished_run, tmp_path / "run")
     resumed = resume_run(run_dir)
