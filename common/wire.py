@@ -11,6 +11,7 @@ float64, checked against the layout by `GenomeTemplate.from_wire`).
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any
 
 import msgpack
@@ -124,12 +125,63 @@ def _check(msg: Any, deep: bool = True) -> None:
     schema = SCHEMAS.get(kind) if isinstance(kind, str) else None
     if schema is None:
         raise ValidationError(f"unknown message type {kind!r}")
-    _check_fields(kind, msg, schema, ("v", "type"))
-    if deep:
-        _check_plain(msg, depth=0)
+    depth = 1 if deep else None
+    if not _fits(msg, _SHAPES[kind], depth):
+        _check_fields(kind, msg, schema, ("v", "type"), depth)
 
 
-def _check_fields(where: str, msg: dict[str, Any], schema: dict[str, tuple[str, bool]], extra: tuple = ()) -> None:
+_NESTED = frozenset(("map", "list", "any"))  # kinds whose type check does not look inside
+_EXACT = {"str": (str,), "int": (int,), "num": (int, float), "bool": (bool,), "map": (dict,), "list": (list,)}
+
+
+@dataclass(frozen=True)
+class _Shape:
+    """A schema as `_fits` reads it: the names allowed and required, and per field its exact
+    types (None: any), whether its value is walked, and the shape of its items ("maps")."""
+
+    allowed: frozenset
+    required: frozenset
+    fields: dict[str, tuple[tuple | None, bool, "_Shape | None"]]
+
+
+def _shape(schema: dict[str, tuple[str, bool]], extra: tuple = ()) -> _Shape:
+    fields = {name: (None if kind == "maps" else _EXACT.get(kind), kind in _NESTED,
+                     _shape(ITEMS[name]) if kind == "maps" else None) for name, (kind, _) in schema.items()}
+    return _Shape(frozenset(schema) | frozenset(extra), frozenset(n for n, (_, req) in schema.items() if req), fields)
+
+
+def _fits(msg: dict[str, Any], shape: _Shape, depth: int | None) -> bool:
+    """Whether a message fits its schema, the quick way: set operations and exact types (what
+    msgpack makes). False sends it to `_check_fields`, which says what is wrong (or accepts
+    what only it does: subclasses of the types). Nested values are walked here as there."""
+    keys = msg.keys()
+    if not (keys <= shape.allowed and shape.required <= keys):
+        return False
+    for name, value in msg.items():
+        spec = shape.fields.get(name)
+        if spec is None:  # "v" and "type", checked before
+            continue
+        types, nested, items = spec
+        t = type(value)
+        if items is not None:
+            if t is not list or len(value) > MAX_BATCH:
+                return False
+            inner = None if depth is None else depth + 2  # the list, then each map
+            for item in value:
+                if type(item) is not dict or not _fits(item, items, inner):
+                    return False
+        elif types is not None and t not in types or t is float and not math.isfinite(value):
+            return False
+        elif nested and depth is not None:
+            _check_item(value, depth - 1)
+    return True
+
+
+def _check_fields(where: str, msg: dict[str, Any], schema: dict[str, tuple[str, bool]], extra: tuple = (),
+                  depth: int | None = None) -> None:
+    """The fields against their schema, one by one, saying what is wrong; with a ``depth`` (the
+    fields' nesting level), the values of nested kinds are walked too. A field of a scalar kind
+    is plain once checked, so only those are: a report's results are looked at once, not twice."""
     for name in msg:
         if name not in schema and name not in extra:
             raise ValidationError(f"{where}: unknown field {name!r}")
@@ -143,12 +195,16 @@ def _check_fields(where: str, msg: dict[str, Any], schema: dict[str, tuple[str, 
             if not isinstance(value, list) or len(value) > MAX_BATCH:
                 raise ValidationError(f"{where}.{name}: expected a list of at most {MAX_BATCH} maps, "
                                       f"got {_describe(value)}")
+            items = ITEMS[name]
+            inner = None if depth is None else depth + 2  # the list, then each map
             for i, item in enumerate(value):
                 if not isinstance(item, dict):
                     raise ValidationError(f"{where}.{name}[{i}]: expected map, got {_describe(item)}")
-                _check_fields(f"{where}.{name}[{i}]", item, ITEMS[name])
+                _check_fields(f"{where}.{name}[{i}]", item, items, (), inner)
         elif not _is(field_kind, value):
             raise ValidationError(f"{where}.{name}: expected {field_kind}, got {_describe(value)}")
+        elif depth is not None and field_kind in _NESTED:
+            _check_item(value, depth - 1)
 
 
 def _is(kind: str, v: Any) -> bool:
@@ -210,3 +266,6 @@ def _check_item(x: Any, depth: int) -> None:
 def _describe(v: Any) -> str:
     text = repr(v)
     return f"{type(v).__name__} {text[:40]}"
+
+
+_SHAPES = {kind: _shape(schema, ("v", "type")) for kind, schema in SCHEMAS.items()}

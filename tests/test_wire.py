@@ -92,3 +92,64 @@ def test_a_shallow_encode_still_checks_the_fields():
         wire.encode("ack", deep=False, acks=[{"task_id": 1}])
     acks = [{"task_id": 1, "status": "applied"}]
     assert wire.decode(wire.encode("ack", deep=False, acks=acks), "ack")["acks"] == acks
+
+
+def _variants(rng, value, depth=0):
+    """A value, or one of its corruptions: another type, a non-finite number, a nesting."""
+    pick = rng.random()
+    if pick < 0.7 or depth > 3:
+        return value
+    return [True, 1, 2.5, float("nan"), float("inf"), "s", b"b", None, [], {}, [float("nan")],
+            {"k": float("-inf")}, {"k": [1, {"j": None}]}, {1: 2}][int(rng.integers(14))]
+
+
+def _messages(rng, count):
+    valid = [
+        {"v": V, "type": "get_task", "worker": "w", "host": "h", "wait_s": 2.5, "count": 4, "evaluation": 1},
+        {"v": V, "type": "report", "worker": "w", "host": "h", "next": 2, "results": [
+            dict(RESULT, components={"a": 0.1, "b": [1.0, 2.0], "c": {"d": "e"}}, eval_s=0.5),
+            dict(RESULT, outcome="failed", reason="x")]},
+        {"v": V, "type": "tasks", "farm": "f", "experiment": "e", "hold": 3, "tasks": [
+            {"task_id": 1, "lease": "l", "individual": 7, "genome": {"layout": "x", "values": b"\0" * 16}}]},
+        {"v": V, "type": "ack", "acks": [{"task_id": 1, "status": "applied"}]},
+        {"v": V, "type": "status", "status": {"grid": [[1.0, None]], "x": {"y": [True, "z"]}}},
+        {"v": V, "type": "pong", "worker": "w", "host": "h", "task_id": 3, "frame": 9},
+    ]
+    for _ in range(count):
+        msg = {k: v if k in ("v", "type") else _variants(rng, v)
+               for k, v in valid[int(rng.integers(len(valid)))].items() if k in ("v", "type") or rng.random() > 0.05}
+        for key in ("results", "tasks", "acks"):
+            if isinstance(msg.get(key), list):
+                msg[key] = [{k: _variants(rng, v, 1) for k, v in item.items() if rng.random() > 0.05}
+                            if isinstance(item, dict) else item for item in msg[key]]
+        if rng.random() < 0.05:
+            msg["extra"] = 1
+        yield msg
+
+
+def test_the_quick_check_accepts_nothing_the_one_by_one_check_refuses():
+    """`_check` takes the quick path (`_fits`) when it can: for corrupted messages of every type,
+    what it accepts the field-by-field check accepts too, and what the quick path refuses goes
+    there to be refused with a reason or accepted."""
+    import numpy as np
+
+    rng, quick = np.random.default_rng(3), 0
+    for msg in _messages(rng, 4000):
+        for deep in (True, False):
+            try:
+                wire._check(msg, deep)
+            except ValidationError:
+                accepted = False
+            else:
+                accepted = True
+            try:
+                wire._check_fields(msg["type"], msg, wire.SCHEMAS[msg["type"]], ("v", "type"), 1 if deep else None)
+            except ValidationError:
+                assert not accepted, msg
+            else:
+                assert accepted, msg
+            try:
+                quick += wire._fits(msg, wire._SHAPES[msg["type"]], 1 if deep else None)
+            except ValidationError:
+                pass
+    assert quick > 1000  # the quick path is the one taken by messages that fit
