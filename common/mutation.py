@@ -59,11 +59,23 @@ class ConservativeGaussMutator:
 
 def mirror(values: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """Mirrors values (one genome's, or rows of several) at the bounds, repeatedly, until every
-    value lies in [lo, hi]."""
-    v = np.where(hi > lo, values, lo)  # an empty range has one value; mirroring would never end
-    while True:
-        below, above = v < lo, v > hi
-        if not np.count_nonzero(below | above):
-            return v
-        np.putmask(v, below, 2.0 * lo - v)  # below and above are apart: the order does not matter
-        np.putmask(v, above, 2.0 * hi - v)
+    value lies in [lo, hi]; in place, and returns them. A mutation leaves a few loci out of their
+    range (~6 of a tournament's 770): only those are folded, one by one in plain floats (the same
+    arithmetic, so the same bits; numpy calls over all loci per fold cost more: 11 against 18 µs)."""
+    if not values.flags.c_contiguous:  # folded through a flat view of it
+        values = values.copy()
+    out = values < lo
+    out |= values > hi
+    flat = np.flatnonzero(out)
+    if len(flat):
+        cols, line = flat % len(lo), values.reshape(-1)  # a view: rows are genomes of lo's layout
+        line[flat] = [_fold(v, a, b) for v, a, b in zip(line[flat].tolist(), lo.take(cols).tolist(), hi.take(cols).tolist())]
+    return values
+
+
+def _fold(v: float, lo: float, hi: float) -> float:
+    if not hi > lo:  # an empty range has one value; mirroring would never end
+        return lo
+    while v < lo or v > hi:
+        v = 2.0 * lo - v if v < lo else 2.0 * hi - v
+    return v

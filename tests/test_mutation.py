@@ -69,7 +69,10 @@ def test_mirror_reflects_repeatedly_as_the_seed_says():
     lo, hi = np.array([0.0] * 5), np.array([1.0] * 5)
     v = np.array([-0.3, 1.25, 2.5, -1.75, 0.4])
     # -0.3 -> 0.3; 1.25 -> 0.75; 2.5 -> -0.5 -> 0.5; -1.75 -> 1.75 -> 0.25; inside stays
-    np.testing.assert_allclose(mirror(v, lo, hi), [0.3, 0.75, 0.5, 0.25, 0.4])
+    np.testing.assert_allclose(mirror(v.copy(), lo, hi), [0.3, 0.75, 0.5, 0.25, 0.4])
+    # rows of several genomes, and a view that is not contiguous (folded through a copy)
+    np.testing.assert_allclose(mirror(np.array([v, v[::-1]]), lo, hi), [[0.3, 0.75, 0.5, 0.25, 0.4], [0.4, 0.25, 0.5, 0.75, 0.3]])
+    np.testing.assert_allclose(mirror(np.repeat(v, 2)[::2], lo, hi), [0.3, 0.75, 0.5, 0.25, 0.4])
 
 
 def test_immutable_loci_never_change(rng):
