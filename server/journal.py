@@ -108,12 +108,21 @@ class Journal:
 
     def append(self, record: dict[str, Any]) -> int:
         """Buffers a record; returns its sequence number (durable once `durable` reaches it)."""
-        payload = msgpack.packb(record, use_bin_type=True)
-        data = HEADER.pack(len(payload), zlib.crc32(payload)) + payload
+        return self.extend((record,))
+
+    def extend(self, records) -> int:
+        """Buffers records in order; returns the last one's sequence number. The syncing thread
+        waits only while nothing is buffered: it is woken for the first records, not for each."""
+        framed = []
+        for record in records:
+            payload = msgpack.packb(record, use_bin_type=True)
+            framed.append(HEADER.pack(len(payload), zlib.crc32(payload)) + payload)
         with self._cond:
-            self._pending.append(data)
-            self.count += 1
-            self._cond.notify()
+            if framed:
+                if not self._pending:
+                    self._cond.notify()
+                self._pending.extend(framed)
+                self.count += len(framed)
             return self.count
 
     @property

@@ -146,10 +146,10 @@ class FarmService:
 
     def _journal_told(self) -> int:
         """Hands what the scheduler told to the journal; returns the last record's sequence number."""
-        for record in self.scheduler.journal_out:
-            self.journal.append(record)
-        self.scheduler.journal_out.clear()
-        return self.journal.count
+        out = self.scheduler.journal_out
+        count = self.journal.extend(out) if out else self.journal.count
+        out.clear()
+        return count
 
     def _make_durable(self, now: float) -> None:
         """Sends the acknowledgements whose records the journal thread has put on disk."""
