@@ -19,10 +19,13 @@
   checkpoint  what writing a run's checkpoint costs the server's thread: its JSON encoding and
               compression, genome values as text (now) and as floats (before), and the whole write
   pings       what pinging N workers costs per ping: reply channels (now) against callbacks
+  serverloop  the server's own work per result, without Zenoh or other processes: two simulated
+              no-op workers' reports handed straight to the server's handler in one process
+              (time per result; under callgrind, instructions per result: see the README)
   busy        whether a farm's workers wait: each worker's evaluations and mean evaluation time
               over a window (from status), the share of the wall time they spent evaluating
 
-Run: .venv/bin/python -m tests.benchmarks.bench_farm efficiency|interleaved|synthetic|capacity|cost|generations|checkpoint|pings|busy [options]
+Run: .venv/bin/python -m tests.benchmarks.bench_farm efficiency|interleaved|synthetic|capacity|cost|generations|checkpoint|pings|serverloop|busy [options]
 """
 
 from __future__ import annotations
@@ -586,6 +589,114 @@ def cmd_cost(args) -> None:
         stop_all((worker, server), tmp)
 
 
+# ---- the server's loop alone ---------------------------------------------------------------
+
+
+class _Query:
+    """What the server's handlers use of a Zenoh query (its payload, replies, drop): here the
+    report is handed over in the same process, so that only the server's own work is timed."""
+
+    key_expr = "evofarm/bench/result"
+
+    class _Payload:
+        def __init__(self, data: bytes):
+            self._data = data
+
+        def to_bytes(self) -> bytes:
+            return self._data
+
+    def __init__(self, data: bytes):
+        self.payload, self.replies = self._Payload(data), []
+
+    def reply(self, key, data: bytes) -> None:
+        self.replies.append(data)
+
+    def drop(self) -> None:
+        pass
+
+
+def cmd_serverloop(args) -> None:
+    """Two simulated workers, each holding up to a batch of 8 tasks, report no-op results
+    (fitness: the sum of the genome) to `FarmService`'s handler in this process, and take the
+    tasks it returns: the server's decoding, leases, tournaments, mutation, journal (with its
+    fsyncs on their thread), replies. Time per result over the whole run and per 400 results
+    (this VM's speed swings: the fastest stretches say most). Under callgrind the instruction
+    count is what to compare: the same for the same code, run to run (``--instructions``)."""
+    if args.instructions:
+        return _serverloop_instructions(args.results)
+    import msgpack
+
+    from evofarm.server.runner import new_run
+    from evofarm.server.service import FarmService, ServiceSettings
+
+    tmp = Path(tempfile.mkdtemp(prefix="bench-loop-"))
+    run = new_run(_load("darwin-e16"), tmp / "run", "bench", 1, max_evaluations=10**9)
+    server = FarmService(None, run.farm, run.experiment, run.scheduler, run.store, run.journal, ServiceSettings())
+    server.journal.start_syncing(on_durable=lambda: None, window_s=server.settings.commit_window_s)
+    held: dict[str, list] = {"a": [], "b": []}
+
+    def take_tasks(worker: str, query: _Query) -> None:
+        for data in query.replies:
+            msg = msgpack.unpackb(data)
+            if msg["type"] == "tasks":
+                held[worker].extend(msg["tasks"])
+
+    def ask(worker: str) -> None:
+        q = _Query(msgpack.packb({"v": 2, "type": "get_task", "worker": worker, "host": "h", "count": 8}))
+        server._handle("task", q, time.monotonic())
+        take_tasks(worker, q)
+
+    for worker in held:
+        ask(worker)
+    done, served, chunk, chunks = 0, 0.0, [0.0, 0], []
+    try:
+        while done < args.results:
+            for worker, tasks in held.items():
+                batch, held[worker] = tasks[:8], tasks[8:]
+                if not batch:
+                    ask(worker)
+                    continue
+                results = [{"task_id": t["task_id"], "lease": t["lease"], "outcome": "result",
+                            "fitness": float(np.frombuffer(t["genome"]["values"], "<f8").sum()),
+                            "components": {"fitness": 1.0}, "eval_s": 0.0} for t in batch]
+                q = _Query(msgpack.packb({"v": 2, "type": "report", "worker": worker, "host": "h",
+                                          "results": results, "next": len(batch)}))
+                t0 = now = time.monotonic()
+                server._handle("result", q, now)
+                server._make_durable(now)
+                spent = time.monotonic() - t0
+                take_tasks(worker, q)
+                done, served = done + len(batch), served + spent
+                chunk = [chunk[0] + spent, chunk[1] + len(batch)]
+                if chunk[1] >= 400:
+                    chunks.append(chunk[0] / chunk[1])
+                    chunk = [0.0, 0]
+    finally:
+        server.journal.close()
+        shutil.rmtree(tmp, ignore_errors=True)
+    chunks.sort()
+    print(json.dumps({"results": done, "server_us_per_result": round(1e6 * served / done, 1),
+                      "per_400_fastest_us": round(1e6 * chunks[0], 1) if chunks else None,
+                      "per_400_median_us": round(1e6 * statistics.median(chunks), 1) if chunks else None}))
+
+
+def _serverloop_instructions(results: int) -> None:
+    """Instructions per result: two runs under callgrind, of N and 3N results; their difference
+    over 2N leaves out the start (imports, the run directory)."""
+    import re
+
+    if shutil.which("valgrind") is None:
+        sys.exit("serverloop --instructions needs valgrind (apt install valgrind)")
+    counts = []
+    for n in (results, 3 * results):
+        out = subprocess.run(["valgrind", "--tool=callgrind", "--callgrind-out-file=/dev/null", sys.executable, "-m",
+                              "tests.benchmarks.bench_farm", "serverloop", "--results", str(n)],
+                             capture_output=True, text=True, check=True)
+        counts.append(int(re.search(r"Collected : (\d+)", out.stderr).group(1)))
+    print(json.dumps({"instructions_per_result": round((counts[1] - counts[0]) / (2 * results)),
+                      "runs": {results: counts[0], 3 * results: counts[1]}}))
+
+
 # ---- generations --------------------------------------------------------------------------------
 
 
@@ -793,6 +904,11 @@ def main(argv=None) -> None:
     p.add_argument("--workers", type=int, default=500)
     p.add_argument("--rounds", type=int, default=6)
     p.set_defaults(func=cmd_pings)
+    p = sub.add_parser("serverloop")
+    p.add_argument("--results", type=int, default=20000)
+    p.add_argument("--instructions", action="store_true",
+                   help="instructions per result under callgrind (runs of N and 3N results; try --results 1000)")
+    p.set_defaults(func=cmd_serverloop)
     p = sub.add_parser("busy")
     p.add_argument("experiment", nargs="?", default="tests/benchmarks/full-length.toml")
     p.add_argument("--workers", type=int, default=2)
