@@ -240,3 +240,31 @@ def test_a_state_snapshot_does_not_change_as_the_run_goes_on():
         evaluate_all_pending(s)
     assert s.tournaments > snapshot["tournaments"]
     assert json.dumps(snapshot) == before
+
+
+# What a darwin-e16 run with seed 11 holds in its first 4,484 tournaments (the test below), as
+# evofarm has made it since its first commit: a run's journal replays, and a seed redoes a run,
+# only while this stays the same. A change that alters it changes every run's meaning.
+STREAM_DIGEST = "a6050177b1ad2ed5ce9e039977233549c0bd58071a364a5fff0053d35a8e57b9"
+
+
+def test_a_seeded_run_makes_the_same_tournaments_as_every_earlier_version():
+    import hashlib
+    from dataclasses import replace
+
+    from evofarm.common.experiment import load_experiment
+    from evofarm.robots import catalog
+    from evofarm.server.runner import fresh_strategy
+
+    exp = load_experiment("darwin-e16", catalog())
+    s = fresh_strategy(replace(exp, evolution=replace(exp.evolution, seed=11)))
+    noise, digest = np.random.default_rng(0), hashlib.sha256()
+    for _ in range(3000):  # a few out at once, told in turn; fitness pushes genomes to their bounds
+        for ind in [s.ask() for _ in range(min(3, s.pending))]:
+            told = s.tell(ind.id, float(np.sum(ind.genome.values)) + float(noise.normal()))
+            for t in told.tournaments:
+                digest.update(repr((t.number, t.anchor, t.winners, t.losers)).encode())
+                for o in t.offspring:
+                    digest.update(repr((o.id, o.cell, o.parent)).encode() + o.genome.values.tobytes())
+    assert s.tournaments == 4484
+    assert digest.hexdigest() == STREAM_DIGEST
