@@ -178,7 +178,8 @@ class GridTournament:
         grid = self.grid
         ready = sorted([a for a in grid.windows_of(self._cell_of[ind_id]) if grid.window_ready(a)])
         while ready:
-            anchor = ready.pop(int(self.rng.integers(len(ready))))
+            # integers(1) draws nothing (numpy returns the low end): skipping it keeps the stream
+            anchor = ready.pop(int(self.rng.integers(len(ready))) if len(ready) > 1 else 0)
             record = self._tournament(anchor)
             outcome.tournaments.append(record)
             replaced = {o.cell for o in record.offspring}
