@@ -69,9 +69,10 @@ class Genome:
 
     def __post_init__(self) -> None:
         n = len(self.values)
-        for name in ("lo", "hi", "mutable"):
-            if len(getattr(self, name)) != n:
-                raise ValueError(f"genome {name} has {len(getattr(self, name))} loci, values {n}")
+        if not len(self.lo) == len(self.hi) == len(self.mutable) == n:  # one test: made per child
+            for name in ("lo", "hi", "mutable"):
+                if len(getattr(self, name)) != n:
+                    raise ValueError(f"genome {name} has {len(getattr(self, name))} loci, values {n}")
 
     def __len__(self) -> int:
         return len(self.values)
