@@ -171,10 +171,11 @@ class RunStore:
                 out.append((name, None, f"{type(err).__name__}: {err}"))
         return out
 
-    def event(self, text: str) -> None:
+    def event(self, *texts: str) -> None:
+        """Appends events to events.log, a line each with the time."""
         stamp = time.strftime("%Y-%m-%dT%H:%M:%S")
         with open(self.path / "events.log", "a") as f:
-            f.write(f"{stamp} {text}\n")
+            f.write("".join(f"{stamp} {text}\n" for text in texts))
 
 
 def encode_checkpoint(state: dict) -> bytes:

@@ -540,11 +540,12 @@ class FarmService:
 
     def _flush_events(self) -> None:
         events = self.scheduler.events
-        while self._events_seen < len(events):
-            _, text = events[self._events_seen]
-            self._events_seen += 1
+        texts = [text for _, text in events[self._events_seen:]]
+        self._events_seen = len(events)
+        for text in texts:
             log.info("%s", text)
-            self.store.event(text)
+        if texts:
+            self.store.event(*texts)  # one open of events.log for them all
         if len(events) > 10_000:  # the log keeps them; memory need not
             del events[: self._events_seen]
             self._events_seen = 0
