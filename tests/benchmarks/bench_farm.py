@@ -416,21 +416,26 @@ def _synthetic_ideal(n: int, eval_ms: float, seconds: float = 5.0) -> float:
 
 def cmd_synthetic(args) -> None:
     """Rounds of: the ideal (busy loops in N processes), the farm with 10 ms evaluations, the
-    farm with no-op ones; the efficiency is the median of the rounds' farm/ideal ratios (this
-    machine's speed drifts over minutes: an ideal measured once gave 118/s and 200/s an hour apart)."""
+    farm with no-op ones (``--noop-only``: that one alone); the efficiency is the median of the
+    rounds' farm/ideal ratios (this machine's speed drifts over minutes: an ideal measured once
+    gave 118/s and 200/s an hour apart)."""
     rounds, steal = [], Steal()
     for _ in range(args.rounds):
-        ideal10 = _synthetic_ideal(args.workers, 10.0)
-        farm10 = farm_rate("darwin-e16", args.workers, 1000, _synthetic_fleet_cmd(args.workers, 10.0))["rate"]
+        row = {}
+        if not args.noop_only:
+            row["ideal_10ms_per_s"] = round(_synthetic_ideal(args.workers, 10.0), 1)
+            row["farm_10ms_per_s"] = round(farm_rate("darwin-e16", args.workers, 1000,
+                                                     _synthetic_fleet_cmd(args.workers, 10.0))["rate"], 1)
         noop = farm_rate("darwin-e16", args.workers, 20000, _synthetic_fleet_cmd(args.workers, 0.0), warmup=2000)["rate"]
-        rounds.append({"ideal_10ms_per_s": round(ideal10, 1), "farm_10ms_per_s": round(farm10, 1),
-                       "noop_round_trips_per_s": round(noop, 1)})
-    eff = sorted(r["farm_10ms_per_s"] / r["ideal_10ms_per_s"] for r in rounds)
+        rounds.append({**row, "noop_round_trips_per_s": round(noop, 1)})
+    out = {"workers": args.workers, "rounds": rounds}
+    if not args.noop_only:
+        eff = sorted(r["farm_10ms_per_s"] / r["ideal_10ms_per_s"] for r in rounds)
+        out.update(efficiency_10ms_median=round(statistics.median(eff), 3),
+                   efficiency_10ms_range=[round(eff[0], 3), round(eff[-1], 3)])
     noops = sorted(r["noop_round_trips_per_s"] for r in rounds)
-    print(json.dumps({"workers": args.workers, "rounds": rounds,
-                      "efficiency_10ms_median": round(statistics.median(eff), 3),
-                      "efficiency_10ms_range": [round(eff[0], 3), round(eff[-1], 3)],
-                      "noop_round_trips_per_s_median": statistics.median(noops), "cpu_steal_share": steal.share()}))
+    print(json.dumps({**out, "noop_round_trips_per_s_median": statistics.median(noops),
+                      "noop_range": [noops[0], noops[-1]], "cpu_steal_share": steal.share()}))
 
 
 # ---- capacity ----------------------------------------------------------------------------------------
@@ -880,6 +885,7 @@ def main(argv=None) -> None:
     p = sub.add_parser("synthetic")
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--rounds", type=int, default=3)
+    p.add_argument("--noop-only", action="store_true", help="only the no-op farm (round trips per second)")
     p.set_defaults(func=cmd_synthetic)
     p = sub.add_parser("capacity")
     p.add_argument("--workers", type=int, default=500)
