@@ -116,12 +116,12 @@ def test_a_killed_worker_holding_a_batch_loses_none_of_it(procs, tmp_path):
     workers(procs, tmp_path, port, 1, name="other")
     probe = Probe(port)
     try:
-        status = probe.wait_status("batchkill", lambda s: s["evaluations"] >= 100 and s["in_flight"] >= 4, timeout=60,
-                                   what="several tasks out")
+        probe.wait_status("batchkill", lambda s: s["evaluations"] >= 100 and s["in_flight"] >= 4, timeout=60,
+                          what="several tasks out")
         (child,) = children(victim.pid)
         os.kill(child, signal.SIGKILL)
-        status = probe.wait_status("batchkill", lambda s: s["counters"].get("lost_leases", 0) >= 2, timeout=10,
-                                   what="the victim's leases revoked")
+        probe.wait_status("batchkill", lambda s: s["counters"].get("lost_leases", 0) >= 2, timeout=10,
+                          what="the victim's leases revoked")
     finally:
         probe.close()
     assert srv.wait(120) == 0
