@@ -59,10 +59,10 @@ class ConservativeGaussMutator:
 
 def mirror(values: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """Mirrors values (one genome's, or rows of several) at the bounds, repeatedly, until every
-    value lies in [lo, hi]; in place (in a copy if they are not contiguous), and returns them. A
-    mutation leaves a few loci out of their
-    range (~6 of a tournament's 770): only those are folded, one by one in plain floats (the same
-    arithmetic, so the same bits; numpy calls over all loci per fold cost more: 11 against 18 µs)."""
+    value lies in [lo, hi]; in place (in a copy if they are not contiguous), and returns them.
+    A mutation leaves a few loci out of their range (~6 of a tournament's 770): only those are
+    folded, one by one in plain floats (the same arithmetic, so the same bits; numpy calls over
+    all loci per fold cost more: 11 against 18 µs)."""
     if not values.flags.c_contiguous:  # folded through a flat view of it
         values = values.copy()
     out = values < lo
