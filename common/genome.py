@@ -69,10 +69,9 @@ class Genome:
 
     def __post_init__(self) -> None:
         n = len(self.values)
-        if not len(self.lo) == len(self.hi) == len(self.mutable) == n:  # one test: made per child
-            for name in ("lo", "hi", "mutable"):
-                if len(getattr(self, name)) != n:
-                    raise ValueError(f"genome {name} has {len(getattr(self, name))} loci, values {n}")
+        if not len(self.lo) == len(self.hi) == len(self.mutable) == n:  # one test: a genome is made per child
+            raise ValueError(f"genome values have {n} loci, lo {len(self.lo)}, hi {len(self.hi)}, "
+                             f"mutable {len(self.mutable)}")
 
     def __len__(self) -> int:
         return len(self.values)

@@ -3,7 +3,7 @@ import pytest
 
 from evofarm.common.ctrnn import CTRNNShape
 from evofarm.common.errors import ValidationError
-from evofarm.common.genome import layout_id
+from evofarm.common.genome import Genome, layout_id
 
 
 @pytest.fixture
@@ -65,3 +65,8 @@ def test_received_genome_is_validated(template, rng, mangle, message):
 def test_layout_id_depends_on_description_only():
     assert layout_id({"a": 1, "b": [1, 2]}) == layout_id({"b": [1, 2], "a": 1})
     assert layout_id({"a": 1}) != layout_id({"a": 2})
+
+
+def test_a_genome_whose_bounds_do_not_match_its_values_is_refused():
+    with pytest.raises(ValueError, match="values have 3 loci, lo 3, hi 2, mutable 3"):
+        Genome(np.zeros(3), np.zeros(3), np.zeros(2), np.ones(3, bool), "x")
