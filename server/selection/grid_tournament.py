@@ -242,8 +242,8 @@ class GridTournament:
 
     def state_dict(self) -> dict[str, Any]:
         """The whole population and RNG as plain JSON-able data, a snapshot that shares nothing
-        with the live population; individuals out for evaluation
-        count as pending (their leases die with the server that gave them)."""
+        with the live population; individuals out for evaluation count as pending (their leases
+        die with the server that gave them)."""
         return {
             "rows": self.grid.rows,
             "cols": self.grid.cols,
