@@ -95,7 +95,9 @@ def test_killed_worker_is_lost_and_its_individual_evaluated_by_another(procs, tm
         status = probe.wait_status("kill", lambda s: s["counters"].get("lost_leases", 0) >= 1, timeout=6,
                                    what="the lost lease")
         assert time.monotonic() - t0 < 5.0, "lost within the ping timeout"
-        assert next(w for w in status["workers"] if w["id"] == wid)["state"] in ("lost", "gone")
+        # Shown lost: in the events status carries (the dashboard's). Its state alone may read
+        # "evaluating" again by now: the spawner restarts the slot under the same id at once.
+        assert any(text.startswith(f"worker {wid} lost") for _, _, text in status["events"]), status["events"]
     finally:
         probe.close()
     assert srv.wait(120) == 0
