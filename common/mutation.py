@@ -33,13 +33,21 @@ class ConservativeGaussMutator:
 
     def many(self, parents: Sequence[Genome], rng: np.random.Generator) -> list[Genome]:
         """Mutated copies of ``parents``, drawn from ``rng`` exactly as one call per parent in
-        order would draw them: the same children, bit for bit. Parents of one layout share every
-        numpy call (at a few hundred loci a call costs more than its arithmetic: a tournament's
-        two children cost little more than one)."""
+        order would draw them: the same children, bit for bit."""
+        children, drawn = self.draw(parents, rng)
+        self.make(drawn)
+        return children
+
+    def draw(self, parents: Sequence[Genome], rng: np.random.Generator) -> tuple[list[Genome], list[Drawn]]:
+        """Takes from ``rng`` what mutating ``parents`` takes, as `many` would; returns the
+        children, whose values are NaN until `make` is given what was drawn. The arithmetic
+        waits so that several draws share it: at a few hundred loci a numpy call costs more than
+        its arithmetic (a report's eight children in one pass cost less than half of four
+        passes of two)."""
         first = parents[0]
         if any(p.lo is not first.lo or p.hi is not first.hi or p.mutable is not first.mutable for p in parents):
-            return [child for p in parents for child in self.many([p], rng)]
-        k, n, lo, hi = len(parents), len(first), first.lo, first.hi
+            return self._one_by_one(parents, rng)  # several layouts (never in a run)
+        k, n = len(parents), len(first)
         # Per parent, in this order: n uniforms in [0, 1) for "mutates", n for the case, n for the
         # uniform step (numpy's uniform(-1, 1) is -1 + 2u of the next one: the same numbers), then
         # n standard normals. A run's RNG stream, and its journal's replay, depend on this order.
@@ -47,14 +55,53 @@ class ConservativeGaussMutator:
         for row in range(k):
             rng.random(out=u[row])
             rng.standard_normal(out=gauss[row])
+        made = np.full((k, n), np.nan)  # the children's values: rows of one array, filled by make
+        return [p.with_values(row) for p, row in zip(parents, made)], [Drawn(parents, made, u, gauss)]
+
+    def _one_by_one(self, parents: Sequence[Genome], rng: np.random.Generator) -> tuple[list[Genome], list[Drawn]]:
+        children, drawn = [], []
+        for p in parents:
+            c, d = self.draw([p], rng)
+            children += c
+            drawn += d
+        return children, drawn
+
+    def make(self, drawn: Sequence[Drawn]) -> None:
+        """Computes, in place, the children's values of what `draw` drew: those of one layout
+        in one pass (the same arithmetic row by row, so the same bits as one draw at a time)."""
+        first = drawn[0].parents[0]
+        if any((p := d.parents[0]).lo is not first.lo or p.hi is not first.hi or p.mutable is not first.mutable
+               for d in drawn):
+            for d in drawn:  # several layouts (never in a run): one draw at a time
+                self.make([d])
+            return
+        n, lo, hi = len(first), first.lo, first.hi
+        if len(drawn) == 1:
+            u, gauss = drawn[0].u, drawn[0].gauss
+        else:
+            u, gauss = np.concatenate([d.u for d in drawn]), np.concatenate([d.gauss for d in drawn])
         hit, case, uniform = u[:, :n] < self.rate, u[:, n:2 * n], 2.0 * u[:, 2 * n:] - 1.0
         hit &= first.mutable
         step = gauss * self.sigma  # then the uniform cases over it (putmask: cheaper than where)
         np.putmask(step, case < self.p_small + self.p_medium, uniform * self.medium)
         np.putmask(step, case < self.p_small, uniform * self.small)
         step *= hi - lo
-        values = np.array([p.values for p in parents], dtype=np.float64)
-        return [p.with_values(v) for p, v in zip(parents, mirror(np.where(hit, values + step, values), lo, hi))]
+        values = np.array([p.values for d in drawn for p in d.parents], dtype=np.float64)
+        made = mirror(np.where(hit, values + step, values), lo, hi)
+        row = 0
+        for d in drawn:
+            d.made[:] = made[row:row + len(d.made)]
+            row += len(d.made)
+
+
+@dataclass(frozen=True)
+class Drawn:
+    """What `ConservativeGaussMutator.draw` drew for parents of one layout, and their children to make."""
+
+    parents: Sequence[Genome]
+    made: np.ndarray  # the children's values, a row each (NaN until made)
+    u: np.ndarray  # per parent: 3n uniforms (mutates, case, step)
+    gauss: np.ndarray  # per parent: n standard normals
 
 
 def mirror(values: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:

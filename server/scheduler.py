@@ -105,7 +105,7 @@ class Scheduler:
     recent_events: deque = field(default_factory=lambda: deque(maxlen=RECENT_EVENTS))  # (seq, wall time, text)
     event_count: int = 0
     next_task_id: int = 1
-    journal_out: list[dict[str, Any]] = field(default_factory=list)  # records for the journal, in order
+    journal_out: list[Any] = field(default_factory=list)  # records for the journal, in order (see take_journal)
     _attempts: Counter = field(default_factory=Counter)
     _tried_on: dict[int, set[str]] = field(default_factory=dict)
     _done_tasks: set[int] = field(default_factory=set)
@@ -294,7 +294,16 @@ class Scheduler:
             self.last_window = tell.tournaments[-1].anchor
         record["t"] = round(self.elapsed(now), 3)
         self.journal_out.append(record)
-        self.journal_out.extend(tournament_record(t) for t in tell.tournaments)
+        self.journal_out.extend(tell.tournaments)
+
+    def take_journal(self) -> list[dict[str, Any]]:
+        """The records for the journal queued since the last call, in order, as plain data.
+        Tournaments wait in the queue as they are (their offspring may not be made yet: see
+        `GridTournament.deferring`); they are made, then written, here."""
+        self.strategy.make_offspring()
+        out = [r if isinstance(r, dict) else tournament_record(r) for r in self.journal_out]
+        self.journal_out.clear()
+        return out
 
     def _clear_attempts(self, ind: int) -> None:
         self._attempts.pop(ind, None)

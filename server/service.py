@@ -146,10 +146,8 @@ class FarmService:
 
     def _journal_told(self) -> int:
         """Hands what the scheduler told to the journal; returns the last record's sequence number."""
-        out = self.scheduler.journal_out
-        count = self.journal.extend(out) if out else self.journal.count
-        out.clear()
-        return count
+        out = self.scheduler.take_journal() if self.scheduler.journal_out else None
+        return self.journal.extend(out) if out else self.journal.count
 
     def _make_durable(self, now: float) -> None:
         """Sends the acknowledgements whose records the journal thread has put on disk."""
@@ -356,12 +354,13 @@ class FarmService:
         worker, host = msg["worker"], msg["host"]
         self.scheduler.counters["reports"] += 1
         acks = []
-        for result in results:
-            outcome = self.scheduler.report({**result, "worker": worker, "host": host}, now)
-            self._record(outcome, now)
-            acks.append({"task_id": result["task_id"], "status": outcome.status})
-            if outcome.status == "forged":
-                wanted = 0  # who forges one result gets no work
+        with self.scheduler.strategy.deferring():  # the report's offspring made in one pass, at the end
+            for result in results:
+                outcome = self.scheduler.report({**result, "worker": worker, "host": host}, now)
+                self._record(outcome, now)
+                acks.append({"task_id": result["task_id"], "status": outcome.status})
+                if outcome.status == "forged":
+                    wanted = 0  # who forges one result gets no work
         if wanted:
             answer = self._hand_out(worker, host, wanted, now)
             if isinstance(answer, list):

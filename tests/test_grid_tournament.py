@@ -248,7 +248,11 @@ def test_a_state_snapshot_does_not_change_as_the_run_goes_on():
 STREAM_DIGEST = "a6050177b1ad2ed5ce9e039977233549c0bd58071a364a5fff0053d35a8e57b9"
 
 
-def test_a_seeded_run_makes_the_same_tournaments_as_every_earlier_version():
+@pytest.mark.parametrize("deferred", [False, True], ids=["one_by_one", "deferred"])
+def test_a_seeded_run_makes_the_same_tournaments_as_every_earlier_version(deferred):
+    """Told one by one, or a few at a time inside `deferring` as the server tells a report's
+    results (their offspring made in one pass at the end): the same stream, bit for bit."""
+    import contextlib
     import hashlib
     from dataclasses import replace
 
@@ -260,11 +264,30 @@ def test_a_seeded_run_makes_the_same_tournaments_as_every_earlier_version():
     s = fresh_strategy(replace(exp, evolution=replace(exp.evolution, seed=11)))
     noise, digest = np.random.default_rng(0), hashlib.sha256()
     for _ in range(3000):  # a few out at once, told in turn; fitness pushes genomes to their bounds
-        for ind in [s.ask() for _ in range(min(3, s.pending))]:
-            told = s.tell(ind.id, float(np.sum(ind.genome.values)) + float(noise.normal()))
-            for t in told.tournaments:
-                digest.update(repr((t.number, t.anchor, t.winners, t.losers)).encode())
-                for o in t.offspring:
-                    digest.update(repr((o.id, o.cell, o.parent)).encode() + o.genome.values.tobytes())
+        batch = [s.ask() for _ in range(min(3, s.pending))]
+        with s.deferring() if deferred else contextlib.nullcontext():
+            told = [s.tell(ind.id, float(np.sum(ind.genome.values)) + float(noise.normal())) for ind in batch]
+        for t in (t for outcome in told for t in outcome.tournaments):
+            digest.update(repr((t.number, t.anchor, t.winners, t.losers)).encode())
+            for o in t.offspring:
+                digest.update(repr((o.id, o.cell, o.parent)).encode() + o.genome.values.tobytes())
     assert s.tournaments == 4484
     assert digest.hexdigest() == STREAM_DIGEST
+
+
+def test_deferred_offspring_are_made_when_the_block_ends_or_when_asked_for():
+    s = make(seed=4, rows=2, cols=2)  # one window: the fourth result holds a tournament
+    inds = [s.ask() for _ in range(4)]
+    with s.deferring():
+        told = [s.tell(ind.id, float(k)) for k, ind in enumerate(inds)]
+        children = [o.genome for o in told[-1].tournaments[0].offspring]
+        assert all(np.isnan(c.values).all() for c in children)  # drawn, not yet made
+        state = s.state_dict()  # a snapshot makes them first
+        assert all(np.isfinite(c.values).all() for c in children)
+    assert [ind["id"] for ind in state["cells"]] == [c.id for c in s.grid.cells]
+    inds = [s.ask() for _ in range(2)]  # the two offspring
+    with s.deferring():
+        for ind in inds:
+            s.tell(ind.id, 10.0)
+        assert s.ask() is not None  # someone is pending: its genome is made before it goes out
+        assert all(np.isfinite(c.genome.values).all() for c in s.grid.cells)

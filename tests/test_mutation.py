@@ -151,3 +151,23 @@ def test_many_takes_parents_of_different_layouts_one_by_one(rng):
     one_rng = np.random.default_rng(3)
     assert [c.layout for c in together] == ["a", "b", "a"]
     assert all(x == m(p, one_rng) for x, p in zip(together, parents))
+
+
+def test_draws_made_together_are_the_children_made_one_by_one(rng):
+    """What the server does with a report's tournaments: several draws, one `make` (also across
+    layouts), the same bits as `many` per draw; until made, the children are NaN."""
+    a = GenomeTemplate(np.zeros(5), np.ones(5), np.ones(5, bool), "a")
+    b = GenomeTemplate(np.full(7, -2.0), np.full(7, 2.0), np.ones(7, bool), "b")
+    m = ConservativeGaussMutator(rate=0.5)
+    for layouts in ([a, a, a], [a, b, a]):
+        parents = [[t.random(rng), t.random(rng)] for t in layouts]
+        one_rng, together_rng = np.random.default_rng(8), np.random.default_rng(8)
+        expected = [m.many(ps, one_rng) for ps in parents]
+        children, drawn = [], []
+        for ps in parents:
+            c, d = m.draw(ps, together_rng)
+            children.append(c)
+            drawn += d
+        assert all(np.isnan(c.values).all() for cs in children for c in cs)
+        m.make(drawn)
+        assert [[c.values.tobytes() for c in cs] for cs in children] == [[c.values.tobytes() for c in cs] for cs in expected]

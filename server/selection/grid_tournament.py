@@ -14,8 +14,9 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from contextlib import contextmanager
 from dataclasses import dataclass, field
-from typing import Any, Protocol, Sequence
+from typing import Any, Iterator, Protocol, Sequence
 
 import numpy as np
 
@@ -25,11 +26,13 @@ from ..population import Grid, Individual
 
 
 class Mutator(Protocol):
-    """Makes offspring genomes: ``many(parents, rng)`` must draw from ``rng`` as calls one per parent would."""
+    """Makes offspring genomes: ``draw(parents, rng)`` takes from ``rng`` what calls one per
+    parent would, and returns the children and a list of what it drew; ``make(drawn)``
+    computes the children's values of what one or more draws drew (see `GridTournament.deferring`)."""
 
-    def __call__(self, genome: Genome, rng: np.random.Generator) -> Genome: ...
+    def draw(self, parents: Sequence[Genome], rng: np.random.Generator) -> tuple[list[Genome], list[Any]]: ...
 
-    def many(self, parents: Sequence[Genome], rng: np.random.Generator) -> list[Genome]: ...
+    def make(self, drawn: Sequence[Any]) -> None: ...
 
 
 @dataclass(frozen=True)
@@ -90,6 +93,8 @@ class GridTournament:
         self._cell_of = {ind.id: i for i, ind in enumerate(self.grid.cells)}
         self._pending: deque[int] = deque(ind.id for ind in self.grid.cells)
         self._in_flight: set[int] = set()
+        self._unmade: list[Any] = []  # the mutator's draws whose children are not made yet
+        self._deferring = 0
 
     # ---- asking ----------------------------------------------------------------------------
 
@@ -107,6 +112,7 @@ class GridTournament:
         """Returns the next individual to evaluate, or None when all are out or done."""
         if not self._pending:
             return None
+        self.make_offspring()
         ind_id = self._pending.popleft()
         self._in_flight.add(ind_id)
         return self.individual(ind_id)
@@ -137,6 +143,27 @@ class GridTournament:
         return ind_id in self._cell_of
 
     # ---- telling ---------------------------------------------------------------------------
+
+    @contextmanager
+    def deferring(self) -> Iterator[None]:
+        """Tells inside hold their tournaments as always (the RNG draws included), but the
+        offspring's genome values are computed when the block ends, all in one pass of the
+        mutator (the children of a report's results: see `Mutator`); until then they are NaN.
+        An offspring is never a parent before it is evaluated, so no tournament inside needs
+        them; `ask` and `state_dict` make them first."""
+        self._deferring += 1
+        try:
+            yield
+        finally:
+            self._deferring -= 1
+            if not self._deferring:
+                self.make_offspring()
+
+    def make_offspring(self) -> None:
+        """Computes the genome values of offspring whose making was deferred."""
+        if self._unmade:
+            unmade, self._unmade = self._unmade, []
+            self.mutator.make(unmade)
 
     def tell(self, ind_id: int, fitness: float, details: dict[str, Any] | None = None) -> TellOutcome:
         """Records an evaluation and holds every tournament that became possible.
@@ -186,6 +213,8 @@ class GridTournament:
             ready = [a for a in ready if not replaced.intersection(grid.window(a))]
             if self.tournaments % len(grid) == 0:
                 outcome.progress.append(self.progress())
+        if not self._deferring:
+            self.make_offspring()
         return outcome
 
     def _tournament(self, anchor: int) -> TournamentRecord:
@@ -198,7 +227,8 @@ class GridTournament:
         losers = [grid.cells[c] for c in loser_cells]
         self.tournaments += 1
         offspring = []
-        genomes = self.mutator.many([w.genome for w in winners], self.rng)  # as two calls would, in one
+        genomes, drawn = self.mutator.draw([w.genome for w in winners], self.rng)  # as two calls would, in one
+        self._unmade += drawn
         for parent, cell, genome in zip(winners, loser_cells, genomes):
             child = Individual(self.next_id, genome, (parent.id,), self.tournaments)
             self.next_id += 1
@@ -244,6 +274,7 @@ class GridTournament:
         """The whole population and RNG as plain JSON-able data, a snapshot that shares nothing
         with the live population; individuals out for evaluation count as pending (their leases
         die with the server that gave them)."""
+        self.make_offspring()
         return {
             "rows": self.grid.rows,
             "cols": self.grid.cols,
@@ -272,6 +303,7 @@ class GridTournament:
         self._cell_of = {ind.id: i for i, ind in enumerate(cells)}
         self._pending = deque(state["pending"])
         self._in_flight = set()
+        self._unmade, self._deferring = [], 0
         return self
 
     def requeue_all(self) -> None:
