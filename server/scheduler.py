@@ -16,6 +16,7 @@ Pure and single-threaded: the service calls it from one thread with the current 
 
 from __future__ import annotations
 
+import os
 import secrets
 import time
 from collections import Counter, deque
@@ -28,6 +29,20 @@ from .selection.grid_tournament import GridTournament, ProgressRow, TellOutcome,
 from .stop import StopCondition
 
 RECENT_EVENTS = 200  # events the status carries (the run directory's events.log has them all)
+
+
+class LeaseTokens:
+    """Lease tokens: 8 random bytes each, as hex, from the system's CSPRNG read 4 KB at a time
+    (`secrets.token_hex` makes a system call per token: 1 % of a no-op farm's server)."""
+
+    def __init__(self):
+        self._bytes, self._at = b"", 0
+
+    def __call__(self) -> str:
+        if self._at >= len(self._bytes):
+            self._bytes, self._at = os.urandom(4096), 0
+        self._at += 8
+        return self._bytes[self._at - 8:self._at].hex()
 HISTORY_POINTS = 400  # points of the progress curve the status carries (evenly thinned)
 
 
@@ -112,6 +127,7 @@ class Scheduler:
     _revoked: set[int] = field(default_factory=set)
     _held: dict[str, dict[int, None]] = field(default_factory=dict)  # task ids each worker holds, oldest first
     _cap: tuple[float, int] = (float("-inf"), 2)  # (when computed, tasks a worker may hold)
+    _tokens: LeaseTokens = field(default_factory=LeaseTokens)
 
     # ---- workers ---------------------------------------------------------------------------
 
@@ -162,7 +178,7 @@ class Scheduler:
         ind = self._ask_for(worker)
         if ind is None:
             return "none"
-        task = Task(self.next_task_id, ind.id, secrets.token_hex(8), ind.genome)
+        task = Task(self.next_task_id, ind.id, self._tokens(), ind.genome)
         self.next_task_id += 1
         self.leases[task.task_id] = Lease(task.task_id, ind.id, worker, task.token, now, now)
         self._held.setdefault(worker, {})[task.task_id] = None

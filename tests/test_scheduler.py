@@ -4,7 +4,7 @@ import numpy as np
 
 from evofarm.common.genome import GenomeTemplate
 from evofarm.common.mutation import ConservativeGaussMutator
-from evofarm.server.scheduler import Scheduler, Task
+from evofarm.server.scheduler import LeaseTokens, Scheduler, Task
 from evofarm.server.selection import GridTournament
 from evofarm.server.stop import StopCondition
 
@@ -18,6 +18,13 @@ def make(stop=StopCondition(), max_attempts=3, timeout=20.0):
 def result(task, worker="a", fitness=1.0, **extra):
     return {"worker": worker, "host": "h", "task_id": task.task_id, "lease": task.token, "outcome": "result",
             "fitness": fitness, **extra}
+
+
+def test_lease_tokens_are_distinct_hex_across_refills_of_their_random_bytes():
+    tokens = LeaseTokens()
+    made = [tokens() for _ in range(3 * 4096 // 8 + 5)]  # three refills and some
+    assert all(len(t) == 16 and int(t, 16) >= 0 for t in made)
+    assert len(set(made)) == len(made)
 
 
 def test_a_result_is_applied_once_and_only_from_the_lease_holder():
