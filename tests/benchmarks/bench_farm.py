@@ -8,7 +8,7 @@
   interleaved the farm and the limit in short alternating segments (the farm paused while the
               limit runs): the same comparison with this machine's drift cancelled
   synthetic   10 ms and no-op evaluations through the real server and Zenoh: efficiency and
-              task round trips per second
+              task round trips per second (no-op: against a process pool's in the same round)
   capacity    hundreds of simulated workers whose evaluation returns at once (or waits a given
               time): round trips per second and dispatch latency (median, p99)
   cost        where the CPU goes: CPU time per result of the server's and one worker's
@@ -414,28 +414,53 @@ def _synthetic_ideal(n: int, eval_ms: float, seconds: float = 5.0) -> float:
         return sum(pool.map(_busy_loop, [eval_ms] * n, [seconds] * n)) / seconds
 
 
+def _noop_task(payload: bytes) -> int:
+    return len(payload)
+
+
+def _pool_noop_rate(n: int, tasks: int = 20000) -> float:
+    """No-op round trips per second through a concurrent.futures process pool of n processes,
+    with 5 KB tasks (the issue's peer: 5,300/s on this machine), after a warm-up."""
+    payloads = [os.urandom(5000) for _ in range(64)]
+    with cf.ProcessPoolExecutor(n, mp_context=mp.get_context("spawn")) as pool:
+        for _ in pool.map(_noop_task, payloads * 16):
+            pass
+        start = time.perf_counter()
+        for _ in pool.map(_noop_task, (payloads[i % 64] for i in range(tasks))):
+            pass
+        return tasks / (time.perf_counter() - start)
+
+
 def cmd_synthetic(args) -> None:
     """Rounds of: the ideal (busy loops in N processes), the farm with 10 ms evaluations, the
-    farm with no-op ones (``--noop-only``: that one alone); the efficiency is the median of the
-    rounds' farm/ideal ratios (this machine's speed drifts over minutes: an ideal measured once
-    gave 118/s and 200/s an hour apart)."""
+    farm with no-op ones (``--noop-only``: that one alone) next to a process pool with no-op
+    tasks; the efficiency is the median of the rounds' farm/ideal ratios (this machine's speed
+    drifts over minutes: an ideal measured once gave 118/s and 200/s an hour apart), and the
+    no-op rate is read against the pool's in the same round (the pool alone made 3,200-5,500/s
+    within a minute). Odd rounds run the pool first, even ones the farm."""
     rounds, steal = [], Steal()
-    for _ in range(args.rounds):
+    for k in range(args.rounds):
         row = {}
         if not args.noop_only:
             row["ideal_10ms_per_s"] = round(_synthetic_ideal(args.workers, 10.0), 1)
             row["farm_10ms_per_s"] = round(farm_rate("darwin-e16", args.workers, 1000,
                                                      _synthetic_fleet_cmd(args.workers, 10.0))["rate"], 1)
+        pool = _pool_noop_rate(args.workers) if k % 2 == 0 else None
         noop = farm_rate("darwin-e16", args.workers, 20000, _synthetic_fleet_cmd(args.workers, 0.0), warmup=2000)["rate"]
-        rounds.append({**row, "noop_round_trips_per_s": round(noop, 1)})
+        pool = pool or _pool_noop_rate(args.workers)
+        rounds.append({**row, "noop_round_trips_per_s": round(noop, 1), "pool_noop_per_s": round(pool, 1),
+                       "noop_over_pool": round(noop / pool, 3)})
+        print(json.dumps(rounds[-1]), file=sys.stderr, flush=True)
     out = {"workers": args.workers, "rounds": rounds}
     if not args.noop_only:
         eff = sorted(r["farm_10ms_per_s"] / r["ideal_10ms_per_s"] for r in rounds)
         out.update(efficiency_10ms_median=round(statistics.median(eff), 3),
                    efficiency_10ms_range=[round(eff[0], 3), round(eff[-1], 3)])
     noops = sorted(r["noop_round_trips_per_s"] for r in rounds)
+    ratios = sorted(r["noop_over_pool"] for r in rounds)
     print(json.dumps({**out, "noop_round_trips_per_s_median": statistics.median(noops),
-                      "noop_range": [noops[0], noops[-1]], "cpu_steal_share": steal.share()}))
+                      "noop_range": [noops[0], noops[-1]], "noop_over_pool_median": statistics.median(ratios),
+                      "noop_over_pool_range": [ratios[0], ratios[-1]], "cpu_steal_share": steal.share()}))
 
 
 # ---- capacity ----------------------------------------------------------------------------------------
