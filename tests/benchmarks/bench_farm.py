@@ -418,16 +418,25 @@ def _noop_task(payload: bytes) -> int:
     return len(payload)
 
 
-def _pool_noop_rate(n: int, tasks: int = 20000) -> float:
+def _pool_noop_rate(n: int, tasks: int = 20000, in_flight: int = 8) -> float:
     """No-op round trips per second through a concurrent.futures process pool of n processes,
-    with 5 KB tasks (the issue's peer: 5,300/s on this machine), after a warm-up."""
+    with 5 KB tasks and 8 in flight, as the issue's peer was measured (5,300/s on this
+    machine; ../shared/zenoh-notes.md), after a warm-up."""
+    from collections import deque
+
     payloads = [os.urandom(5000) for _ in range(64)]
     with cf.ProcessPoolExecutor(n, mp_context=mp.get_context("spawn")) as pool:
-        for _ in pool.map(_noop_task, payloads * 16):
-            pass
+        def run(count: int) -> None:
+            flying = deque(pool.submit(_noop_task, payloads[i % 64]) for i in range(in_flight))
+            for i in range(count):
+                flying.popleft().result()
+                flying.append(pool.submit(_noop_task, payloads[i % 64]))
+            for f in flying:
+                f.result()
+
+        run(1000)
         start = time.perf_counter()
-        for _ in pool.map(_noop_task, (payloads[i % 64] for i in range(tasks))):
-            pass
+        run(tasks)
         return tasks / (time.perf_counter() - start)
 
 
