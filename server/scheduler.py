@@ -29,6 +29,7 @@ from .selection.grid_tournament import GridTournament, ProgressRow, TellOutcome,
 from .stop import StopCondition
 
 RECENT_EVENTS = 200  # events the status carries (the run directory's events.log has them all)
+HISTORY_POINTS = 400  # points of the progress curve the status carries (evenly thinned)
 
 
 class LeaseTokens:
@@ -43,7 +44,6 @@ class LeaseTokens:
             self._bytes, self._at = os.urandom(4096), 0
         self._at += 8
         return self._bytes[self._at - 8:self._at].hex()
-HISTORY_POINTS = 400  # points of the progress curve the status carries (evenly thinned)
 
 
 @dataclass
