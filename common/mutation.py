@@ -42,8 +42,8 @@ class ConservativeGaussMutator:
         """Takes from ``rng`` what mutating ``parents`` takes, as `many` would; returns the
         children, whose values are NaN until `make` is given what was drawn. The arithmetic
         waits so that several draws share it: at a few hundred loci a numpy call costs more than
-        its arithmetic (a report's eight children in one pass cost less than half of four
-        passes of two)."""
+        its arithmetic (a report's eight children in one pass cost about half of what four
+        passes of two cost)."""
         first = parents[0]
         if any(p.lo is not first.lo or p.hi is not first.hi or p.mutable is not first.mutable for p in parents):
             return self._one_by_one(parents, rng)  # several layouts (never in a run)

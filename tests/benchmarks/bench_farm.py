@@ -445,8 +445,8 @@ def cmd_synthetic(args) -> None:
     farm with no-op ones (``--noop-only``: that one alone) next to a process pool with no-op
     tasks; the efficiency is the median of the rounds' farm/ideal ratios (this machine's speed
     drifts over minutes: an ideal measured once gave 118/s and 200/s an hour apart), and the
-    no-op rate is read against the pool's in the same round (the pool alone made 3,200-5,500/s
-    within a minute). Odd rounds run the pool first, even ones the farm."""
+    no-op rate is read against the pool's in the same round (the pool alone made 3,770-10,650/s
+    within an hour). Odd rounds run the pool first, even ones the farm."""
     rounds, steal = [], Steal()
     for k in range(args.rounds):
         row = {}
