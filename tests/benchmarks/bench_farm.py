@@ -442,7 +442,7 @@ def _pool_noop_rate(n: int, tasks: int = 20000, in_flight: int = 8) -> float:
 
 def cmd_synthetic(args) -> None:
     """Rounds of: the ideal (busy loops in N processes), the farm with 10 ms evaluations, the
-    farm with no-op ones (``--noop-only``: that one alone) next to a process pool with no-op
+    ideal again (the farm is read against the mean of the two), the farm with no-op ones (``--noop-only``: that one alone) next to a process pool with no-op
     tasks; the efficiency is the median of the rounds' farm/ideal ratios (this machine's speed
     drifts over minutes: an ideal measured once gave 118/s and 200/s an hour apart), and the
     no-op rate is read against the pool's in the same round (the pool alone made 3,770-10,650/s
@@ -450,10 +450,13 @@ def cmd_synthetic(args) -> None:
     rounds, steal = [], Steal()
     for k in range(args.rounds):
         row = {}
-        if not args.noop_only:
-            row["ideal_10ms_per_s"] = round(_synthetic_ideal(args.workers, 10.0), 1)
+        if not args.noop_only:  # the ideal before and after the farm: its mean is what the farm is read against
+            before = _synthetic_ideal(args.workers, 10.0)
             row["farm_10ms_per_s"] = round(farm_rate("darwin-e16", args.workers, 1000,
                                                      _synthetic_fleet_cmd(args.workers, 10.0))["rate"], 1)
+            after = _synthetic_ideal(args.workers, 10.0)
+            row["ideal_10ms_per_s"] = round((before + after) / 2, 1)
+            row["ideal_before_after"] = [round(before, 1), round(after, 1)]
         pool = _pool_noop_rate(args.workers) if k % 2 == 0 else None
         noop = farm_rate("darwin-e16", args.workers, 20000, _synthetic_fleet_cmd(args.workers, 0.0), warmup=2000)["rate"]
         pool = pool or _pool_noop_rate(args.workers)
@@ -660,7 +663,9 @@ def cmd_serverloop(args) -> None:
     tasks it returns: the server's decoding, leases, tournaments, mutation, journal (with its
     fsyncs on their thread), replies. Time per result over the whole run and per 400 results
     (this VM's speed swings: the fastest stretches say most). Under callgrind the instruction
-    count is what to compare: the same for the same code, run to run (``--instructions``)."""
+    count is what to compare: the same for the same code, run to run (``--instructions``).
+    ``--pause-ms`` waits that long before each report (outside the timing), as the server's
+    thread does between reports when evaluations take time: the same work then runs cold."""
     if args.instructions:
         return _serverloop_instructions(args.results)
     import msgpack
@@ -700,6 +705,8 @@ def cmd_serverloop(args) -> None:
                             "components": {"fitness": 1.0}, "eval_s": 0.0} for t in batch]
                 q = _Query(msgpack.packb({"v": 2, "type": "report", "worker": worker, "host": "h",
                                           "results": results, "next": len(batch)}))
+                if args.pause_ms:
+                    time.sleep(args.pause_ms / 1000.0)
                 t0 = now = time.monotonic()
                 server._handle("result", q, now)
                 server._make_durable(now)
@@ -714,7 +721,7 @@ def cmd_serverloop(args) -> None:
         server.journal.close()
         shutil.rmtree(tmp, ignore_errors=True)
     chunks.sort()
-    print(json.dumps({"results": done, "server_us_per_result": round(1e6 * served / done, 1),
+    print(json.dumps({"results": done, "pause_ms": args.pause_ms, "server_us_per_result": round(1e6 * served / done, 1),
                       "per_400_fastest_us": round(1e6 * chunks[0], 1) if chunks else None,
                       "per_400_median_us": round(1e6 * statistics.median(chunks), 1) if chunks else None}))
 
@@ -946,6 +953,7 @@ def main(argv=None) -> None:
     p.set_defaults(func=cmd_pings)
     p = sub.add_parser("serverloop")
     p.add_argument("--results", type=int, default=20000)
+    p.add_argument("--pause-ms", type=float, default=0.0, help="idle this long before each report (cold caches)")
     p.add_argument("--instructions", action="store_true",
                    help="instructions per result under callgrind (runs of N and 3N results; try --results 1000)")
     p.set_defaults(func=cmd_serverloop)
