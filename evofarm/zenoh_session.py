@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 from pathlib import Path
 
 import zenoh
@@ -20,6 +21,9 @@ from evofarm.common.wire import MAX_MESSAGE
 DEFAULT_PORT = 7447
 DEFAULT_LISTEN = f"tcp/0.0.0.0:{DEFAULT_PORT}"
 DEFAULT_CONNECT = f"tcp/127.0.0.1:{DEFAULT_PORT}"
+_RUST_LOCATION = re.compile(r"\s+at \S+\.rs:\d+\.?")
+_JSON5_AT, _JSON5_WHAT = re.compile(r"-->\s*(\d+):(\d+)"), re.compile(r"^\s*=\s*(.+)$", re.M)
+_SERDE_DEBUG = re.compile(r'msg: "(.*?)", location: Some\(Location \{ line: (\d+), column: (\d+) \}\)')
 
 
 def add_connection_flags(parser: argparse.ArgumentParser, listen_default: str | None = None) -> None:
@@ -48,7 +52,8 @@ def make_config(mode: str, connect: list[str] | None = None, listen: list[str] |
         try:
             conf = zenoh.Config.from_file(str(config_file))
         except Exception as err:
-            raise ConfigError("--zenoh-config", str(config_file), f"a valid Zenoh JSON5 configuration ({err})") from None
+            raise ConfigError("--zenoh-config", str(config_file),
+                              f"a valid Zenoh JSON5 configuration ({zenoh_reason(err)})") from None
     else:
         conf = zenoh.Config()
     settings = {
@@ -107,4 +112,18 @@ def open_session(conf: zenoh.Config, what: str) -> zenoh.Session:
     try:
         return zenoh.open(conf)
     except Exception as err:
-        raise EvofarmError(f"cannot open the {what}'s Zenoh session: {err}") from None
+        raise EvofarmError(f"cannot open the {what}'s Zenoh session: {zenoh_reason(err)}") from None
+
+
+def zenoh_reason(err: Exception) -> str:
+    """Zenoh's error text on one line, without the Rust source locations it carries ("...
+    Timeout! at /root/.cargo/.../orchestrator.rs:388.": where in Zenoh, not what to change);
+    a configuration error's drawing of the line, or its Rust debug form, becomes "<what> at
+    line L, column C"."""
+    text = _RUST_LOCATION.sub("", str(err)).strip()
+    where, what, debug = _JSON5_AT.search(text), _JSON5_WHAT.search(text), _SERDE_DEBUG.search(text)
+    if where and what:
+        text = f"{what.group(1).strip()} at line {where.group(1)}, column {where.group(2)}"
+    elif debug:
+        text = f"{debug.group(1)} at line {debug.group(2)}, column {debug.group(3)}"
+    return " ".join(text.split()).rstrip(".")

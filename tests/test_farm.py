@@ -390,6 +390,21 @@ def test_bad_arguments_are_one_line_and_status_2(args, needle):
     assert done.stderr.strip().count("\n") == 0
 
 
+@pytest.mark.parametrize("text, where", [
+    ('{ mode: "client", bad json5 here ', "at line 1, column 9"),  # JSON5 that does not parse
+    ('{ mode: "client", connect: { endpoints: 5 } }', "at line 1, column 41"),  # parses, wrong type
+])
+def test_a_bad_zenoh_config_is_one_line_that_says_where(tmp_path, text, where):
+    conf = tmp_path / "bad.json5"
+    conf.write_text(text)
+    done = subprocess.run([EVOFARM, "status", "--zenoh-config", str(conf)], capture_output=True, text=True,
+                          timeout=60, stdin=subprocess.DEVNULL)
+    assert done.returncode == 2, (done.stdout, done.stderr)
+    assert "--zenoh-config" in done.stderr and where in done.stderr, done.stderr
+    assert done.stderr.strip().count("\n") == 0 and "Traceback" not in done.stderr
+    assert ".rs:" not in done.stderr, "Zenoh's source locations tell a user nothing"
+
+
 def test_a_port_in_use_is_one_line_and_leaves_no_run_directory(procs, tmp_path):
     port = free_port()
     router = Proc(["router", "--listen", endpoint(port)], tmp_path, "router")
@@ -399,6 +414,7 @@ def test_a_port_in_use_is_one_line_and_leaves_no_run_directory(procs, tmp_path):
                           capture_output=True, text=True, timeout=60, stdin=subprocess.DEVNULL)
     assert done.returncode == 1 and "Address already in use" in done.stderr
     assert done.stderr.count("\n") == 1 and "Traceback" not in done.stderr
+    assert ".rs:" not in done.stderr, "Zenoh's source locations tell a user nothing"
     assert not (tmp_path / "r").exists(), "a run directory that holds no run would block the next start"
 
 
