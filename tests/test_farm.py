@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import logging
 import os
 import re
 import signal
@@ -175,6 +176,37 @@ def test_workers_carry_on_after_a_router_restart(procs, tmp_path):
     finally:
         probe.close()
     assert srv.wait(120) == 0
+
+
+def test_workers_started_before_their_router_are_restarted_and_then_connect(procs, tmp_path, caplog):
+    """A worker process that has not registered in time is restarted (the seed's hung Webots);
+    the usual cause is a router not up yet, which the log line names."""
+    from evofarm.worker.spawner import Spawner
+
+    port = free_port()
+    caplog.set_level(logging.INFO, logger="evofarm.worker")
+    spawner = Spawner({"connect": [endpoint(port)]}, 1, register_timeout_s=3.0)
+    spawner.start()
+
+    def watch(done, seconds):
+        deadline = time.monotonic() + seconds
+        while not done() and time.monotonic() < deadline:
+            spawner.check()
+            time.sleep(0.2)
+        return done()
+
+    try:
+        assert watch(lambda: spawner.restarts >= 1, 30), "no restart of a worker that could not register"
+        assert f"did not register within 3 s (is a router reachable at {endpoint(port)}?)" in caplog.text
+        router = Proc(["router", "--listen", endpoint(port)], tmp_path, "router")
+        procs.append(router)
+        router.wait_for("router listening")
+        assert watch(lambda: all(s.registered.is_set() for s in spawner.slots), 30), "not registered with the router up"
+        restarts = spawner.restarts
+        watch(lambda: False, 4.0)  # registered: left alone
+        assert spawner.restarts == restarts and spawner.any_alive()
+    finally:
+        spawner.stop()
 
 
 V = wire.PROTOCOL

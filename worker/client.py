@@ -112,7 +112,6 @@ class Worker:
         """Farms to serve now, in the order to visit them."""
         if self.only_farm:
             found = [self.only_farm]
-            self.seen_farms.add(self.only_farm)
         else:
             found = []
             try:
@@ -122,9 +121,12 @@ class Worker:
             except Exception as err:
                 log.debug("discovery failed: %s", err)
             found = sorted(set(found))
-            self.seen_farms.update(found)
             now = time.monotonic()
             self.farm_last_seen.update((f, now) for f in found)
+        for farm in found:
+            if farm not in self.seen_farms:  # the line that says this process has found work
+                log.info("worker %s: serving farm %s", self.id, farm)
+                self.seen_farms.add(farm)
         return [f for f in found if f not in self.done_farms and f not in self.refused_farms]
 
     def _all_done(self) -> bool:

@@ -103,7 +103,16 @@ class Spawner:
     def start(self) -> None:
         for slot in self.slots:
             self._start(slot)
-        log.info("started %d worker process(es)", self.procs)
+        log.info("started %d worker process(es) for %s, connecting to %s", self.procs,
+                 f"farm {self.farm}" if self.farm else "every farm on the router", self._router())
+
+    def _router(self) -> str:
+        """Where the children connect, as the user gave it (for log lines)."""
+        from evofarm.zenoh_session import DEFAULT_CONNECT
+
+        if self.conn.get("connect"):
+            return ", ".join(self.conn["connect"])
+        return f"the endpoints of {self.conn['zenoh_config']}" if self.conn.get("zenoh_config") else DEFAULT_CONNECT
 
     def check(self) -> bool:
         """Restarts dead or unregistered children; returns False once every child has finished."""
@@ -121,7 +130,9 @@ class Spawner:
             elif not slot.registered.is_set() and now - slot.started > self.register_timeout_s:
                 proc.kill()
                 proc.join(5)
-                self._restart(slot, f"did not register within {self.register_timeout_s:g} s")
+                # Mostly a router that is not there yet (a session waits for it): say where it was looked for.
+                self._restart(slot, f"did not register within {self.register_timeout_s:g} s "
+                                    f"(is a router reachable at {self._router()}?)")
         return not all(s.finished for s in self.slots)
 
     def _restart(self, slot: _Slot, why: str) -> None:
