@@ -442,11 +442,12 @@ def _pool_noop_rate(n: int, tasks: int = 20000, in_flight: int = 8) -> float:
 
 def cmd_synthetic(args) -> None:
     """Rounds of: the ideal (busy loops in N processes), the farm with 10 ms evaluations, the
-    ideal again (the farm is read against the mean of the two), the farm with no-op ones (``--noop-only``: that one alone) next to a process pool with no-op
-    tasks; the efficiency is the median of the rounds' farm/ideal ratios (this machine's speed
-    drifts over minutes: an ideal measured once gave 118/s and 200/s an hour apart), and the
-    no-op rate is read against the pool's in the same round (the pool alone made 3,770-10,650/s
-    within an hour). Odd rounds run the pool first, even ones the farm."""
+    ideal again (the farm is read against the mean of the two), the farm with no-op ones
+    (``--noop-only``: that one alone) next to a process pool with no-op tasks; the efficiency
+    is the median of the rounds' farm/ideal ratios (this machine's speed drifts over minutes:
+    an ideal measured once gave 118/s and 200/s an hour apart), and the no-op rate is read
+    against the pool's in the same round (the pool alone made 3,770-10,650/s within an hour).
+    Odd rounds run the pool first, even ones the farm."""
     rounds, steal = [], Steal()
     for k in range(args.rounds):
         row = {}
