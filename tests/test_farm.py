@@ -209,6 +209,17 @@ def test_workers_started_before_their_router_are_restarted_and_then_connect(proc
         spawner.stop()
 
 
+def test_a_fleet_waiting_for_its_router_stops_at_once(procs, tmp_path):
+    fleet = Proc(["worker", "--procs", "2", "--connect", endpoint(free_port())], tmp_path, "fleet")
+    procs.append(fleet)
+    fleet.wait_for("started 2 worker process(es)")
+    time.sleep(2.0)  # the children are in their sessions' wait for the router
+    t0 = time.monotonic()
+    fleet.signal(signal.SIGTERM)
+    assert fleet.wait(30) == 0
+    assert time.monotonic() - t0 < 5.0, "a stop waited for the children's kill timeout"
+
+
 V = wire.PROTOCOL
 RESULT = {"task_id": 1, "lease": "y", "outcome": "result", "fitness": 1.0}
 HOSTILE = [

@@ -43,13 +43,17 @@ def child_main(conn: dict[str, Any], worker_id: str, farm: str | None, once: boo
         if worker is not None:
             worker.stopping = True
 
-    signal.signal(signal.SIGTERM, stop)
-    signal.signal(signal.SIGINT, stop)
+    # Until the session is open a stop ends the process at once: it holds no task, and a session
+    # waiting for its router never returns to Python to run a handler (a stop waited 15 s, then a kill).
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
     status = 1
     try:
         conf = make_config("client", conn.get("connect"), None, conn.get("zenoh_config"), default_connect=[DEFAULT_CONNECT])
         session = open_session(conf, "worker")
         worker = Worker(session, worker_id, farm, once, ack_log=conn.get("ack_log"), prefetch=conn.get("prefetch", 1))
+        signal.signal(signal.SIGTERM, stop)  # from now on a stop hands the worker's tasks back first
+        signal.signal(signal.SIGINT, stop)
         status = worker.run(registered=registered.set)
     except Exception as err:
         log.error("worker %s stopped: %s", worker_id, err)
