@@ -10,7 +10,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import re
+import signal
+import threading
 from pathlib import Path
 
 import zenoh
@@ -21,6 +24,8 @@ from evofarm.common.wire import MAX_MESSAGE
 DEFAULT_PORT = 7447
 DEFAULT_LISTEN = f"tcp/0.0.0.0:{DEFAULT_PORT}"
 DEFAULT_CONNECT = f"tcp/127.0.0.1:{DEFAULT_PORT}"
+WAIT_NOTICE_S = 3.0  # a client still waiting for its router after this long says so
+log = logging.getLogger("evofarm")
 _RUST_LOCATION = re.compile(r"\s+at \S+\.rs:\d+\.?")
 _JSON5_AT, _JSON5_WHAT = re.compile(r"-->\s*(\d+):(\d+)"), re.compile(r"^\s*=\s*(.+)$", re.M)
 _SERDE_DEBUG = re.compile(r'msg: "(.*?)", location: Some\(Location \{ line: (\d+), column: (\d+) \}\)')
@@ -105,14 +110,34 @@ def client_endpoints(listen: list[str] | None) -> list[str]:
     return out
 
 
-def open_session(conf: zenoh.Config, what: str) -> zenoh.Session:
-    """Opens a session; a failure (port in use, bad certificate) becomes one clear error."""
+def open_session(conf: zenoh.Config, what: str, wait_notice_s: float | None = WAIT_NOTICE_S) -> zenoh.Session:
+    """Opens a session; a failure (port in use, bad certificate) becomes one clear error.
+
+    A client waits for its router as long as it takes (`make_config`). Meanwhile it says so once
+    after ``wait_notice_s`` (None: never), and a stop (Ctrl-C, SIGTERM) ends the process at
+    once: nothing has started yet, and the wait never returns to Python to run a handler.
+    """
     from evofarm.common.errors import EvofarmError
 
+    waits = json.loads(conf.get_json("connect/timeout_ms")) == -1
+    notice = None
+    if waits and wait_notice_s is not None:
+        where = ", ".join(endpoints_of(conf, "connect")) or "the configured endpoints"
+        notice = threading.Timer(wait_notice_s, log.warning, ("%s: waiting for a router at %s (Ctrl-C stops)", what, where))
+        notice.daemon = True
+        notice.start()
+    handlers = {}
+    if waits and threading.current_thread() is threading.main_thread():
+        handlers = {sig: signal.signal(sig, signal.SIG_DFL) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         return zenoh.open(conf)
     except Exception as err:
         raise EvofarmError(f"cannot open the {what}'s Zenoh session: {zenoh_reason(err)}") from None
+    finally:
+        if notice is not None:
+            notice.cancel()
+        for sig, handler in handlers.items():
+            signal.signal(sig, handler)
 
 
 def zenoh_reason(err: Exception) -> str:

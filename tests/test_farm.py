@@ -209,15 +209,37 @@ def test_workers_started_before_their_router_are_restarted_and_then_connect(proc
         spawner.stop()
 
 
-def test_a_fleet_waiting_for_its_router_stops_at_once(procs, tmp_path):
-    fleet = Proc(["worker", "--procs", "2", "--connect", endpoint(free_port())], tmp_path, "fleet")
+def test_a_fleet_waiting_for_its_router_says_so_and_stops_at_once(procs, tmp_path):
+    port = free_port()
+    fleet = Proc(["worker", "--procs", "2", "--connect", endpoint(port)], tmp_path, "fleet")
     procs.append(fleet)
-    fleet.wait_for("started 2 worker process(es)")
-    time.sleep(2.0)  # the children are in their sessions' wait for the router
+    fleet.wait_for(f"no worker process has reached a router yet: waiting for one at {endpoint(port)}")
+    assert fleet.text().count("waiting for") == 1, "said once for the fleet, not per process"
     t0 = time.monotonic()
     fleet.signal(signal.SIGTERM)
     assert fleet.wait(30) == 0
     assert time.monotonic() - t0 < 5.0, "a stop waited for the children's kill timeout"
+
+
+def test_a_server_waiting_for_its_router_says_so_stops_at_once_or_goes_on_when_it_comes(procs, tmp_path):
+    port = free_port()
+    waiting = Proc(["server", "darwin-e16", "--connect", endpoint(port), "--run-dir", str(tmp_path / "never")],
+                   tmp_path, "waiting")
+    procs.append(waiting)
+    waiting.wait_for(f"server: waiting for a router at {endpoint(port)} (Ctrl-C stops)")
+    t0 = time.monotonic()
+    waiting.signal(signal.SIGTERM)
+    assert waiting.wait(30) == -signal.SIGTERM and time.monotonic() - t0 < 5.0
+    assert not (tmp_path / "never").exists()
+    srv = Proc(["server", "darwin-e16", "--farm", "late", "--run-dir", str(tmp_path / "late"), "--connect",
+                endpoint(port), "--max-evaluations", "20"], tmp_path, "late")
+    procs.append(srv)
+    srv.wait_for("waiting for a router")
+    router = Proc(["router", "--listen", endpoint(port)], tmp_path, "router")
+    procs.append(router)
+    router.wait_for("router listening")
+    workers(procs, tmp_path, port, 1, "--farm", "late", "--once")
+    assert srv.wait(120) == 0, srv.text()[-2000:]
 
 
 V = wire.PROTOCOL

@@ -43,17 +43,13 @@ def child_main(conn: dict[str, Any], worker_id: str, farm: str | None, once: boo
         if worker is not None:
             worker.stopping = True
 
-    # Until the session is open a stop ends the process at once: it holds no task, and a session
-    # waiting for its router never returns to Python to run a handler (a stop waited 15 s, then a kill).
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.signal(signal.SIGTERM, stop)  # (while the session waits for its router, a stop ends the process)
+    signal.signal(signal.SIGINT, stop)
     status = 1
     try:
         conf = make_config("client", conn.get("connect"), None, conn.get("zenoh_config"), default_connect=[DEFAULT_CONNECT])
-        session = open_session(conf, "worker")
+        session = open_session(conf, "worker", wait_notice_s=None)  # the spawner says it once for all
         worker = Worker(session, worker_id, farm, once, ack_log=conn.get("ack_log"), prefetch=conn.get("prefetch", 1))
-        signal.signal(signal.SIGTERM, stop)  # from now on a stop hands the worker's tasks back first
-        signal.signal(signal.SIGINT, stop)
         status = worker.run(registered=registered.set)
     except Exception as err:
         log.error("worker %s stopped: %s", worker_id, err)
@@ -95,6 +91,7 @@ class Spawner:
         self.slots = [_Slot(i) for i in range(procs)]
         self.stopping = False
         self.restarts = 0
+        self._waiting_said = False  # "waiting for a router", said once per spawner
 
     def _start(self, slot: _Slot) -> None:
         slot.registered = self.ctx.Event()
@@ -120,7 +117,14 @@ class Spawner:
 
     def check(self) -> bool:
         """Restarts dead or unregistered children; returns False once every child has finished."""
+        from evofarm.zenoh_session import WAIT_NOTICE_S
+
         now = time.monotonic()
+        if (not self._waiting_said and not any(s.registered.is_set() for s in self.slots)
+                and now - min(s.started for s in self.slots) > WAIT_NOTICE_S):
+            self._waiting_said = True
+            log.warning("no worker process has reached a router yet: waiting for one at %s (Ctrl-C stops)",
+                        self._router())
         for slot in self.slots:
             if slot.finished or self.stopping:
                 continue
