@@ -132,7 +132,10 @@ def open_session(conf: zenoh.Config, what: str, wait_notice_s: float | None = WA
     try:
         return zenoh.open(conf)
     except Exception as err:
-        raise EvofarmError(f"cannot open the {what}'s Zenoh session: {zenoh_reason(err)}") from None
+        reason = zenoh_reason(err)
+        if "Address already in use" in reason:  # mostly another farm's server, or a router, already there
+            reason += " (another server or router listens there: give this one another port with --listen, or --connect to it)"
+        raise EvofarmError(f"cannot open the {what}'s Zenoh session: {reason}") from None
     finally:
         if notice is not None:
             notice.cancel()

@@ -477,7 +477,7 @@ def test_a_port_in_use_is_one_line_and_leaves_no_run_directory(procs, tmp_path):
     router.wait_for("router listening")
     done = subprocess.run([EVOFARM, "server", "darwin-e16", "--listen", endpoint(port), "--run-dir", str(tmp_path / "r")],
                           capture_output=True, text=True, timeout=60, stdin=subprocess.DEVNULL)
-    assert done.returncode == 1 and "Address already in use" in done.stderr
+    assert done.returncode == 1 and "Address already in use" in done.stderr and "--listen" in done.stderr
     assert done.stderr.count("\n") == 1 and "Traceback" not in done.stderr
     assert ".rs:" not in done.stderr, "Zenoh's source locations tell a user nothing"
     assert not (tmp_path / "r").exists(), "a run directory that holds no run would block the next start"
