@@ -16,6 +16,10 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
+import zenoh
+
+from evofarm.zenoh_session import DEFAULT_CONNECT, WAIT_NOTICE_S, endpoints_of, make_config, open_session
+
 log = logging.getLogger("evofarm.worker")
 
 REGISTER_TIMEOUT_S = 40.0
@@ -28,7 +32,6 @@ def child_main(conn: dict[str, Any], worker_id: str, farm: str | None, once: boo
     import sys
 
     from evofarm.logs import setup_logging
-    from evofarm.zenoh_session import DEFAULT_CONNECT, make_config, open_session
 
     from .client import Worker
 
@@ -47,8 +50,7 @@ def child_main(conn: dict[str, Any], worker_id: str, farm: str | None, once: boo
     signal.signal(signal.SIGINT, stop)
     status = 1
     try:
-        conf = make_config("client", conn.get("connect"), None, conn.get("zenoh_config"), default_connect=[DEFAULT_CONNECT])
-        session = open_session(conf, "worker", wait_notice_s=None)  # the spawner says it once for all
+        session = open_session(_child_config(conn), "worker", wait_notice_s=None)  # the spawner says it once for all
         worker = Worker(session, worker_id, farm, once, ack_log=conn.get("ack_log"), prefetch=conn.get("prefetch", 1))
         status = worker.run(registered=registered.set)
     except Exception as err:
@@ -60,6 +62,10 @@ def child_main(conn: dict[str, Any], worker_id: str, farm: str | None, once: boo
             session.close()  # without it the interpreter hangs at exit (zenoh-notes.md)
     sys.stdout.flush()
     os._exit(status)
+
+
+def _child_config(conn: dict[str, Any]) -> zenoh.Config:
+    return make_config("client", conn.get("connect"), None, conn.get("zenoh_config"), default_connect=[DEFAULT_CONNECT])
 
 
 @dataclass
@@ -108,17 +114,11 @@ class Spawner:
                  f"farm {self.farm}" if self.farm else "every farm on the router", self._router())
 
     def _router(self) -> str:
-        """Where the children connect, as the user gave it (for log lines)."""
-        from evofarm.zenoh_session import DEFAULT_CONNECT
-
-        if self.conn.get("connect"):
-            return ", ".join(self.conn["connect"])
-        return f"the endpoints of {self.conn['zenoh_config']}" if self.conn.get("zenoh_config") else DEFAULT_CONNECT
+        """Where the children connect (for log lines)."""
+        return ", ".join(endpoints_of(_child_config(self.conn), "connect")) or "the configured endpoints"
 
     def check(self) -> bool:
         """Restarts dead or unregistered children; returns False once every child has finished."""
-        from evofarm.zenoh_session import WAIT_NOTICE_S
-
         now = time.monotonic()
         if (not self._waiting_said and not any(s.registered.is_set() for s in self.slots)
                 and now - min(s.started for s in self.slots) > WAIT_NOTICE_S):
