@@ -47,7 +47,9 @@ def test_status_json_of_a_live_run(procs, tmp_path):
     workers(procs, tmp_path, port, 1)
     probe = Probe(port)
     try:
-        probe.wait_status("live", lambda s: s["evaluations"] >= 1 and s["in_flight"] >= 1, what="an evaluation")
+        # A first pong too: an evaluation can end before the first ping round (0.5 s) has come.
+        probe.wait_status("live", lambda s: s["evaluations"] >= 1 and s["in_flight"] >= 1 and s["workers"]
+                          and all(w["last_pong_s"] is not None for w in s["workers"]), what="an evaluation and a pong")
     finally:
         probe.close()
     done = subprocess.run([EVOFARM, "status", "--json", "--connect", endpoint(port)],
