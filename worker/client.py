@@ -359,16 +359,19 @@ class Worker:
             self.unacked.remove(pending)
         pending.acked = True
         individuals = {r["task_id"]: (ind, r) for ind, r in pending.done}
-        lines = []
+        lines, after_end = [], 0
         for ack in acks:
             status, task_id = ack["status"], ack["task_id"]
-            if status == "finished":
+            if status == "finished":  # the usual end of a run: results that came after it, said once
                 self.done_farms.add(pending.farm)
-            if status == "applied" and self.ack_log and task_id in individuals:
+                after_end += 1
+            elif status == "applied" and self.ack_log and task_id in individuals:
                 ind, result = individuals[task_id]
                 lines.append(f"{pending.farm} {ind} {result['fitness']!r}\n")
-            if status not in ("applied", "failed", "retry", "released"):
+            elif status not in ("applied", "failed", "retry", "released"):
                 log.info("worker %s: task %d acknowledged as %s", self.id, task_id, status)
+        if after_end:
+            log.info("worker %s: %d result(s) came after farm %s finished (not applied)", self.id, after_end, pending.farm)
         if lines:
             with open(self.ack_log, "a") as f:  # short lines in one append: whole lines across processes
                 f.write("".join(lines))
