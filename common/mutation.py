@@ -44,10 +44,9 @@ class ConservativeGaussMutator:
         waits so that several draws share it: at a few hundred loci a numpy call costs more than
         its arithmetic (a report's eight children in one pass cost about half of what four
         passes of two cost)."""
-        first = parents[0]
-        if any(p.lo is not first.lo or p.hi is not first.hi or p.mutable is not first.mutable for p in parents):
+        if not _one_layout(parents):
             return self._one_by_one(parents, rng)  # several layouts (never in a run)
-        k, n = len(parents), len(first)
+        k, n = len(parents), len(parents[0])
         # Per parent, in this order: n uniforms in [0, 1) for "mutates", n for the case, n for the
         # uniform step (numpy's uniform(-1, 1) is -1 + 2u of the next one: the same numbers), then
         # n standard normals. A run's RNG stream, and its journal's replay, depend on this order.
@@ -69,12 +68,11 @@ class ConservativeGaussMutator:
     def make(self, drawn: Sequence[Drawn]) -> None:
         """Computes, in place, the children's values of what `draw` drew: those of one layout
         in one pass (the same arithmetic row by row, so the same bits as one draw at a time)."""
-        first = drawn[0].parents[0]
-        if any((p := d.parents[0]).lo is not first.lo or p.hi is not first.hi or p.mutable is not first.mutable
-               for d in drawn):
+        if not _one_layout([d.parents[0] for d in drawn]):  # (a draw's parents share one layout)
             for d in drawn:  # several layouts (never in a run): one draw at a time
                 self.make([d])
             return
+        first = drawn[0].parents[0]
         n, lo, hi = len(first), first.lo, first.hi
         if len(drawn) == 1:
             u, gauss = drawn[0].u, drawn[0].gauss
@@ -102,6 +100,12 @@ class Drawn:
     made: np.ndarray  # the children's values, a row each (NaN until made)
     u: np.ndarray  # per parent: 3n uniforms (mutates, case, step)
     gauss: np.ndarray  # per parent: n standard normals
+
+
+def _one_layout(genomes: Sequence[Genome]) -> bool:
+    """Whether the genomes share one layout's bounds and flags (the same arrays: a template's)."""
+    first = genomes[0]
+    return all(g.lo is first.lo and g.hi is first.hi and g.mutable is first.mutable for g in genomes)
 
 
 def mirror(values: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
