@@ -15,6 +15,7 @@ from typing import Any, TextIO
 
 from evofarm.common.errors import ConfigError
 from evofarm.exit_codes import ExitStatus
+from evofarm.worker.spawner import STUCK_TIMEOUT_S
 from evofarm.zenoh_session import (
     DEFAULT_LISTEN,
     add_connection_flags,
@@ -56,6 +57,9 @@ def add_parsers(sub) -> None:
     p.add_argument("--ack-log", metavar="FILE", help="append a line per result the server acknowledged (an audit trail)")
     p.add_argument("--prefetch", type=int, default=1, metavar="N",
                    help="tasks each process holds beyond a batch, to evaluate while the next ones come (default 1; 0 = none)")
+    p.add_argument("--stuck-timeout", type=float, default=STUCK_TIMEOUT_S, metavar="S",
+                   help="kill and restart a process whose evaluation makes no progress for S seconds, a stuck "
+                        f"simulation (default {STUCK_TIMEOUT_S:g}; 0 = never)")
     add_connection_flags(p)
     p.set_defaults(func=cmd_worker)
 
@@ -272,9 +276,12 @@ def cmd_worker(args: argparse.Namespace, out: TextIO) -> int:
     make_config("client", args.connect, None, args.zenoh_config)  # refuse a bad config before spawning
     if args.prefetch < 0:
         raise ConfigError("--prefetch", args.prefetch, "a whole number >= 0")
+    if not args.stuck_timeout >= 0:  # (NaN too)
+        raise ConfigError("--stuck-timeout", args.stuck_timeout, "seconds >= 0 (0 = never)")
     conn = {"connect": args.connect, "zenoh_config": args.zenoh_config, "ack_log": args.ack_log,
             "prefetch": args.prefetch}
-    spawner = Spawner(conn, args.procs, args.farm, args.once, id_prefix=f"{socket.gethostname()}-{os.getpid()}")
+    spawner = Spawner(conn, args.procs, args.farm, args.once, id_prefix=f"{socket.gethostname()}-{os.getpid()}",
+                      stuck_timeout_s=args.stuck_timeout or None)
     return run_spawner(spawner)
 
 

@@ -157,6 +157,55 @@ def test_hung_worker_is_lost_after_the_pong_timeout(procs, tmp_path):
     assert "no pong for" in (tmp_path / "hung" / "events.log").read_text()
 
 
+def test_a_stuck_evaluation_gets_its_process_killed_and_restarted(procs, tmp_path):
+    """A simulation stuck in PyBullet's C code holds the GIL: the process cannot help itself and
+    stops answering pings, and a spawner that only watched for deaths would keep it for good.
+    Here the process is stopped (SIGSTOP) in an evaluation; its spawner kills it after
+    --stuck-timeout and starts it again, the server requeues its task at once (the session
+    closed), long before the pong timeout (120 s here), and the run finishes. A whole fleet
+    stopped and resumed (Ctrl-Z, fg) is not stuck."""
+    port = free_port()
+    exp = experiment_file(tmp_path, "slow", SLOW.format(timeout=120))
+    srv = server(procs, tmp_path, exp, "stuck", port, "--max-evaluations", "40")
+    victim = workers(procs, tmp_path, port, 1, "--stuck-timeout", "2", name="victim")
+    workers(procs, tmp_path, port, 1, name="other")
+    probe = Probe(port)
+    try:
+        wid, child = _evaluating_child(probe, "stuck", victim)
+        os.killpg(victim.pid, signal.SIGSTOP)  # the spawner with its child, longer than the timeout
+        time.sleep(3)
+        os.killpg(victim.pid, signal.SIGCONT)
+        time.sleep(1.5)
+        assert "a stuck simulation" not in victim.text() and children(victim.pid) == [child]
+        for attempt in range(3):  # a stop that lands between two evaluations (~1 ms of ~350) is not one in an evaluation
+            os.kill(child, signal.SIGSTOP)
+            t0 = time.monotonic()
+            try:
+                victim.wait_for("a stuck simulation", timeout=6)
+                break
+            except AssertionError:
+                os.kill(child, signal.SIGCONT)
+                time.sleep(0.1)
+        else:
+            raise AssertionError(f"a stopped worker was never killed:\n{victim.text()[-3000:]}")
+        assert 2.0 <= time.monotonic() - t0 < 5.0
+        assert not Path(f"/proc/{child}").exists(), "killed and reaped"
+        probe.wait_status("stuck", lambda s: s["counters"].get("lost_leases", 0) >= 1, timeout=5,
+                          what="the stuck worker's lease revoked")
+        probe.wait_status("stuck", lambda s: any(w["id"] == wid and w["evaluations"] > 0 and w["state"] == "evaluating"
+                                                 for w in s["workers"]) and children(victim.pid) != [child],
+                          timeout=30, what="the restarted process at work")
+    finally:
+        probe.close()
+    assert srv.wait(120) == 0
+    events = (tmp_path / "stuck" / "events.log").read_text()
+    lost = re.search(rf"worker {re.escape(wid)} lost \(its session closed\); individual (\d+) requeued", events)
+    assert lost, events
+    assert re.search(rf"individual {lost.group(1)} evaluated by \S+ after 1 lost or failed attempt", events), events
+    assert f"worker {wid} is back" in events
+    assert "restarting it (restart 1)" in victim.text()
+
+
 def test_workers_carry_on_after_a_router_restart(procs, tmp_path):
     port = free_port()
     router = Proc(["router", "--listen", endpoint(port)], tmp_path, "router")

@@ -55,8 +55,12 @@ class Worker:
     """
 
     def __init__(self, session: zenoh.Session, worker_id: str, farm: str | None = None, once: bool = False,
-                 ack_log: str | None = None, prefetch: int = 1, batch_s: float = BATCH_S):
+                 ack_log: str | None = None, prefetch: int = 1, batch_s: float = BATCH_S, heartbeat: Any = None):
         self.session, self.id, self.only_farm, self.once = session, worker_id, farm, once
+        # Shared with the spawner (a ctypes value): 0 between evaluations, a count that grows with
+        # every frame during one; the spawner kills a process whose count stops (a stuck simulation).
+        self.heartbeat = heartbeat
+        self._beats = 0
         self.ack_log = ack_log  # a file that gets one line per result the server acknowledged as applied
         self.prefetch = prefetch  # tasks held ahead of the one being evaluated
         self.host = socket.gethostname()
@@ -276,6 +280,7 @@ class Worker:
         t0 = time.perf_counter()
         try:
             exp = self._experiment(farm, experiment)
+            self._beat()  # from here on the spawner watches for progress (building an evaluator loads a model)
             genome = exp.template().from_wire(task["genome"])
             outcome = self._evaluator(exp).evaluate(genome.values, progress=self._progress)
             eval_s = time.perf_counter() - t0
@@ -290,6 +295,8 @@ class Worker:
             result.update(outcome="failed", reason=reason)
         finally:
             self.current = None
+            if self.heartbeat is not None:
+                self.heartbeat.value = 0
         return task["individual"], result
 
     def _report(self, farm: str, done: list[tuple[int, dict[str, Any]]], want: int) -> "_Pending":
@@ -401,8 +408,14 @@ class Worker:
 
     def _progress(self, frame: int) -> None:
         self.frame = frame
+        self._beat()
         if self.stopping:
             raise Interrupted()
+
+    def _beat(self) -> None:
+        if self.heartbeat is not None:
+            self._beats += 1
+            self.heartbeat.value = self._beats
 
     # ---- experiments -----------------------------------------------------------------------
 

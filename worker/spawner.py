@@ -1,10 +1,16 @@
-"""Provides the worker spawner: N worker processes, restarted when they die or hang at start.
+"""Provides the worker spawner: N worker processes, restarted when they die, hang at start or
+get stuck in an evaluation.
 
 Children are started with the ``spawn`` method and open their own Zenoh session (a forked
 child that touches a parent's session hangs, zenoh-notes.md). A child that has not registered
 (opened its session and declared itself) within ``register_timeout_s`` is killed and restarted,
-as the seed's server restarted a Webots instance that did not report back within 40 s. On
-SIGTERM or Ctrl-C the spawner asks every child to stop (each hands its task back) and waits.
+as the seed's server restarted a Webots instance that did not report back within 40 s. A child
+whose evaluation makes no progress (no frame) for ``stuck_timeout_s`` is killed and restarted,
+as the seed killed and relaunched a Webots instance that stopped answering pings: PyBullet
+holds the GIL while it steps, so a stuck simulation cannot be stopped from inside the process,
+and without this a stuck child would hold its slot for good. Its session closes with it, so
+the server requeues its tasks at once. On SIGTERM or Ctrl-C the spawner asks every child to
+stop (each hands its task back) and waits.
 """
 
 from __future__ import annotations
@@ -23,10 +29,11 @@ from evofarm.zenoh_session import DEFAULT_CONNECT, WAIT_NOTICE_S, endpoints_of, 
 log = logging.getLogger("evofarm.worker")
 
 REGISTER_TIMEOUT_S = 40.0
+STUCK_TIMEOUT_S = 20.0  # the seed's ping timeout; a frame takes about a millisecond
 STOP_WAIT_S = 15.0
 
 
-def child_main(conn: dict[str, Any], worker_id: str, farm: str | None, once: bool, registered) -> None:
+def child_main(conn: dict[str, Any], worker_id: str, farm: str | None, once: bool, registered, heartbeat=None) -> None:
     """Entry point of one worker process (spawned: a fresh interpreter)."""
     import os
     import sys
@@ -51,7 +58,8 @@ def child_main(conn: dict[str, Any], worker_id: str, farm: str | None, once: boo
     status = 1
     try:
         session = open_session(_child_config(conn), "worker", wait_notice_s=None)  # the spawner says it once for all
-        worker = Worker(session, worker_id, farm, once, ack_log=conn.get("ack_log"), prefetch=conn.get("prefetch", 1))
+        worker = Worker(session, worker_id, farm, once, ack_log=conn.get("ack_log"), prefetch=conn.get("prefetch", 1),
+                        heartbeat=heartbeat)
         status = worker.run(registered=registered.set)
     except Exception as err:
         log.error("worker %s stopped: %s", worker_id, err)
@@ -76,6 +84,9 @@ class _Slot:
     started: float = 0.0
     restarts: int = 0
     finished: bool = False
+    heartbeat: Any = None  # shared with the child (see Worker.heartbeat)
+    beat_seen: int = 0
+    still_s: float = 0.0  # how long the heartbeat has stood still in an evaluation, in the spawner's time
 
 
 class Spawner:
@@ -87,23 +98,30 @@ class Spawner:
         farm: restrict the workers to one farm.
         once: workers exit when their farm(s) finish; the spawner exits when all have.
         id_prefix: worker ids are ``<prefix>-<index>``.
+        stuck_timeout_s: an evaluation with no progress this long gets its process killed and
+            restarted; None: never.
     """
 
     def __init__(self, conn: dict[str, Any], procs: int, farm: str | None = None, once: bool = False,
-                 id_prefix: str = "w", register_timeout_s: float = REGISTER_TIMEOUT_S):
+                 id_prefix: str = "w", register_timeout_s: float = REGISTER_TIMEOUT_S,
+                 stuck_timeout_s: float | None = STUCK_TIMEOUT_S):
         self.conn, self.procs, self.farm, self.once = conn, procs, farm, once
-        self.id_prefix, self.register_timeout_s = id_prefix, register_timeout_s
+        self.id_prefix, self.register_timeout_s, self.stuck_timeout_s = id_prefix, register_timeout_s, stuck_timeout_s
         self.ctx = mp.get_context("spawn")
         self.slots = [_Slot(i) for i in range(procs)]
         self.stopping = False
         self.restarts = 0
+        self.stuck_kills = 0
+        self._checked = time.monotonic()
         self._waiting_said = False  # "waiting for a router", said once per spawner
 
     def _start(self, slot: _Slot) -> None:
         slot.registered = self.ctx.Event()
+        slot.heartbeat = self.ctx.RawValue("q", 0)
+        slot.beat_seen, slot.still_s = 0, 0.0
         wid = f"{self.id_prefix}-{slot.index}"
-        slot.proc = self.ctx.Process(target=child_main, args=(self.conn, wid, self.farm, self.once, slot.registered),
-                                     name=f"evofarm-worker-{slot.index}")
+        slot.proc = self.ctx.Process(target=child_main, name=f"evofarm-worker-{slot.index}",
+                                     args=(self.conn, wid, self.farm, self.once, slot.registered, slot.heartbeat))
         slot.proc.start()
         slot.started = time.monotonic()
 
@@ -118,8 +136,11 @@ class Spawner:
         return ", ".join(endpoints_of(_child_config(self.conn), "connect")) or "the configured endpoints"
 
     def check(self) -> bool:
-        """Restarts dead or unregistered children; returns False once every child has finished."""
+        """Restarts dead, unregistered or stuck children; returns False once every child has finished."""
         now = time.monotonic()
+        # Time the children had to make progress: at most a second a check, so that a spawner
+        # stopped with its children (Ctrl-Z) and resumed finds none of them stuck.
+        step, self._checked = min(max(0.0, now - self._checked), 1.0), now
         if (not self._waiting_said and not any(s.registered.is_set() for s in self.slots)
                 and now - min(s.started for s in self.slots) > WAIT_NOTICE_S):
             self._waiting_said = True
@@ -141,7 +162,22 @@ class Spawner:
                 # Mostly a router that is not there yet (a session waits for it): say where it was looked for.
                 self._restart(slot, f"did not register within {self.register_timeout_s:g} s "
                                     f"(is a router reachable at {self._router()}?)")
+            elif self._stuck(slot, step):
+                proc.kill()
+                proc.join(5)
+                self.stuck_kills += 1
+                self._restart(slot, f"made no progress in its evaluation for {self.stuck_timeout_s:g} s "
+                                    "(a stuck simulation?): killed it")
         return not all(s.finished for s in self.slots)
+
+    def _stuck(self, slot: _Slot, step: float) -> bool:
+        """The child is in an evaluation whose heartbeat has not moved for stuck_timeout_s."""
+        beat = slot.heartbeat.value
+        if self.stuck_timeout_s is None or beat == 0 or beat != slot.beat_seen:
+            slot.beat_seen, slot.still_s = beat, 0.0
+            return False
+        slot.still_s += step
+        return slot.still_s > self.stuck_timeout_s
 
     def _restart(self, slot: _Slot, why: str) -> None:
         slot.restarts += 1
