@@ -79,6 +79,14 @@ def _evaluating_child(probe, farm, spawner):
     return wid, child
 
 
+def _lost_and_evaluated_again(events: str, wid: str, why: str = ".*") -> None:
+    """The events log says `wid` was lost (why: a pattern), and its individual was evaluated
+    after that one lost attempt."""
+    lost = re.search(rf"worker {re.escape(wid)} lost {why}; individual (\d+) requeued", events)
+    assert lost, events
+    assert re.search(rf"individual {lost.group(1)} evaluated by \S+ after 1 lost or failed attempt", events), events
+
+
 def _farm_with_a_victim(procs, tmp_path, farm, pong_timeout, evaluations):
     """A server on full-length evaluations and two one-process worker fleets, one to be harmed."""
     port = free_port()
@@ -104,11 +112,7 @@ def test_killed_worker_is_lost_and_its_individual_evaluated_by_another(procs, tm
     finally:
         probe.close()
     assert srv.wait(120) == 0
-    events = (tmp_path / "kill" / "events.log").read_text()
-    lost = re.search(rf"worker {re.escape(wid)} lost .*; individual (\d+) requeued", events)
-    assert lost, events
-    ind = lost.group(1)
-    assert re.search(rf"individual {ind} evaluated by (\S+) after 1 lost or failed attempt\(s\)", events), events
+    _lost_and_evaluated_again((tmp_path / "kill" / "events.log").read_text(), wid)
     assert "restarting" in victim.text(), "the spawner restarts the killed process"
 
 
@@ -199,9 +203,7 @@ def test_a_stuck_evaluation_gets_its_process_killed_and_restarted(procs, tmp_pat
         probe.close()
     assert srv.wait(120) == 0
     events = (tmp_path / "stuck" / "events.log").read_text()
-    lost = re.search(rf"worker {re.escape(wid)} lost \(its session closed\); individual (\d+) requeued", events)
-    assert lost, events
-    assert re.search(rf"individual {lost.group(1)} evaluated by \S+ after 1 lost or failed attempt", events), events
+    _lost_and_evaluated_again(events, wid, r"\(its session closed\)")
     assert f"worker {wid} is back" in events
     assert "restarting it (restart 1)" in victim.text()
 
