@@ -135,12 +135,25 @@ def open_session(conf: zenoh.Config, what: str, wait_notice_s: float | None = WA
         reason = zenoh_reason(err)
         if "Address already in use" in reason:  # mostly another farm's server, or a router, already there
             reason += " (another server or router listens there: give this one another port with --listen, or --connect to it)"
+        elif "Unable to connect to any of" in reason:  # a command that does not wait (status, control)
+            reason = _unreachable(conf)
         raise EvofarmError(f"cannot open the {what}'s Zenoh session: {reason}") from None
     finally:
         if notice is not None:
             notice.cancel()
         for sig, handler in handlers.items():
             signal.signal(sig, handler)
+
+
+def _unreachable(conf: zenoh.Config) -> str:
+    """Why a client could not connect, said to a person: nothing there, or (with TLS or a
+    password) a router that refused this client."""
+    where = endpoints_of(conf, "connect")
+    secured = (any(not ep.startswith(("tcp/", "udp/")) for ep in where)
+               or json.loads(conf.get_json("transport/auth/usrpwd/user")) is not None)
+    hint = ("is a server or router running there, and do the certificates and credentials of --zenoh-config "
+            "match it?" if secured else "is a server or router running there? --connect names another")
+    return f"no router accepted a connection at {', '.join(where) or 'the configured endpoints'} ({hint})"
 
 
 def zenoh_reason(err: Exception) -> str:

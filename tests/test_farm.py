@@ -536,6 +536,17 @@ def test_a_port_in_use_is_one_line_and_leaves_no_run_directory(procs, tmp_path):
     assert not (tmp_path / "r").exists(), "a run directory that holds no run would block the next start"
 
 
+@pytest.mark.parametrize("command", [["status"], ["control", "pause", "--farm", "f"]])
+def test_a_command_with_no_router_there_says_so_in_one_line(command):
+    port = free_port()
+    done = subprocess.run([EVOFARM, *command, "--connect", endpoint(port)], capture_output=True, text=True,
+                          timeout=60, stdin=subprocess.DEVNULL)
+    assert done.returncode == 1, (done.stdout, done.stderr)
+    assert f"no router accepted a connection at {endpoint(port)} (is a server or router running there?" in done.stderr
+    assert done.stderr.count("\n") == 1 and "Traceback" not in done.stderr
+    assert "Single(" not in done.stderr, "Rust's debug form of the endpoint list tells a user nothing"
+
+
 def test_workers_of_another_evaluation_version_are_refused(procs, tmp_path):
     port = free_port()
     server(procs, tmp_path, "darwin-e16", "vers", port, "--max-evaluations", "30")

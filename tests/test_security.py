@@ -60,6 +60,7 @@ def test_a_farm_runs_to_the_end_over_tls(tmp_path, procs, kind):
     if kind == "mtls":  # a client without a certificate of the lab's CA cannot connect at all
         done = evofarm("status", "--connect", tls(port), "--zenoh-config", str(deployed(tmp_path, "clients/tls.json5")))
         assert done.returncode == 1 and "cannot open" in done.stderr
+        assert "do the certificates and credentials of --zenoh-config match it?" in done.stderr, done.stderr
 
 
 def secured(procs, tmp_path, router_config: str):
@@ -77,6 +78,7 @@ def test_user_password_refuses_wrong_or_missing_credentials(tmp_path, procs):
     for conf in (wrong, deployed(tmp_path, "clients/tls.json5")):  # wrong password; none at all
         done = evofarm("status", "--connect", tls(port), "--zenoh-config", str(conf), "--farm", "lab")
         assert done.returncode == 1 and "cannot open" in done.stderr, done.stderr
+        assert "do the certificates and credentials of --zenoh-config match it?" in done.stderr, done.stderr
     intruder = Proc(["worker", "--connect", tls(port), "--zenoh-config", str(wrong), "--procs", "1", "--farm", "lab"],
                     tmp_path, "intruder")
     procs.append(intruder)
