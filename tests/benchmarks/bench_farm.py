@@ -128,9 +128,14 @@ def farm_rate(spec: str, n: int, evaluations: int, worker_cmd: list[str] | None 
     port = free_port()
     tmp = Path(tempfile.mkdtemp(prefix="bench-farm-")) if keep is None else keep
     warmup = warmup if warmup is not None else max(n * 4, evaluations // 10)
+    # The run's stop condition lies well past the window, which ends with the farm still at work:
+    # a finished server answers status for its grace second with the count stopped, and a window
+    # ended by the first sample after the finish (samples are 0.5 s apart) ran up to 0.5 s long.
+    # With the stop a few results past the window, as it was, that read 10 ms efficiency ~4 %
+    # low on average, and no-op rates ~6 % low (measured side by side: README, Benchmarks).
     server = subprocess.Popen(
         [EVOFARM, "server", spec, "--listen", f"tcp/127.0.0.1:{port}", "--run-dir", str(tmp / "run"),
-         "--farm", "bench", "--seed", "1", "--max-evaluations", str(evaluations + warmup + n * 4)],
+         "--farm", "bench", "--seed", "1", "--max-evaluations", str(2 * (evaluations + warmup) + n * 4)],
         stdout=subprocess.DEVNULL, stderr=open(tmp / "server.err", "w"), start_new_session=True)
     cmd = worker_cmd or [EVOFARM, "worker", "--procs", str(n)]
     workers = subprocess.Popen(cmd + ["--connect", f"tcp/127.0.0.1:{port}", "--farm", "bench"],
