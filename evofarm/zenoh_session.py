@@ -18,7 +18,7 @@ from pathlib import Path
 
 import zenoh
 
-from evofarm.common.errors import ConfigError
+from evofarm.common.errors import ConfigError, EvofarmError
 from evofarm.common.wire import MAX_MESSAGE
 
 DEFAULT_PORT = 7447
@@ -117,8 +117,6 @@ def open_session(conf: zenoh.Config, what: str, wait_notice_s: float | None = WA
     after ``wait_notice_s`` (None: never), and a stop (Ctrl-C, SIGTERM) ends the process at
     once: nothing has started yet, and the wait never returns to Python to run a handler.
     """
-    from evofarm.common.errors import EvofarmError
-
     waits = json.loads(conf.get_json("connect/timeout_ms")) == -1
     notice = None
     if waits and wait_notice_s is not None:
@@ -133,16 +131,21 @@ def open_session(conf: zenoh.Config, what: str, wait_notice_s: float | None = WA
         return zenoh.open(conf)
     except Exception as err:
         reason = zenoh_reason(err)
+        kind = EvofarmError
         if "Address already in use" in reason:  # mostly another farm's server, or a router, already there
             reason += " (another server or router listens there: give this one another port with --listen, or --connect to it)"
-        elif "Unable to connect to any of" in reason:  # a command that does not wait (status, control)
-            reason = _unreachable(conf)
-        raise EvofarmError(f"cannot open the {what}'s Zenoh session: {reason}") from None
+        elif "Unable to connect to any of" in reason:  # a client that does not wait (status, control, dashboard)
+            reason, kind = _unreachable(conf), RouterUnreachable
+        raise kind(f"cannot open the {what}'s Zenoh session: {reason}") from None
     finally:
         if notice is not None:
             notice.cancel()
         for sig, handler in handlers.items():
             signal.signal(sig, handler)
+
+
+class RouterUnreachable(EvofarmError):
+    """No router accepted a client's connection in time: none is there, or it refused this client."""
 
 
 def _unreachable(conf: zenoh.Config) -> str:

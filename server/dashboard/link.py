@@ -50,7 +50,7 @@ class FarmLink:
         """
         import json
 
-        from evofarm.zenoh_session import open_session
+        from evofarm.zenoh_session import RouterUnreachable, open_session
 
         if give_up is None:
             self.session = open_session(self.conf, self.what)
@@ -63,8 +63,8 @@ class FarmLink:
             try:
                 self.session = open_session(self.conf, self.what)
                 return
-            except EvofarmError as err:
-                if "Unable to connect" not in str(err) or give_up():
+            except RouterUnreachable:
+                if give_up():
                     raise
 
     def farms(self) -> list[str]:
