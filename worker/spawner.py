@@ -111,7 +111,6 @@ class Spawner:
         self.slots = [_Slot(i) for i in range(procs)]
         self.stopping = False
         self.restarts = 0
-        self.stuck_kills = 0
         self._checked = time.monotonic()
         self._waiting_said = False  # "waiting for a router", said once per spawner
 
@@ -165,7 +164,6 @@ class Spawner:
             elif self._stuck(slot, step):
                 proc.kill()
                 proc.join(5)
-                self.stuck_kills += 1
                 self._restart(slot, f"made no progress in its evaluation for {self.stuck_timeout_s:g} s "
                                     "(a stuck simulation?): killed it")
         return not all(s.finished for s in self.slots)
