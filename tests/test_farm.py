@@ -498,6 +498,7 @@ def test_sigterm_hands_the_task_back(procs, tmp_path):
     (["server", "darwin-e16", "--farm", "a/b"], "--farm"),
     (["run", "darwin-e16", "--workers", "0"], "--workers"),
     (["worker", "--procs", "0"], "--procs"),
+    (["worker", "--stuck-timeout", "-1"], "--stuck-timeout"),
     (["server", "darwin-e16", "--max-evaluations", "0"], "--max-evaluations"),
     (["server", "darwin-e16", "--zenoh-config", "/no/such.json5"], "--zenoh-config"),
 ])
