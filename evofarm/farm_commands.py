@@ -83,7 +83,10 @@ def _positive(name: str, value: int | None) -> None:
 # ---- server and run ------------------------------------------------------------------------
 
 
-def _prepare(args: argparse.Namespace):
+def _plan(args: argparse.Namespace):
+    """Checks the flags and the experiment, and returns what makes the run (a new run directory,
+    or the resumed one). Nothing here takes a port or writes a file: a mistake is said before
+    the server opens its session, whatever listens where it would."""
     from evofarm.cli import load
     from evofarm.server.runner import check_farm_name, is_run_dir, new_run, resume_run
 
@@ -94,11 +97,11 @@ def _prepare(args: argparse.Namespace):
     if is_run_dir(args.experiment):
         if args.run_dir is not None or args.seed is not None:
             raise ConfigError("--run-dir/--seed", args.experiment, "not with a run directory (it resumes as it was)")
-        return resume_run(Path(args.experiment), args.farm, args.max_evaluations, args.max_tournaments)
+        return lambda: resume_run(Path(args.experiment), args.farm, args.max_evaluations, args.max_tournaments)
     if Path(args.experiment).is_dir():
         raise ConfigError("EXPERIMENT", args.experiment, "a preset, a TOML file or a run directory (with experiment.toml)")
     exp = load(args.experiment)
-    return new_run(exp, args.run_dir, args.farm, args.seed, args.max_evaluations, args.max_tournaments)
+    return lambda: new_run(exp, args.run_dir, args.farm, args.seed, args.max_evaluations, args.max_tournaments)
 
 
 class Progress:
@@ -146,10 +149,11 @@ def _serve(args: argparse.Namespace, out: TextIO, mode: str, listen, connect, sp
     conf = make_config(mode, connect, listen, args.zenoh_config,
                        default_listen=[DEFAULT_LISTEN] if mode == "router" else None)
     listen, connect = endpoints_of(conf, "listen"), endpoints_of(conf, "connect")
-    # The session first: a port in use must not leave a run directory that holds no run.
+    make_run = _plan(args)
+    # The session before the run directory: a port in use must not leave one that holds no run.
     session = open_session(conf, "server")
     try:
-        run = _prepare(args)
+        run = make_run()
     except BaseException:
         session.close()
         raise

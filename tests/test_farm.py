@@ -509,6 +509,22 @@ def test_bad_arguments_are_one_line_and_status_2(args, needle):
     assert done.stderr.strip().count("\n") == 0
 
 
+def test_a_mistake_is_said_before_the_server_takes_its_port(procs, tmp_path):
+    """Checked before the session opens: with its port taken, a bad experiment or flag is still
+    the error given (status 2), not the port (and `make test` takes no port for such tests,
+    whatever farm runs on this machine's default one)."""
+    port = free_port()
+    router = Proc(["router", "--listen", endpoint(port)], tmp_path, "router")
+    procs.append(router)
+    router.wait_for("router listening")
+    for args, needle in ((["server", "nope"], "experiment = 'nope'"), (["run", "darwin-e16", "--workers", "0"], "--workers"),
+                         (["server", "darwin-e16", "--max-evaluations", "0"], "--max-evaluations")):
+        done = subprocess.run([EVOFARM, *args, "--listen", endpoint(port), "--run-dir", str(tmp_path / "r")],
+                              capture_output=True, text=True, timeout=60, stdin=subprocess.DEVNULL)
+        assert done.returncode == 2 and needle in done.stderr, (args, done.stderr)
+        assert not (tmp_path / "r").exists()
+
+
 @pytest.mark.parametrize("text, where", [
     ('{ mode: "client", bad json5 here ', "at line 1, column 9"),  # JSON5 that does not parse
     ('{ mode: "client", connect: { endpoints: 5 } }', "at line 1, column 41"),  # parses, wrong type
