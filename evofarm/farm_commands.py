@@ -111,16 +111,23 @@ class Progress:
         self.out, self.tty = out, out.isatty()
         self.last = 0.0
         self.last_evals, self.last_t = 0, time.monotonic()
+        self.first: tuple[int, float] | None = None  # (evaluations, time) of the first line
         self.rate = 0.0
 
     def tick(self, sched, force: bool = False) -> None:
+        """A line now and then; ``force``: the last line, whose rate is this session's mean (the
+        time since the line before may hold no result: it read "eval/s 0.0" at every Ctrl-C)."""
         now = time.monotonic()
         if not force and now - self.last < (1.0 if self.tty else 10.0):
             return
         s = sched.strategy
         dt = now - self.last_t
-        if dt > 0:
+        if force and self.first is not None and now > self.first[1]:
+            self.rate = (s.evaluations - self.first[0]) / (now - self.first[1])
+        elif dt > 0:
             self.rate = (s.evaluations - self.last_evals) / dt
+        if self.first is None:
+            self.first = (s.evaluations, now)
         self.last, self.last_evals, self.last_t = now, s.evaluations, now
         live = sum(1 for w in sched.workers.values() if w.state in ("idle", "evaluating"))
         best = sched.best_fitness

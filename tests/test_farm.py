@@ -40,6 +40,31 @@ def test_run_finishes_by_itself_and_leaves_progress_rows(tmp_path):
     assert "Traceback" not in done.stderr
 
 
+def test_the_last_progress_line_gives_the_sessions_mean_rate():
+    """On a terminal a line comes every second; the last one (the run's end, Ctrl-C) may follow
+    one at once, with no result between: it read "eval/s 0.0" every time."""
+    import io
+
+    from evofarm.cli import load
+    from evofarm.farm_commands import Progress
+    from evofarm.server.runner import _scheduler, fresh_strategy
+
+    exp = load("darwin-e16")
+    sched = _scheduler(exp, fresh_strategy(exp), None)
+    out = io.StringIO()
+    progress = Progress(out)
+    progress.tty = True
+    progress.tick(sched)
+    for _ in range(20):
+        sched.strategy.tell(sched.strategy.ask().id, 1.0)
+    time.sleep(1.05)
+    progress.tick(sched)  # a line, as every second
+    progress.tick(sched, force=True)  # the last one, at once
+    rates = [float(m) for m in re.findall(r"eval/s (\S+)", out.getvalue())]
+    assert len(rates) == 3 and rates[0] == 0.0
+    assert 0 < rates[1] <= 20 / 1.05 + 0.1 and 0 < rates[2] <= 20 / 1.05 + 0.1, rates  # 20 results in >= 1.05 s
+
+
 def test_status_json_of_a_live_run(procs, tmp_path):
     port = free_port()
     exp = experiment_file(tmp_path, "slow", SLOW.format(timeout=20))
