@@ -173,7 +173,7 @@ class Scheduler:
         info = self.seen(worker, host, now)
         if self.finished:
             return "done"
-        if self.paused or info.host in self.drained:
+        if self.paused or info.host in self.drained or self._all_needed_out():
             return "none"
         ind = self._ask_for(worker)
         if ind is None:
@@ -186,6 +186,13 @@ class Scheduler:
             info.state, info.task_id, info.frame = "evaluating", task.task_id, 0
         self.counters["tasks_issued"] += 1
         return task
+
+    def _all_needed_out(self) -> bool:
+        """Every evaluation the stop condition still needs is out: one more would come back after
+        the end and be discarded (a run with --max-evaluations ended with a batch or two of them).
+        A lease lost meanwhile makes room again."""
+        limit = self.stop.evaluations
+        return limit is not None and self.strategy.evaluations + len(self.leases) >= limit
 
     def hold_cap(self, now: float) -> int:
         """Tasks one worker may hold at a time: at least 2 (one evaluated, one on its way), and

@@ -38,6 +38,10 @@ def test_run_finishes_by_itself_and_leaves_progress_rows(tmp_path):
     best = json.loads((run_dir / "best.json").read_text())
     assert best["fitness"] is not None and len(best["genome"]["values"]) == 385
     assert "Traceback" not in done.stderr
+    # No more tasks out than the stop still needs: none evaluated in vain after the end.
+    assert "came after" not in done.stderr, done.stderr[-3000:]
+    applied = [r for r in journal.read(run_dir / "journal.bin").records if r.get("k") == "result"]
+    assert len(applied) == 150
 
 
 def test_the_last_progress_line_gives_the_sessions_mean_rate():

@@ -101,14 +101,27 @@ def test_a_released_task_is_requeued_first():
 
 
 def test_stop_condition_ends_the_run_and_later_results_change_nothing():
-    s = make(stop=StopCondition(evaluations=2))
+    s = make(stop=StopCondition(fitness=1.0))
     tasks = [s.request("a", "h", 0.0) for _ in range(3)]
-    s.report(result(tasks[0]), 1.0)
-    out = s.report(result(tasks[1]), 1.0)
-    assert out.finished == "2 evaluations reached"
+    s.report(result(tasks[0], fitness=0.5), 1.0)
+    out = s.report(result(tasks[1], fitness=1.0), 1.0)
+    assert out.finished == "fitness 1 reached 1"
     assert s.request("a", "h", 2.0) == "done"
     assert s.report(result(tasks[2]), 2.0).status == "finished"
     assert s.strategy.evaluations == 2
+
+
+def test_no_more_tasks_out_than_the_evaluations_the_stop_still_needs():
+    s = make(stop=StopCondition(evaluations=2), timeout=5.0)
+    tasks = [s.request("a", "h", 0.0), s.request("b", "h", 0.0)]
+    assert s.request("c", "h", 0.0) == "none", "a third would come back after the end"
+    s.expire(10.0)  # both lost: room for two again
+    again = [s.request("c", "h", 10.0), s.request("c", "h", 10.0)]
+    assert {t.individual for t in again} == {t.individual for t in tasks}
+    assert s.request("c", "h", 10.0) == "none"
+    s.report(result(again[0], worker="c"), 11.0)
+    assert s.request("c", "h", 11.0) == "none" and s.finished is None
+    assert s.report(result(again[1], worker="c"), 11.0).finished == "2 evaluations reached"
 
 
 def test_paused_hands_out_nothing():
