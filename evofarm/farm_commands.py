@@ -88,7 +88,7 @@ def _plan(args: argparse.Namespace):
     or the resumed one). Nothing here takes a port or writes a file: a mistake is said before
     the server opens its session, whatever listens where it would."""
     from evofarm.cli import load
-    from evofarm.server.runner import check_farm_name, is_run_dir, new_run, resume_run
+    from evofarm.server.runner import check_farm_name, check_new_run_dir, is_run_dir, new_run, resume_run
 
     for name in ("max_evaluations", "max_tournaments", "workers"):
         _positive("--" + name.replace("_", "-"), getattr(args, name, None))
@@ -101,6 +101,7 @@ def _plan(args: argparse.Namespace):
     if Path(args.experiment).is_dir():
         raise ConfigError("EXPERIMENT", args.experiment, "a preset, a TOML file or a run directory (with experiment.toml)")
     exp = load(args.experiment)
+    check_new_run_dir(args.run_dir)
     return lambda: new_run(exp, args.run_dir, args.farm, args.seed, args.max_evaluations, args.max_tournaments)
 
 

@@ -53,8 +53,7 @@ def new_run(exp: Experiment, run_dir: Path | None = None, farm: str | None = Non
     The seed (given, the experiment's, or drawn) and the stop flags are written into the stored
     experiment, so the run directory alone says how to redo the run.
     """
-    if run_dir is not None and is_run_dir(run_dir):
-        raise ConfigError("--run-dir", str(run_dir), "a new directory (give the run directory itself to resume it)")
+    check_new_run_dir(run_dir)
     stem = Path(exp.source).stem if exp.source else "run"
     if farm is None:
         farm = Path(run_dir).name if run_dir is not None else f"{stem}-{time.strftime('%Y%m%d-%H%M%S')}"
@@ -95,6 +94,12 @@ def _scheduler(exp: Experiment, strategy, now: float | None, elapsed_before: flo
 def fresh_strategy(exp: Experiment):
     e = exp.evolution
     return STRATEGIES[e.strategy](exp.template(), mutator_of(exp), e.rows, e.cols, np.random.default_rng(e.seed))
+
+
+def check_new_run_dir(run_dir: Path | None) -> None:
+    """A new run's --run-dir must not hold a run already."""
+    if run_dir is not None and is_run_dir(run_dir):
+        raise ConfigError("--run-dir", str(run_dir), "a new directory (give the run directory itself to resume it)")
 
 
 def is_run_dir(path: str | Path) -> bool:

@@ -546,9 +546,15 @@ def test_a_mistake_is_said_before_the_server_takes_its_port(procs, tmp_path):
     router = Proc(["router", "--listen", endpoint(port)], tmp_path, "router")
     procs.append(router)
     router.wait_for("router listening")
-    for args, needle in ((["server", "nope"], "experiment = 'nope'"), (["run", "darwin-e16", "--workers", "0"], "--workers"),
-                         (["server", "darwin-e16", "--max-evaluations", "0"], "--max-evaluations")):
-        done = subprocess.run([EVOFARM, *args, "--listen", endpoint(port), "--run-dir", str(tmp_path / "r")],
+    old_run = tmp_path / "old"
+    old_run.mkdir()
+    (old_run / "experiment.toml").write_text('preset = "darwin-e16"\n')  # what makes a directory a run's
+    r = str(tmp_path / "r")
+    for args, needle in ((["server", "nope", "--run-dir", r], "experiment = 'nope'"),
+                         (["run", "darwin-e16", "--workers", "0", "--run-dir", r], "--workers"),
+                         (["server", "darwin-e16", "--max-evaluations", "0", "--run-dir", r], "--max-evaluations"),
+                         (["server", "darwin-e16", "--run-dir", str(old_run)], "a new directory")):
+        done = subprocess.run([EVOFARM, *args, "--listen", endpoint(port)],
                               capture_output=True, text=True, timeout=60, stdin=subprocess.DEVNULL)
         assert done.returncode == 2 and needle in done.stderr, (args, done.stderr)
         assert not (tmp_path / "r").exists()
