@@ -117,18 +117,18 @@ class Progress:
 
     def tick(self, sched, force: bool = False) -> None:
         """A line now and then; ``force``: the last line, whose rate is this session's mean (the
-        time since the line before may hold no result: it read "eval/s 0.0" at every Ctrl-C)."""
+        time since the line before may hold no result: it read "eval/s 0.0" at every Ctrl-C).
+        The first line has no rate yet (it read a resumed run's evaluations over ~0 s)."""
         now = time.monotonic()
         if not force and now - self.last < (1.0 if self.tty else 10.0):
             return
         s = sched.strategy
-        dt = now - self.last_t
-        if force and self.first is not None and now > self.first[1]:
+        if self.first is None:  # no interval yet (a resumed run starts with its evaluations done)
+            self.first, self.rate = (s.evaluations, now), 0.0
+        elif force and now > self.first[1]:
             self.rate = (s.evaluations - self.first[0]) / (now - self.first[1])
-        elif dt > 0:
-            self.rate = (s.evaluations - self.last_evals) / dt
-        if self.first is None:
-            self.first = (s.evaluations, now)
+        elif now > self.last_t:
+            self.rate = (s.evaluations - self.last_evals) / (now - self.last_t)
         self.last, self.last_evals, self.last_t = now, s.evaluations, now
         live = sum(1 for w in sched.workers.values() if w.state in ("idle", "evaluating"))
         best = sched.best_fitness

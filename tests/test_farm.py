@@ -44,9 +44,10 @@ def test_run_finishes_by_itself_and_leaves_progress_rows(tmp_path):
     assert len(applied) == 150
 
 
-def test_the_last_progress_line_gives_the_sessions_mean_rate():
+def test_progress_lines_give_rates_of_this_session():
     """On a terminal a line comes every second; the last one (the run's end, Ctrl-C) may follow
-    one at once, with no result between: it read "eval/s 0.0" every time."""
+    one at once, with no result between: it read "eval/s 0.0" every time. The first one of a
+    resumed run read its earlier evaluations as made in no time (2,341/s)."""
     import io
 
     from evofarm.cli import load
@@ -55,6 +56,8 @@ def test_the_last_progress_line_gives_the_sessions_mean_rate():
 
     exp = load("darwin-e16")
     sched = _scheduler(exp, fresh_strategy(exp), None)
+    for _ in range(30):  # as a resumed run, with evaluations done before this session
+        sched.strategy.tell(sched.strategy.ask().id, 1.0)
     out = io.StringIO()
     progress = Progress(out)
     progress.tty = True
