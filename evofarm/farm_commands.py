@@ -348,14 +348,16 @@ def cmd_status(args: argparse.Namespace, out: TextIO) -> int:
 
 
 def _format_status(s: dict[str, Any]) -> str:
-    best = s.get("best") or {}
+    best = s.get("best")
+    best_text = "-" if best is None else f"{best['fitness']:.4f} (id {best['id']})"  # as replay prints it
     lines = [
         f"farm {s['farm']} ({s['experiment']}){' finished: ' + s['finished'] if s.get('finished') else ''}",
         f"evaluations {s['evaluations']}  tournaments {s['tournaments']}  pending {s['pending']}  "
-        f"in flight {s['in_flight']}  best {best.get('fitness', '-')} (id {best.get('id', '-')})",
+        f"in flight {s['in_flight']}  best {best_text}",
         f"workers ({len(s['workers'])}):",
     ]
     for w in s["workers"]:
+        pong = "-" if w["last_pong_s"] is None else f"{w['last_pong_s']:.1f} s"
         lines.append(f"  {w['id']:<30} {w['host']:<16} {w['state']:<10} evaluations {w['evaluations']:<6} "
-                     f"last pong {w['last_pong_s'] if w['last_pong_s'] is not None else '-'} s")
+                     f"last pong {pong}")
     return "\n".join(lines) + "\n"

@@ -97,6 +97,8 @@ def test_status_json_of_a_live_run(procs, tmp_path):
     assert w["state"] == "evaluating" and w["last_pong_s"] is not None and w["last_pong_s"] < 2.0
     human = subprocess.run([EVOFARM, "status", "--connect", endpoint(port)], capture_output=True, text=True, timeout=60)
     assert "farm live" in human.stdout and w["id"] in human.stdout
+    assert re.search(r"best -?\d+\.\d{4} \(id \d+\)", human.stdout), human.stdout  # not 17 digits
+    assert re.search(r"last pong \d+\.\d s", human.stdout), human.stdout
     srv.signal(signal.SIGINT)
     assert srv.wait(30) == 130
 
