@@ -204,7 +204,9 @@ def test_a_stuck_evaluation_gets_its_process_killed_and_restarted(procs, tmp_pat
     stopped and resumed (Ctrl-Z, fg) is not stuck."""
     port = free_port()
     exp = experiment_file(tmp_path, "slow", SLOW.format(timeout=120))
-    srv = server(procs, tmp_path, exp, "stuck", port, "--max-evaluations", "40")
+    # 80: the other worker goes on while the fleet is stopped (~6 s, ~0.35 s an evaluation), and
+    # every task the victim held must still be evaluated again before the end (with 40, one was not).
+    srv = server(procs, tmp_path, exp, "stuck", port, "--max-evaluations", "80")
     victim = workers(procs, tmp_path, port, 1, "--stuck-timeout", "2", name="victim")
     workers(procs, tmp_path, port, 1, name="other")
     probe = Probe(port)
