@@ -155,27 +155,29 @@ class Spawner:
                     slot.finished = True
                     continue
                 self._restart(slot, f"exited with status {code}")
-            elif not slot.registered.is_set() and now - slot.started > self.register_timeout_s:
+            elif (why := self._hung(slot, now, step)) is not None:
                 proc.kill()
                 proc.join(5)
-                # Mostly a router that is not there yet (a session waits for it): say where it was looked for.
-                self._restart(slot, f"did not register within {self.register_timeout_s:g} s "
-                                    f"(is a router reachable at {self._router()}?)")
-            elif self._stuck(slot, step):
-                proc.kill()
-                proc.join(5)
-                self._restart(slot, f"made no progress in its evaluation for {self.stuck_timeout_s:g} s "
-                                    "(a stuck simulation?): killed it")
+                self._restart(slot, why)
         return not all(s.finished for s in self.slots)
 
-    def _stuck(self, slot: _Slot, step: float) -> bool:
-        """The child is in an evaluation whose heartbeat has not moved for stuck_timeout_s."""
+    def _hung(self, slot: _Slot, now: float, step: float) -> str | None:
+        """Why a live child must be killed, or None: it has not registered in time, or it is in
+        an evaluation whose heartbeat has not moved for stuck_timeout_s."""
+        if not slot.registered.is_set():
+            if now - slot.started > self.register_timeout_s:
+                # Mostly a router that is not there yet (a session waits for it): say where it was looked for.
+                return (f"did not register within {self.register_timeout_s:g} s "
+                        f"(is a router reachable at {self._router()}?)")
+            return None
         beat = slot.heartbeat.value
         if self.stuck_timeout_s is None or beat == 0 or beat != slot.beat_seen:
             slot.beat_seen, slot.still_s = beat, 0.0
-            return False
+            return None
         slot.still_s += step
-        return slot.still_s > self.stuck_timeout_s
+        if slot.still_s > self.stuck_timeout_s:
+            return f"made no progress in its evaluation for {self.stuck_timeout_s:g} s (a stuck simulation?): killed it"
+        return None
 
     def _restart(self, slot: _Slot, why: str) -> None:
         slot.restarts += 1
