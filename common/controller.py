@@ -1,4 +1,4 @@
-"""Provides the network controller: a CTRNN wired to a robot's sensors and servos.
+"""Provides the controllers: a CTRNN wired to a robot's sensors and servos, and the walking engine.
 
 The experiment names the input and output neurons (Table 4.2). Each input neuron scales its
 sensor onto [-1, 1] by the sensor's range; each servo output maps ``o`` in [-1, 1] onto the
@@ -14,6 +14,7 @@ from typing import Sequence
 
 import numpy as np
 
+from . import walking_engine
 from .experiment import Experiment
 from .robot_info import CPG, RobotInfo
 
@@ -127,3 +128,86 @@ class NetworkController:
             self.network.inputs[self.cpg_slot] = math.sin(frame * CPG_RATE + phase)
         self.last_outputs = self.network.step()
         return self._targets()
+
+
+class GaitWiring:
+    """What a walking-engine controller needs that no genome changes: the servos it drives (in
+    the experiment's output order), where the gyroscope's roll and pitch rates are among the
+    readings, the scaling of the inputs a trace shows.
+
+    Args:
+        experiment: a ``controller.kind = "walking-engine"`` experiment.
+        robot: the robot's servo and sensor ranges.
+        sensors: the names of the readings given to `GaitController.act`, in order.
+    """
+
+    def __init__(self, experiment: Experiment, robot: RobotInfo, sensors: Sequence[str]):
+        c, sensors = experiment.controller, tuple(sensors)
+        self.experiment = experiment
+        self.pose = robot.initial_pose(experiment.robot.legs, experiment.robot.arms)
+        self.driven = tuple(c.outputs)
+        self.driven_index = np.array([robot.servos.index(n) for n in c.outputs], dtype=np.intp)
+        self.engine_index = [walking_engine.JOINTS.index(n) for n in c.outputs]
+        self.gyro = (sensors.index("gyro_x"), sensors.index("gyro_y"))
+        lo = np.array([robot.servo_range[n][0] for n in c.outputs])
+        hi = np.array([robot.servo_range[n][1] for n in c.outputs])
+        self.out_half, self.out_mid = (hi - lo) / 2.0, (hi + lo) / 2.0
+        self.inputs = [(sensors.index(n), *robot.input_range(n)) for n in c.inputs if n in sensors]
+
+    def parameters(self, values: np.ndarray) -> walking_engine.GaitParameters:
+        """The gait of a genome: one locus per evolvable parameter (fixed loci hold their value)."""
+        given = dict(zip(walking_engine.EVOLVABLE, map(float, values)))
+        return walking_engine.GaitParameters(balance=self.experiment.gait.balance, **given)
+
+
+class GaitController:
+    """The ROBOTIS walking engine as a controller: four 8 ms engine ticks per frame (the Webots
+    gait manager's rule for a 32 ms step), the last tick's angles the servo targets.
+
+    Args:
+        wiring: the experiment's `GaitWiring`.
+        values: the genome's values (the gait's parameters).
+    """
+
+    def __init__(self, wiring: GaitWiring, values: np.ndarray):
+        w = self.wiring = wiring
+        self.pose, self.driven, self.driven_index = w.pose, w.driven, w.driven_index
+        self.engine = walking_engine.WalkingEngine(w.parameters(values))
+        frame_ms = w.experiment.simulation.frame_s * 1000.0
+        self.ticks = max(1, int(round(frame_ms / walking_engine.TICK_MS)))
+        self._targets = np.array([self.pose[n] for n in self.driven])
+        self._readings: Sequence[float] = ()
+        self.last_outputs = (self._targets - w.out_mid) / w.out_half
+
+    @property
+    def last_inputs(self) -> np.ndarray:
+        """The inputs of the last frame (those among the readings), scaled onto [-1, 1]."""
+        if not self._readings:
+            return np.zeros(len(self.wiring.inputs))
+        return np.array([(min(max(self._readings[j], lo), hi) - lo) * 2.0 / (hi - lo) - 1.0
+                         for j, lo, hi in self.wiring.inputs])
+
+    def act(self, frame: int, readings) -> np.ndarray:
+        """Runs the engine one frame; returns the targets of the driven servos (rad, in a buffer
+        the next call overwrites)."""
+        self._readings = readings
+        roll, pitch = readings[self.wiring.gyro[0]], readings[self.wiring.gyro[1]]
+        tick = self.engine.tick
+        for _ in range(self.ticks - 1):
+            tick(roll, pitch)
+        angles = tick(roll, pitch)
+        out = self._targets
+        for k, i in enumerate(self.wiring.engine_index):
+            out[k] = angles[i]
+        self.last_outputs = (out - self.wiring.out_mid) / self.wiring.out_half
+        return out
+
+
+def controller_maker(experiment: Experiment, robot: RobotInfo, sensors: Sequence[str]):
+    """The wiring of an experiment's controller kind to a robot's readings, and the function that
+    makes a genome's controller from it: ``make(values)``."""
+    if experiment.walking_engine:
+        wiring = GaitWiring(experiment, robot, sensors)
+        return wiring, lambda values: GaitController(wiring, values)
+    wiring = Wiring(experiment, robot, sensors)
+    return wiring, lambda values: NetworkController(wiring, values)

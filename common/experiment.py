@@ -14,15 +14,18 @@ import hashlib
 import json
 import math
 import tomllib
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields, make_dataclass
 from functools import cached_property
 from importlib import resources
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
+import numpy as np
+
 from .ctrnn import CTRNNShape
 from .errors import ConfigError
 from .genome import GenomeTemplate, layout_id
+from . import walking_engine as engine
 from .robot_info import CPG, RobotInfo
 
 FITNESS_VERSIONS = ("F1", "F2", "F3", "F4", "F5")
@@ -35,7 +38,9 @@ LEG_SERVOS = ("PelvYR", "PelvYL", "LegUpperR", "LegUpperL", "LegLowerR", "LegLow
 ARM_SERVOS = ("ShoulderR", "ShoulderL")
 IMU = ("accel_x", "accel_y", "accel_z", "gyro_x", "gyro_y", "gyro_z")
 INPUTS = {16: (*ARM_SERVOS, *LEG_SERVOS, *IMU), 14: (*LEG_SERVOS, *IMU), 7: (*IMU, CPG)}
+WALKING_ENGINE = "walking-engine"  # controller.kind of the ROBOTIS gait ([gait] holds its parameters)
 OUTPUTS = {10: (*ARM_SERVOS, *LEG_SERVOS), 8: LEG_SERVOS, 9: (*LEG_SERVOS, CPG)}
+E16_DRIVEN = OUTPUTS[10]
 
 
 class _Bad(Exception):
@@ -88,16 +93,26 @@ def number(lo: float, hi: float | None = None, lo_open: bool = False) -> Check:
     return check
 
 
+def boolean() -> Check:
+    def check(v: Any) -> bool:
+        if not isinstance(v, bool):
+            raise _Bad("true or false")
+        return v
+    return check
+
+
 def optional(inner: Check) -> Check:
     def check(v: Any) -> Any:
         return None if v is None else inner(v)
     return check
 
 
-def names() -> Check:
+def names(among: tuple[str, ...] | None = None, empty: bool = False) -> Check:
     def check(v: Any) -> tuple[str, ...]:
-        if not isinstance(v, (list, tuple)) or not v or not all(isinstance(x, str) for x in v):
-            raise _Bad("a non-empty list of names")
+        if not isinstance(v, (list, tuple)) or not (v or empty) or not all(isinstance(x, str) for x in v):
+            raise _Bad("a list of names" if empty else "a non-empty list of names")
+        if among is not None and not set(v) <= set(among):
+            raise _Bad("a list of names among: " + ", ".join(among))
         if len(set(v)) != len(v):
             raise _Bad("a list of names without repetitions")
         return tuple(v)
@@ -144,13 +159,33 @@ class RobotSection:
 
 @dataclass(frozen=True)
 class ControllerSection:
-    kind: str = spec("ctrnn", choice("ctrnn"), "controller type")
+    kind: str = spec("ctrnn", choice("ctrnn", WALKING_ENGINE),
+                     "controller type: 'ctrnn', or 'walking-engine' (the ROBOTIS gait, see [gait])")
     inputs: tuple[str, ...] = spec(INPUTS[16], names(), "input neurons: sensor names (Table 4.2)")
     hidden: int = spec(5, integer(0, 64), "number of hidden neurons")
     outputs: tuple[str, ...] = spec(OUTPUTS[10], names(), "output neurons: servo names or 'cpg'")
     tau: tuple[float, float] = spec((1.0, 100.0), interval(), "time-constant range (Table 3.1)")
     bias: tuple[float, float] = spec((-1.0, 1.0), interval(), "hidden-bias range (Table 3.1)")
     weight: tuple[float, float] = spec((-5.0, 5.0), interval(), "weight range (Table 3.1)")
+
+
+def _gait_section() -> type:
+    """The walking engine's parameters (`walking_engine.PARAMETERS`) as a section, and which of
+    them a genome evolves (each within its range; the others are fixed at their value)."""
+    defaults = engine.GaitParameters()
+    items: list[tuple[str, type, Any]] = [
+        ("evolve", tuple, spec((), names(engine.EVOLVABLE, empty=True),
+                               "parameters a genome evolves, each within its range; the others stay as set"))]
+    for name, (doc, (lo, hi)) in engine.PARAMETERS.items():
+        value = getattr(defaults, name)
+        if isinstance(value, bool):
+            items.append((name, bool, spec(value, boolean(), doc)))
+        else:
+            items.append((name, float, spec(value, number(lo, hi), f"{doc}, {lo:g} to {hi:g}")))
+    return make_dataclass("GaitSection", items, frozen=True)
+
+
+GaitSection = _gait_section()
 
 
 @dataclass(frozen=True)
@@ -191,11 +226,23 @@ class EvolutionSection:
 class SimulationSection:
     frame_s: float = spec(0.032, number(0.001, 1.0), "controller period (s)")
     frames: int = spec(640, integer(1, 1_000_000), "frames per evaluation")
-    substeps: int = spec(3, integer(1, 100), "physics steps per frame")
-    solver_iterations: int = spec(15, integer(1, 1000), "constraint-solver iterations per step")
+    substeps: int = spec(2, integer(1, 100), "physics steps per frame")
+    solver_iterations: int = spec(50, integer(1, 1000), "constraint-solver iterations per step")
     friction: float = spec(1.0, number(0.0, 10.0), "foot-ground friction coefficient")
-    hold: str = spec("fixed", choice("fixed", "servo"),
-                     "servos the network does not drive: rigid at their pose (fast) or position servos")
+    hold: str = spec("servo", choice("servo", "fixed"),
+                     "servos the controller does not drive: position servos holding their pose, or rigid "
+                     "('fixed': faster, but a robot with rigid hip and ankle rolls cannot walk)")
+    servo_gain: float = spec(10.0, number(0.0, 1000.0, lo_open=True),
+                             "servo P: target velocity per radian of error (rad/s per rad)")
+    servo_max_velocity: float = spec(12.26, number(0.0, 100.0, lo_open=True), "servo speed limit (rad/s)")
+    servo_acceleration: float = spec(55.0, number(0.0, 1e6),
+                                     "servo acceleration limit (rad/s^2); 0 = none")
+    joint_damping: float = spec(0.002, number(0.0, 10.0), "viscous damping of every servo joint (N m s/rad)")
+
+
+# What a run's experiment file written before the servo settings existed was simulated with.
+SERVO_BEFORE_SETTINGS = {"servo_gain": 62.5, "servo_max_velocity": 5.76, "servo_acceleration": 0.0,
+                         "joint_damping": 0.0}
 
 
 @dataclass(frozen=True)
@@ -216,6 +263,7 @@ class FarmSection:
 SECTIONS: dict[str, type] = {
     "robot": RobotSection,
     "controller": ControllerSection,
+    "gait": GaitSection,
     "fitness": FitnessSection,
     "evolution": EvolutionSection,
     "simulation": SimulationSection,
@@ -237,13 +285,20 @@ class Experiment:
     simulation: SimulationSection
     stop: StopSection
     farm: FarmSection = FarmSection()
+    gait: Any = GaitSection()
     source: str = field(default="", compare=False)
 
+    @property
+    def walking_engine(self) -> bool:
+        return self.controller.kind == WALKING_ENGINE
+
     def to_dict(self) -> dict[str, Any]:
-        """Plain data of every section (what the hash covers and the run directory stores)."""
+        """Plain data of every section (what the hash covers and the run directory stores); the
+        [gait] section only where the walking engine is the controller."""
         out: dict[str, Any] = {"description": self.description}
         for name in SECTIONS:
-            out[name] = _plain(asdict(getattr(self, name)))
+            if name != "gait" or self.walking_engine:
+                out[name] = _plain(asdict(getattr(self, name)))
         return out
 
     @cached_property  # the experiment is frozen; workers ask for it on every task
@@ -253,8 +308,11 @@ class Experiment:
 
     @cached_property
     def layout(self) -> str:
-        """Identity of the genome layout: a hash of the controller section."""
-        return layout_id(_plain(asdict(self.controller)))
+        """Identity of the genome layout: a hash of the controller section (and of the gait's)."""
+        controller = _plain(asdict(self.controller))
+        if self.walking_engine:
+            return layout_id({"controller": controller, "gait": _plain(asdict(self.gait))})
+        return layout_id(controller)
 
     @property
     def shape(self) -> CTRNNShape:
@@ -266,11 +324,23 @@ class Experiment:
 
     @cached_property
     def _template(self) -> GenomeTemplate:
-        return self.shape.template(self.layout)
+        if not self.walking_engine:
+            return self.shape.template(self.layout)
+        # One locus per gait parameter: an evolved one spans its range, a fixed one is its value.
+        evolved = [n in self.gait.evolve for n in engine.EVOLVABLE]
+        lo = [engine.PARAMETERS[n][1][0] if e else getattr(self.gait, n) for n, e in zip(engine.EVOLVABLE, evolved)]
+        hi = [engine.PARAMETERS[n][1][1] if e else getattr(self.gait, n) for n, e in zip(engine.EVOLVABLE, evolved)]
+        return GenomeTemplate(np.array(lo, dtype=np.float64), np.array(hi, dtype=np.float64),
+                              np.array(evolved, dtype=bool), self.layout)
 
     def summary(self) -> str:
         """One line in the columns of Table 4.1."""
         c, f = self.controller, self.fitness
+        if self.walking_engine:
+            g = self.gait
+            evolved = f"evolving {', '.join(g.evolve)}" if g.evolve else "fixed"
+            return (f"walking engine ({len(c.outputs)} servos, {evolved})  step {g.x_move:g}mm  "
+                    f"period {g.period_ms:g}ms  arms {self.robot.arms}  {f.version}")
         used = " (used)" if any(s in c.outputs for s in ARM_SERVOS) else ""
         h_min = f"{f.h_min * 100:.0f}cm" if f.h_min else "none"
         cod = f"{f.cod_speed:g}m/s" if f.cod_speed else "off"
@@ -435,6 +505,17 @@ def _check_consistency(exp: Experiment, catalog: Mapping[str, RobotInfo], source
     if exp.robot.legs not in robot.leg_poses:
         raise ConfigError("robot.legs", exp.robot.legs, "one of " + ", ".join(map(repr, robot.leg_poses)), source)
     c = exp.controller
+    if exp.walking_engine:
+        for n in c.inputs:
+            if n not in robot.sensors:
+                raise ConfigError("controller.inputs", n, "a sensor (the walking engine's trace shows sensors): "
+                                  + ", ".join(robot.sensors), source)
+        for n in c.outputs:
+            if n not in engine.JOINTS:
+                raise ConfigError("controller.outputs", n, "a servo the walking engine drives: " + ", ".join(engine.JOINTS),
+                                  source)
+    elif exp.gait != GaitSection():
+        raise ConfigError("gait", "[gait]", f"a section only with controller.kind = {WALKING_ENGINE!r}", source)
     for key, given, allowed in (("inputs", c.inputs, robot.input_names), ("outputs", c.outputs, robot.output_names)):
         for n in given:
             if n not in allowed:

@@ -7,10 +7,12 @@ version in their journal, workers send theirs with every task request, and a ser
 workers of another version. Bump EVALUATION with any change to the numbers an evaluation gives:
 physics settings, sensing, the network's arithmetic. 1 was the code before versions existed;
 runs made then recorded none, and are named as such. 2: the first recorded. 3: the network's
-Euler step and servo targets as products over one vector (last-digit rounding differs).
+Euler step and servo targets as products over one vector (last-digit rounding differs). 4: the
+servo as Webots' (P = 10, 12.26 rad/s, 55 rad/s^2, joint damping), servo holders and 50 solver
+iterations, the settings that let the DARwIn-OP's own gait walk (the fidelity gate).
 """
 
-EVALUATION = 3
+EVALUATION = 4
 
 
 def refusal(theirs: int) -> str:

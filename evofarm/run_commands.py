@@ -52,7 +52,7 @@ def _individual(run_dir: Path, ind_id: int | None):
 
 
 def cmd_replay(args: argparse.Namespace, out: TextIO) -> int:
-    from evofarm.server.runner import other_versions_note
+    from evofarm.server.runner import other_versions_note, settings_note
     from evofarm.worker.evaluation import Evaluator
     from evofarm.worker.render import render_gif, replay_gui
     from evofarm.worker.replay import gait_of
@@ -90,9 +90,9 @@ def cmd_replay(args: argparse.Namespace, out: TextIO) -> int:
         if stored is not None and stored != result.fitness:
             out.write("  the stored fitness differs: this individual was evaluated by another version of\n"
                       "  evofarm's simulation or controller (replays are bit-identical with the same code)\n")
-        other = other_versions_note(run.journal_records)
-        if other:
-            out.write(f"  {other}\n")
+        for note in (other_versions_note(run.journal_records), settings_note(exp)):
+            if note:
+                out.write(f"  {note}\n")
         for path, what in ((args.trace, "trace"), (args.gif, "GIF")):
             if path:
                 out.write(f"  {what} written to {path}\n")

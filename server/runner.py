@@ -121,12 +121,17 @@ class Rebuilt:
 def load_run_experiment(store: RunStore) -> Experiment:
     import tomllib
 
-    from evofarm.common.experiment import experiment_from_dict
+    from evofarm.common.experiment import SERVO_BEFORE_SETTINGS, experiment_from_dict
     from evofarm.robots import catalog
 
     if not store.exists():
         raise ConfigError("RUN_DIR", str(store.path), "a run directory (it holds experiment.toml)")
-    return experiment_from_dict(tomllib.loads(store.experiment_file.read_text()), catalog(), str(store.experiment_file))
+    raw = tomllib.loads(store.experiment_file.read_text())
+    # A run written before the servo settings existed was simulated with the servo of then.
+    simulation = raw.setdefault("simulation", {})
+    if isinstance(simulation, dict) and not set(SERVO_BEFORE_SETTINGS) & set(simulation):
+        simulation.update(SERVO_BEFORE_SETTINGS)
+    return experiment_from_dict(raw, catalog(), str(store.experiment_file))
 
 
 def rebuild(store: RunStore, exp: Experiment, records: list, notes: list) -> Rebuilt:
@@ -173,6 +178,20 @@ def other_versions_note(records: list) -> str | None:
     what = " and ".join(([f"evaluation version {', '.join(map(str, known))}"] if known else [])
                         + (["a version it did not record"] if None in seen else []))
     return f"this run was evaluated with {what}; this evofarm's is {versions.EVALUATION}"
+
+
+def settings_note(exp: Experiment) -> str | None:
+    """What to tell when a run's simulation settings are not today's defaults (a run made before
+    the fidelity gate replays with the settings it recorded, which cannot make a robot walk)."""
+    from evofarm.common.experiment import SimulationSection
+
+    today = SimulationSection()
+    other = [f"{f} {getattr(exp.simulation, f)!r} (today {getattr(today, f)!r})"
+             for f in ("substeps", "solver_iterations", "hold", "servo_gain", "servo_max_velocity",
+                       "servo_acceleration", "joint_damping") if getattr(exp.simulation, f) != getattr(today, f)]
+    if not other:
+        return None
+    return "simulated with settings other than today's defaults: " + ", ".join(other)
 
 
 def resume_run(run_dir: Path, farm: str | None = None, max_evaluations: int | None = None,

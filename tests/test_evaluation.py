@@ -157,12 +157,32 @@ def test_sloped_ground_evaluates_each_slope_and_takes_the_mean(robots, evaluator
     assert "slopes" in result.to_dict()
 
 
-def test_servos_respect_the_mx28_speed(robots, evaluators):
+def test_servos_respect_the_speed_limit(robots, evaluators):
     exp = experiment(robots, version="F2", h_min=0.0)
     exp = replace(exp, simulation=replace(exp.simulation, frames=200))
     tr = evaluators(exp).evaluate(random_genome(exp, 11), trace=True).traces[0]
     speeds = np.abs(np.diff(np.radians(tr.rows[:, 5:25]), axis=0)) / exp.simulation.frame_s
-    assert np.percentile(speeds, 99) <= 5.76 * 1.05
+    assert np.percentile(speeds, 99) <= exp.simulation.servo_max_velocity * 1.05
+
+
+def test_a_servo_speeds_up_at_its_acceleration_limit_to_its_speed_limit(robots, evaluators):
+    """Webots' servo: a target 3 rad away asks for 30 rad/s at P = 10; the arm (no load but its
+    own) reaches 12.26 rad/s no sooner than 55 rad/s^2 allows, and no faster."""
+    exp = experiment(robots)
+    world, s = evaluators(exp).world, exp.simulation
+    pose = robots["darwin-op"].initial_pose("walk-ready", "straight")
+    world.start(pose)
+    j = list(world.servos[i] for i in world.movable).index("ShoulderR")
+    targets = [pose[world.servos[i]] for i in world.movable]
+    targets[j] += 3.0
+    world.drive(targets)
+    speeds = []
+    for _ in range(10):
+        world.step_frame()
+        speeds.append(abs(world._v[j]))  # the servo's commanded velocity after each frame
+    ramp = [s.servo_acceleration * s.frame_s * (k + 1) for k in range(10)]
+    assert all(v <= r + 1e-9 for v, r in zip(speeds, ramp))
+    assert speeds[0] == pytest.approx(ramp[0]) and max(speeds) == pytest.approx(s.servo_max_velocity)
 
 
 def test_hold_servo_keeps_every_servo_a_joint_and_stands(robots, evaluators):
@@ -176,6 +196,7 @@ def test_hold_servo_keeps_every_servo_a_joint_and_stands(robots, evaluators):
 
 def test_rigid_servos_read_their_initial_pose(robots, evaluators):
     exp = experiment(robots)
+    exp = replace(exp, simulation=replace(exp.simulation, hold="fixed"))
     ev = evaluators(exp)
     assert len(ev.world.joints) == 10  # the ten driven servos of Table 4.2
     # What the world reads each frame (the network's readings): those joints, then the IMU by name.

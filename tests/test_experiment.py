@@ -6,10 +6,12 @@ import sys
 import textwrap
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from evofarm.common.errors import ConfigError
 from evofarm.common.experiment import load_experiment, preset_names
+from evofarm.robots import catalog
 
 TABLE_4_1 = {  # E: (I, H, O, arms, cpg, h_min, cod, sloped, fitness)
     1: (16, 5, 10, "bent", False, 0.17, 0.0, False, "F1"),
@@ -32,9 +34,10 @@ TABLE_4_1 = {  # E: (I, H, O, arms, cpg, h_min, cod, sloped, fitness)
 }
 
 
-def test_all_18_presets_are_listed():
+def test_all_20_presets_are_listed():
     names = preset_names()
-    assert sorted(names) == sorted([f"darwin-e{i}" for i in range(1, 18)] + ["darwin-e16-f5"])
+    assert sorted(names) == sorted([f"darwin-e{i}" for i in range(1, 18)] + ["darwin-e16-f5", "darwin-walk",
+                                                                             "darwin-walk-evolved"])
     assert names[0] == "darwin-e1" and names.index("darwin-e16-f5") == names.index("darwin-e16") + 1
 
 
@@ -159,7 +162,7 @@ def test_cli_lists_presets_with_table_columns():
     done = _cli("presets")
     assert done.returncode == 0, done.stderr
     lines = done.stdout.strip().splitlines()
-    assert len(lines) == 18
+    assert len(lines) == 20
     e16 = next(line for line in lines if line.startswith("darwin-e16 "))
     for part in ("16/5/10", "straight", "CPG no", "27cm", "0.05m/s", "flat", "F4"):
         assert part in e16
@@ -184,3 +187,77 @@ def test_cli_turns_a_bad_file_into_one_line_and_status_2(tmp_path, body, needle)
 def test_cli_bad_argument_is_status_2():
     done = _cli("presets", "--bogus")
     assert done.returncode == 2 and "Traceback" not in done.stderr
+
+
+# ---- the walking engine's experiments --------------------------------------------------------
+
+
+def test_darwin_walk_is_the_engine_with_every_gait_parameter_fixed(robots):
+    from evofarm.common import walking_engine as we
+
+    exp = load_experiment("darwin-walk", robots)
+    assert exp.walking_engine and exp.controller.outputs == we.JOINTS and exp.robot.arms == "bent"
+    t = exp.template()
+    assert len(t) == len(we.EVOLVABLE) and not t.mutable.any()
+    defaults = we.GaitParameters()
+    assert t.random(np.random.default_rng(0)).values.tolist() == [
+        getattr(defaults, n) for n in we.EVOLVABLE]
+    assert "[gait]" in exp.to_toml() and load_experiment("darwin-e16", robots).to_toml().count("[gait]") == 0
+
+
+def test_darwin_walk_evolved_evolves_the_named_parameters_within_their_ranges(robots):
+    from evofarm.common import walking_engine as we
+
+    exp = load_experiment("darwin-walk-evolved", robots)
+    t = exp.template()
+    evolved = [n for n, m in zip(we.EVOLVABLE, t.mutable) if m]
+    assert evolved == [n for n in we.EVOLVABLE if n in exp.gait.evolve] and len(evolved) == 11
+    for n, lo, hi, m in zip(we.EVOLVABLE, t.lo, t.hi, t.mutable):
+        assert (lo, hi) == (we.PARAMETERS[n][1] if m else (getattr(exp.gait, n),) * 2)
+    assert exp.layout != load_experiment("darwin-walk", robots).layout
+
+
+def test_an_experiment_round_trips_through_its_toml(robots, tmp_path):
+    for name in ("darwin-walk-evolved", "darwin-e16"):
+        exp = load_experiment(name, robots)
+        path = tmp_path / f"{name}.toml"
+        path.write_text(exp.to_toml())
+        back = load_experiment(str(path), robots)
+        assert back == exp and back.hash == exp.hash and back.layout == exp.layout
+
+
+@pytest.mark.parametrize("body, needle", [
+    ('preset = "darwin-e16"\n[gait]\nx_move = 10.0\n', "gait = '[gait]': a section only with controller.kind = 'walking-engine'"),
+    ('preset = "darwin-walk"\n[gait]\nevolve = ["x_move", "speed"]\n', "gait.evolve"),
+    ('preset = "darwin-walk"\n[gait]\nperiod_ms = 50.0\n', "gait.period_ms = 50.0: a number >= 300.0 and <= 1200.0"),
+    ('preset = "darwin-walk"\n[gait]\nbalance = 1\n', "gait.balance = 1: true or false"),
+    ('preset = "darwin-walk"\n[controller]\noutputs = ["Neck"]\n', "controller.outputs = 'Neck': a servo the walking engine drives"),
+    ('preset = "darwin-walk"\n[controller]\ninputs = ["LegUpperR"]\n', "controller.inputs = 'LegUpperR': a sensor"),
+])
+def test_a_bad_gait_setting_is_refused_naming_it(robots, tmp_path, body, needle):
+    path = tmp_path / "bad.toml"
+    path.write_text(body)
+    with pytest.raises(ConfigError) as err:
+        load_experiment(str(path), robots)
+    assert needle in str(err.value)
+
+
+def test_a_run_written_before_the_servo_settings_replays_with_the_servo_of_then(tmp_path):
+    """Run directories hold their experiment whole; one written before the servo had settings
+    lacks them, and was simulated with PyBullet's stiff position motor: it loads with that."""
+    from evofarm.common.experiment import SERVO_BEFORE_SETTINGS
+    from evofarm.server.run_store import RunStore
+    from evofarm.server.runner import load_run_experiment, settings_note
+
+    text = load_experiment("darwin-e16", catalog()).to_toml()
+    old = "\n".join(line for line in text.splitlines()
+                    if not line.startswith(tuple(SERVO_BEFORE_SETTINGS)))
+    old = old.replace("substeps = 2", "substeps = 3").replace("solver_iterations = 50", "solver_iterations = 15")
+    (tmp_path / "experiment.toml").write_text(old.replace('hold = "servo"', 'hold = "fixed"'))
+    exp = load_run_experiment(RunStore(tmp_path))
+    assert {k: getattr(exp.simulation, k) for k in SERVO_BEFORE_SETTINGS} == SERVO_BEFORE_SETTINGS
+    note = settings_note(exp)
+    assert "servo_gain 62.5 (today 10.0)" in note and "solver_iterations 15 (today 50)" in note
+    (tmp_path / "experiment.toml").write_text(text)  # today's file: today's servo, nothing to say
+    assert load_run_experiment(RunStore(tmp_path)).simulation.servo_gain == 10.0
+    assert settings_note(load_run_experiment(RunStore(tmp_path))) is None

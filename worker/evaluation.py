@@ -17,7 +17,7 @@ from typing import Any, Callable
 import numpy as np
 
 from evofarm.common import fitness as fit
-from evofarm.common.controller import NetworkController, Wiring
+from evofarm.common.controller import controller_maker
 from evofarm.common.experiment import Experiment
 from evofarm.common.robot_info import RobotInfo
 from evofarm.robots import darwin_op
@@ -87,14 +87,15 @@ class Evaluator:
         self._world_args = (experiment.simulation, gui, self.rigid_servos(experiment, self.robot))
         self.world = world or RobotWorld(*self._world_args)
         # The controller's wiring to the world's readings (a rebuilt world reads the same).
-        self.wiring = Wiring(experiment, self.robot, self.world.sensed)
+        self.wiring, self.make_controller = controller_maker(experiment, self.robot, self.world.sensed)
         f, s = experiment.fitness, experiment.simulation
         self.termination = fit.Termination(f.h_min, f.cod_speed, f.cod_start_s, s.frame_s, s.frames)
 
     @staticmethod
     def rigid_servos(experiment: Experiment, robot: RobotInfo) -> dict[str, float] | None:
-        """With ``simulation.hold = "fixed"``, the servos the network does not drive are rigid at
-        their initial angle: they would only hold it, and half the joints simulate in half the time."""
+        """With ``simulation.hold = "fixed"``, the servos the controller does not drive are rigid at
+        their initial angle (half the joints simulate in half the time, but a DARwIn-OP with rigid
+        hip and ankle rolls cannot walk: the fidelity gate's tests)."""
         if experiment.simulation.hold != "fixed":
             return None
         pose = robot.initial_pose(experiment.robot.legs, experiment.robot.arms)
@@ -141,7 +142,7 @@ class Evaluator:
 
     def _run(self, values, slope, trace, progress, push, push_frames):
         exp, world, term = self.experiment, self.world, self.termination
-        ctrl = NetworkController(self.wiring, np.asarray(values, dtype=np.float64))
+        ctrl = self.make_controller(np.asarray(values, dtype=np.float64))
         frames = exp.simulation.frames
         # Per frame, as appended (cheaper than writing numpy rows): the robot's position and the
         # world's readings (joint angles, accelerometer, gyroscope), which are the network's input.

@@ -3,7 +3,15 @@
 Headless (DIRECT) unless a GUI is asked for (replays). The world holds the robot on a plane,
 standing in an experiment's initial pose, saved once per pose and restored for every
 evaluation. Sub-steps are separate ``stepSimulation`` calls (so motor force caps mean what they
-say, see pybullet-notes.md), servos are position-controlled with the MX-28's torque and speed.
+say, see pybullet-notes.md).
+
+Servos are the seed's simulator's (Webots' DARwIn-OP motors): a P controller whose target
+velocity is ``servo_gain`` times the error, within the speed limit, changing by at most
+``servo_acceleration`` per second, driven with at most the MX-28's torque, on joints with
+``joint_damping``. The velocity law runs every sub-step, as Webots runs it every basic step.
+Without an acceleration limit the same law is PyBullet's own position motor (one command a frame).
+(Webots' static friction of 0.025 N m, 1 % of the servo's torque, has no place here: a PyBullet
+joint has one motor, and the servo is it.)
 
 Readings per frame: every servo angle, the torso link frame's origin (the robot's position:
 the midpoint between the shoulder-pitch axes, not the torso's centre of mass), and the IMU: a
@@ -40,9 +48,6 @@ from evofarm.common.experiment import SimulationSection
 from evofarm.robots import darwin_op
 
 GRAVITY = 9.81
-# POSITION_CONTROL asks for joint speed = gain * error / step; this gives 62.5 rad/s per rad of
-# error at any step length, capped by the servo's speed limit (pybullet-notes.md).
-SERVO_RATE = 62.5
 SETTLE_S = 2.0  # simulated seconds a placed robot stands before its state is saved
 IMU = ("accel_x", "accel_y", "accel_z", "gyro_x", "gyro_y", "gyro_z")  # the robot's sensor names
 
@@ -95,20 +100,25 @@ class RobotWorld:
         self.knees = np.array([self._index[n] for n in darwin_op.KNEES], dtype=np.intp)
         fig = darwin_op.figures()
         self.max_torque = [fig["joints"][self.servos[i]]["max_torque"] for i in self.movable]
-        self.gains = [SERVO_RATE * self.dt] * len(self.joints)
+        # POSITION_CONTROL asks for joint speed = positionGain * error / step (pybullet-notes.md).
+        self.gains = [settings.servo_gain * self.dt] * len(self.joints)
+        self._ramped = settings.servo_acceleration > 0.0  # the velocity law in Python, every sub-step
+        self._dv = settings.servo_acceleration * self.dt
+        self._targets: list[float] = []
+        self._v = [0.0] * len(self.joints)  # the servos' commanded velocities
         # Drag off (it is not the robot's), links' friction 1 so the contact's is the plane's.
         p.changeDynamics(self.robot, -1, linearDamping=0.0, angularDamping=0.0, physicsClientId=self.cid)
         # Friction anchors stop the soles creeping under a standing robot (without them a still
         # robot rocked on its soles for the whole evaluation).
         for link in range(-1, n_links):
             p.changeDynamics(self.robot, link, lateralFriction=1.0, frictionAnchor=1, physicsClientId=self.cid)
-        for j, i in zip(self.joints, self.movable):
-            # maxVelocity survives later array commands and restores (pybullet-notes.md).
-            n = self.servos[i]
-            p.setJointMotorControl2(
-                self.robot, j, p.POSITION_CONTROL, targetPosition=0.0, force=fig["joints"][n]["max_torque"],
-                maxVelocity=fig["joints"][n]["max_velocity"], physicsClientId=self.cid,
-            )
+        for j, force in zip(self.joints, self.max_torque):
+            p.changeDynamics(self.robot, j, jointDamping=settings.joint_damping, physicsClientId=self.cid)
+            if not self._ramped:  # maxVelocity survives later array commands and restores (pybullet-notes.md)
+                p.setJointMotorControl2(
+                    self.robot, j, p.POSITION_CONTROL, targetPosition=0.0, force=force,
+                    maxVelocity=settings.servo_max_velocity, physicsClientId=self.cid,
+                )
         # Link frame = base frame * inverse(local inertial frame).
         ip, io = p.getDynamicsInfo(self.robot, -1, physicsClientId=self.cid)[3:5]
         inv_pos, inv_orn = p.invertTransform(ip, io)
@@ -174,10 +184,12 @@ class RobotWorld:
         th = math.radians(slope_deg)
         self._gravity = (GRAVITY * math.sin(th), 0.0, -GRAVITY * math.cos(th))
         p.setGravity(*self._gravity, physicsClientId=self.cid)
+        self._v = [0.0] * len(self.joints)  # a restored robot is at rest, its servos too
         self.command([pose[n] for n in self.servos])
 
     def _place(self, pose: dict[str, float]) -> None:
         cid, r = self.cid, self.robot
+        self._v = [0.0] * len(self.joints)
         for j, i in zip(self.joints, self.movable):
             p.resetJointState(r, j, pose[self.servos[i]], 0.0, physicsClientId=cid)
         p.resetBasePositionAndOrientation(r, [0, 0, 1.0], [0, 0, 0, 1], physicsClientId=cid)
@@ -211,8 +223,11 @@ class RobotWorld:
         """Position targets (rad) for every servo, in model order (rigid ones are ignored)."""
         self.drive(np.asarray(targets)[self.movable])
 
-    def drive(self, targets: np.ndarray) -> None:
+    def drive(self, targets) -> None:
         """Position targets (rad), one per joint of `movable`, in that order (the per-frame call)."""
+        if self._ramped:
+            self._targets = list(targets)
+            return
         p.setJointMotorControlArray(
             self.robot, self.joints, p.POSITION_CONTROL, targetPositions=targets,
             forces=self.max_torque, positionGains=self.gains, physicsClientId=self.cid,
@@ -220,11 +235,29 @@ class RobotWorld:
 
     def step_frame(self, push: tuple[float, float, float] | None = None) -> None:
         """Advances one frame; ``push`` is a force (N, world frame) on the torso's centre of mass."""
+        cid, r = self.cid, self.robot
         for _ in range(self.settings.substeps):
+            if self._ramped:
+                self._servo_step()
             if push is not None:
-                com, _ = p.getBasePositionAndOrientation(self.robot, physicsClientId=self.cid)
-                p.applyExternalForce(self.robot, -1, push, com, p.WORLD_FRAME, physicsClientId=self.cid)
-            p.stepSimulation(physicsClientId=self.cid)
+                com, _ = p.getBasePositionAndOrientation(r, physicsClientId=cid)
+                p.applyExternalForce(r, -1, push, com, p.WORLD_FRAME, physicsClientId=cid)
+            p.stepSimulation(physicsClientId=cid)
+
+    def _servo_step(self) -> None:
+        """Webots' position control for one step: v = gain * error, within the speed limit, at
+        most ``dv`` from the last commanded v, then a velocity motor with the servo's torque."""
+        cid, r, s = self.cid, self.robot, self.settings
+        gain, top, dv = s.servo_gain, s.servo_max_velocity, self._dv
+        v = []
+        for target, state, last in zip(self._targets, p.getJointStates(r, self.joints, physicsClientId=cid), self._v):
+            u = gain * (target - state[0])
+            u = top if u > top else -top if u < -top else u
+            hi, lo = last + dv, last - dv
+            v.append(hi if u > hi else lo if u < lo else u)
+        self._v = v
+        p.setJointMotorControlArray(r, self.joints, p.VELOCITY_CONTROL, targetVelocities=v, forces=self.max_torque,
+                                    physicsClientId=cid)
 
     def sense(self, first: bool = False) -> tuple[tuple[float, float, float], list[float]]:
         """Reads the robot after the last frame: its position, and the readings named by
