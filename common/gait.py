@@ -55,9 +55,15 @@ def analyse(time_s: np.ndarray, xy: np.ndarray, angles_deg: dict[str, np.ndarray
                 continue
             ac = np.correlate(x, x, mode="full")[len(x) - 1 :]
             ac = ac / ac[0] / (1.0 - np.arange(len(x)) / len(x))  # unbiased, normalised
-            lag = lo + int(np.argmax(ac[lo : hi + 1]))
-            if ac[lag] > best[0]:
-                best = (float(ac[lag]), name, lag * dt, amp)
+            seg = ac[lo : hi + 1]
+            top = float(seg.max())
+            # A periodic angle peaks again at every multiple of its period: the period is the
+            # first peak nearly as high as the highest.
+            inner = np.flatnonzero((seg[1:-1] >= seg[:-2]) & (seg[1:-1] >= seg[2:])) + 1
+            near = inner[seg[inner] >= 0.9 * top]
+            lag = lo + (int(near[0]) if len(near) else int(np.argmax(seg)))
+            if top > best[0]:
+                best = (top, name, lag * dt, amp)
     peak, servo, period, amp = best
     oscillating = peak >= MIN_PEAK
     return Gait(oscillating, oscillating and distance >= MIN_DISTANCE_M, period if oscillating else None,

@@ -33,3 +33,12 @@ def test_a_short_evaluation_does_not_oscillate():
 def test_tiny_vibration_does_not_count():
     g = analyse(T, np.zeros((len(T), 2)), {"LegLowerR": 0.5 * np.sin(2 * np.pi * T / 0.5)})
     assert not g.oscillating
+
+
+def test_the_period_is_the_fundamental_not_a_multiple():
+    """A gait's angle repeats at every multiple of its period; the first such peak is its period
+    (the ROBOTIS gait's 0.6 s, where the highest peak of the autocorrelation lay at 2.4 s)."""
+    rng = np.random.default_rng(0)
+    angle = 20 * np.sin(2 * np.pi * T / 0.6) + 6 * np.sin(4 * np.pi * T / 0.6 + 1) + rng.normal(0, 0.5, len(T))
+    g = analyse(T, np.zeros((len(T), 2)), {"LegLowerR": angle})
+    assert g.oscillating and abs(g.period_s - 0.6) < 0.04
