@@ -72,7 +72,7 @@ def new_run(exp: Experiment, run_dir: Path | None = None, farm: str | None = Non
     from .journal import Journal
 
     journal = Journal(store.journal_path)
-    journal.append({"k": "run", "epoch": 0, "t": 0.0, "seed": seed, "evaluation": versions.EVALUATION})
+    journal.append({"k": "run", "epoch": 0, "t": 0.0, "seed": seed, "evaluation": versions.EVALUATION, "farm": farm})
     journal.sync()
     return Run(exp, farm, store, _scheduler(exp, fresh_strategy(exp), now), journal,
                [f"new run of {exp.source or 'an experiment'} with seed {seed}"])
@@ -215,8 +215,11 @@ def resume_run(run_dir: Path, farm: str | None = None, max_evaluations: int | No
     if stop != exp.stop:
         exp = replace(exp, stop=stop)
         write_atomic(store.experiment_file, exp.to_toml())
-    farm = check_farm_name(farm or Path(run_dir).resolve().name)
     journal = Journal(store.journal_path)
+    # The run keeps its farm name (its fleet and dashboards know it by it) unless --farm renames it;
+    # runs that recorded none were named after their directory.
+    named = [r["farm"] for r in journal.records_on_open if r.get("k") == "run" and isinstance(r.get("farm"), str)]
+    farm = check_farm_name(farm or (named[-1] if named else Path(run_dir).resolve().name))
     state = rebuild(store, exp, journal.records_on_open, [journal.repaired] if journal.repaired else [])
     strategy, done, checkpoint_state = state.strategy, state.replayed, state.checkpoint
     for t in done.unjournaled:
@@ -224,7 +227,7 @@ def resume_run(run_dir: Path, farm: str | None = None, max_evaluations: int | No
     strategy.requeue_all()
     epoch = done.epoch + 1
     elapsed = max(done.elapsed_s, (checkpoint_state or {}).get("elapsed_s", 0.0))
-    journal.append({"k": "run", "epoch": epoch, "t": elapsed, "evaluation": versions.EVALUATION})
+    journal.append({"k": "run", "epoch": epoch, "t": elapsed, "evaluation": versions.EVALUATION, "farm": farm})
     journal.sync()
     scheduler = _scheduler(exp, strategy, now, elapsed_before=elapsed, epoch=epoch)
     scheduler.check_stop(scheduler.started)  # a run resumed past its stop condition ends at once

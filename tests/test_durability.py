@@ -184,3 +184,29 @@ def test_ctrl_c_writes_a_final_checkpoint_and_exits_130(tmp_path):
     state = RunStore(run_dir).checkpoints()[0][1]
     results = journal_results(run_dir)
     assert state["strategy"]["evaluations"] == len(results) > 0
+
+
+def test_a_run_killed_and_resumed_keeps_its_farm_name_unless_renamed(tmp_path, procs):
+    """`evofarm server darwin-e16 --farm kills --run-dir R`, kill -9, `evofarm server R`: it comes
+    back as farm `kills` (its fleet and dashboards know it by that name), not as R's folder name;
+    `--farm` on resume still renames it."""
+    port, run_dir = free_port(), tmp_path / "R"
+    first = Proc(["server", "darwin-e16", "--farm", "kills", "--run-dir", str(run_dir), "--listen", endpoint(port)],
+                 tmp_path, "first")
+    procs.append(first)
+    first.wait_for("run directory")
+    first.kill()
+    again = Proc(["server", str(run_dir), "--listen", endpoint(port)], tmp_path, "again")
+    procs.append(again)
+    again.wait_for("run directory")
+    assert "farm kills:" in again.text(), again.text()[-2000:]
+    again.kill()
+    renamed = Proc(["server", str(run_dir), "--farm", "other", "--listen", endpoint(port)], tmp_path, "renamed")
+    procs.append(renamed)
+    renamed.wait_for("run directory")
+    assert "farm other:" in renamed.text()
+    renamed.kill()
+    again = Proc(["server", str(run_dir), "--listen", endpoint(port)], tmp_path, "third")
+    procs.append(again)
+    again.wait_for("run directory")
+    assert "farm other:" in again.text()  # the name it was last given
