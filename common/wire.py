@@ -269,3 +269,76 @@ def _describe(v: Any) -> str:
 
 
 _SHAPES = {kind: _shape(schema, ("v", "type")) for kind, schema in SCHEMAS.items()}
+
+
+# ---- the status object (the `status` reply and the state feed) ----------------------------------
+# A spec is a kind of `_is` ("str", "int", "num", "bool", "map"), ("?", spec) for the spec or
+# None, ("list", spec) for a list of it, ("row", spec, n) for a list of exactly n, or a dict of
+# field -> spec (every field required, and no other). Readers (dashboards) check a status whole
+# before they show it: a message that fits the map-of-plain-types rule can still lack a field.
+_OPT_INT, _OPT_NUM = ("?", "int"), ("?", "num")
+STATUS: dict[str, Any] = {
+    "farm": "str", "experiment": "str", "evaluations": "int", "tournaments": "int", "pending": "int",
+    "in_flight": "int", "paused": "bool", "drained": ("list", "str"), "finished": ("?", "str"), "elapsed_s": "num",
+    "stop": {"tournaments": _OPT_INT, "evaluations": _OPT_INT, "wall_time_s": _OPT_NUM, "fitness": _OPT_NUM},
+    "workers": ("list", {"id": "str", "host": "str", "state": "str", "last_pong_s": _OPT_NUM, "evaluations": "int",
+                         "task_id": _OPT_INT, "frame": "int", "mean_eval_s": _OPT_NUM}),
+    "best": ("?", {"id": "int", "fitness": _OPT_NUM}),
+    "grid": ("list", ("list", _OPT_NUM)),
+    "rows": "int", "cols": "int",
+    "cells": ("list", {"id": "int", "state": "str", "fitness": _OPT_NUM, "parents": ("list", "int"), "born": "int",
+                       "details": ("?", "map")}),
+    "last_window": ("?", ("list", "int")),
+    "history": ("list", ("row", _OPT_NUM, 4)),
+    "events": ("list", ("tuple", ("int", "num", "str"))),
+    "event_count": "int",
+    "counters": "map",
+}
+STATUS_OPTIONAL = {"server_session": "str"}  # the server adds it to the feed and the reply
+
+
+def check_status(status: Any) -> None:
+    """Checks a status object against `STATUS`, and that its grid is whole: as many cells as
+    rows x cols, a last window inside them.
+
+    Raises:
+        ValidationError: what is missing or wrong, in one line.
+    """
+    _check_spec("status", status, {**STATUS, **{f"{k}?": v for k, v in STATUS_OPTIONAL.items()}})
+    if status["rows"] < 1 or status["cols"] < 1 or len(status["cells"]) != status["rows"] * status["cols"]:
+        raise ValidationError(f"status: {len(status['cells'])} cells for a {status['rows']}x{status['cols']} grid")
+    if any(not 0 <= i < len(status["cells"]) for i in status["last_window"] or ()):
+        raise ValidationError("status.last_window: a cell outside the grid")
+
+
+def _check_spec(where: str, v: Any, spec: Any) -> None:
+    if isinstance(spec, str):
+        if not _is(spec, v):
+            raise ValidationError(f"{where}: expected {spec}, got {_describe(v)}")
+    elif isinstance(spec, dict):
+        if not isinstance(v, dict):
+            raise ValidationError(f"{where}: expected map, got {_describe(v)}")
+        names = {k.rstrip("?") for k in spec}
+        for k in v:
+            if k not in names:
+                raise ValidationError(f"{where}: unknown field {k!r}")
+        for k, inner in spec.items():
+            name = k.rstrip("?")
+            if name in v:
+                _check_spec(f"{where}.{name}", v[name], inner)
+            elif not k.endswith("?"):
+                raise ValidationError(f"{where}: missing field {name!r}")
+    elif spec[0] == "?":
+        if v is not None:
+            _check_spec(where, v, spec[1])
+    elif spec[0] == "list" or spec[0] == "row":
+        if not isinstance(v, list) or (spec[0] == "row" and len(v) != spec[2]):
+            want = f"a list of {spec[2]}" if spec[0] == "row" else "a list"
+            raise ValidationError(f"{where}: expected {want}, got {_describe(v)}")
+        for i, x in enumerate(v):
+            _check_spec(f"{where}[{i}]", x, spec[1])
+    else:  # ("tuple", (spec, ...))
+        if not isinstance(v, list) or len(v) != len(spec[1]):
+            raise ValidationError(f"{where}: expected a list of {len(spec[1])}, got {_describe(v)}")
+        for i, (x, inner) in enumerate(zip(v, spec[1])):
+            _check_spec(f"{where}[{i}]", x, inner)

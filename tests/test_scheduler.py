@@ -2,6 +2,7 @@
 
 import numpy as np
 
+from evofarm.common import wire
 from evofarm.common.genome import GenomeTemplate
 from evofarm.common.mutation import ConservativeGaussMutator
 from evofarm.server.scheduler import LeaseTokens, Scheduler, Task
@@ -177,6 +178,22 @@ def test_status_marks_cells_and_numbers_events():
     assert numbers == list(range(1, status["event_count"] + 1))
     later = s.status(2.0, "f", "e", events_after=numbers[-2])
     assert [n for n, _, _ in later["events"]] == numbers[-1:]
+
+
+def test_every_status_fits_the_schema_dashboards_check():
+    """Dashboards refuse a status that does not fit `wire.STATUS` whole; the server's own, at any
+    moment of a run (fresh, in flight, after tournaments, finished), fits."""
+    s = make(stop=StopCondition(tournaments=4))
+    wire.check_status(s.status(0.0, "f", "e"))
+    t = s.request("a", "h", 0.0)
+    s.pong("a", "h", t.task_id, 3, 0.2)
+    wire.check_status(s.status(0.5, "f", "e"))
+    s.report(result(t), 1.0)
+    while not s.finished:
+        task = s.request("b", "h", 1.0)
+        s.report(result(task, worker="b", fitness=float(task.individual)), 1.0)
+    wire.check_status({**s.status(2.0, "f", "e"), "server_session": "abcd"})
+    assert s.status(2.0, "f", "e")["finished"]
 
 
 def test_a_worker_may_hold_its_share_of_a_third_of_the_grid_and_at_least_two():

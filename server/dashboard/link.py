@@ -78,10 +78,14 @@ class FarmLink:
 
         def feed(sample: zenoh.Sample) -> None:
             try:
-                on_status(wire.decode(sample.payload.to_bytes(), "status")["status"])
+                status = wire.decode(sample.payload.to_bytes(), "status")["status"]
+                wire.check_status(status)
             except ValidationError as err:
                 self.invalid += 1
-                log.warning("invalid state feed message ignored: %s", err)
+                if self.invalid == 1 or self.invalid % 1000 == 0:  # a flood is one line, not one per message
+                    log.warning("invalid state feed message ignored (%d so far): %s", self.invalid, err)
+                return
+            on_status(status)
 
         def presence(sample: zenoh.Sample) -> None:
             on_presence(sample.kind == zenoh.SampleKind.PUT)
@@ -91,8 +95,14 @@ class FarmLink:
         self._entities.append(s.liveliness().declare_subscriber(f"evofarm/{farm}/server", presence, history=True))
 
     def status(self, events_after: int = 0) -> dict[str, Any] | None:
-        """The server's full status (None if no server answered)."""
-        return self._ask("status", wire.encode("get_status", events_after=events_after), "status").get("status")
+        """The server's full status (None if no server answered).
+
+        Raises:
+            ValidationError: the reply is not a whole status.
+        """
+        status = self._ask("status", wire.encode("get_status", events_after=events_after), "status")["status"]
+        wire.check_status(status)
+        return status
 
     def control(self, action: str, host: str | None = None) -> str:
         """Sends one control; returns the server's answer.

@@ -110,3 +110,45 @@ def test_with_no_router_it_says_unreachable_and_keeps_trying():
 
     asyncio.run(scenario())
     assert not app.is_running
+
+
+def test_a_state_message_that_is_not_a_whole_status_is_ignored_and_counted(tmp_path, procs):
+    """A 33-byte put on evofarm/<farm>/state (`{"v": 2, "type": "status", "status": {"farm": F}}`)
+    gave every open dashboard a traceback (apply_status: KeyError 'evaluations'). Now it, and
+    statuses with a wrong type or a grid that is not whole, are counted and ignored, and the
+    dashboard goes on with the real feed."""
+    import zenoh
+
+    from evofarm.common import wire
+
+    port = free_port()
+    exp = experiment_file(tmp_path, "slow", SLOW.format(timeout=5))
+    server(procs, tmp_path, exp, "dash", port)
+    workers(procs, tmp_path, port, 1)
+    app = dashboard(port, "dash")
+    hostile = [wire.encode("status", status={"farm": "dash"})]
+    conf = make_config("client", [endpoint(port)])
+    rogue = zenoh.open(conf)
+
+    async def scenario():
+        async with app.run_test(size=(160, 50)) as pilot:
+            await until(pilot, lambda: app.status and app.status["evaluations"] >= 1, 90, "evaluations")
+            good = dict(app.status)
+            hostile.append(wire.encode("status", status={**good, "evaluations": "many"}))
+            hostile.append(wire.encode("status", status={**good, "cells": good["cells"][:3]}))
+            hostile.append(wire.encode("status", status={**good, "workers": [{"id": "w"}]}))
+            hostile.append(wire.encode("status", status={**good, "last_window": [10_000]}))
+            assert len(hostile[0]) < 40
+            for payload in hostile * 5:
+                rogue.put("evofarm/dash/state", payload)
+            await until(pilot, lambda: app.link.invalid >= len(hostile) * 5, 20, "the hostile messages counted")
+            seen = app.updates
+            await until(pilot, lambda: app.updates > seen + 2, 20, "the real feed going on")
+            assert app.is_running and app.status["evaluations"] >= good["evaluations"]
+            await pilot.press("q")
+
+    try:
+        asyncio.run(scenario())
+    finally:
+        rogue.close()
+    assert not app.is_running
