@@ -23,9 +23,11 @@ MAX_MESSAGE = 1 << 20  # bytes; a 16/10/10 genome is ~6 KB
 MAX_TEXT = 1 << 16  # characters of one string (an experiment's TOML fits)
 MAX_ITEMS = 100_000  # entries of one list or map
 MAX_BATCH = 64  # tasks, results or acknowledgements in one message
+MAX_NAME = 300  # characters of a worker's or host's name (log lines, events and statuses carry them)
 
-# field -> (kind, required). Kinds: str, int, num (finite float or int), bool, map, list, any,
-# and "maps": a list of at most MAX_BATCH maps, each checked against ITEMS[field].
+# field -> (kind, required). Kinds: str, name (a str of 1 to MAX_NAME characters), int, num
+# (finite float or int), bool, map, list, any, and "maps": a list of at most MAX_BATCH maps, each
+# checked against ITEMS[field].
 ITEMS: dict[str, dict[str, tuple[str, bool]]] = {
     "tasks": {"task_id": ("int", True), "lease": ("str", True), "individual": ("int", True), "genome": ("map", True)},
     "results": {
@@ -37,7 +39,7 @@ ITEMS: dict[str, dict[str, tuple[str, bool]]] = {
 }
 SCHEMAS: dict[str, dict[str, tuple[str, bool]]] = {
     # worker -> server, on evofarm/<farm>/task
-    "get_task": {"worker": ("str", True), "host": ("str", True), "wait_s": ("num", False),
+    "get_task": {"worker": ("name", True), "host": ("name", True), "wait_s": ("num", False),
                  "count": ("int", False),  # tasks wanted, 1..MAX_BATCH (default 1)
                  "evaluation": ("int", False)},  # the worker's evaluation version (common/versions.py)
     # server -> worker replies
@@ -47,13 +49,13 @@ SCHEMAS: dict[str, dict[str, tuple[str, bool]]] = {
     "done": {"reason": ("str", True)},
     "error": {"error": ("str", True)},
     # worker -> server, on evofarm/<farm>/result
-    "report": {"worker": ("str", True), "host": ("str", True), "results": ("maps", True),
+    "report": {"worker": ("name", True), "host": ("name", True), "results": ("maps", True),
                "next": ("int", False)},  # tasks wanted in return, 0..MAX_BATCH (default 0)
     "ack": {"acks": ("maps", True)},
     # server -> worker on evofarm/<farm>/ping/<worker>, and its reply
     "ping": {"farm": ("str", True)},
     "pong": {
-        "worker": ("str", True), "host": ("str", True), "task_id": ("int", False), "frame": ("int", True),
+        "worker": ("name", True), "host": ("name", True), "task_id": ("int", False), "frame": ("int", True),
         "farm": ("str", False),
     },
     # anyone -> server
@@ -131,7 +133,7 @@ def _check(msg: Any, deep: bool = True) -> None:
 
 
 _NESTED = frozenset(("map", "list", "any"))  # kinds whose type check does not look inside
-_EXACT = {"str": (str,), "int": (int,), "num": (int, float), "bool": (bool,), "map": (dict,), "list": (list,)}
+_EXACT = {"str": (str,), "name": (str,), "int": (int,), "num": (int, float), "bool": (bool,), "map": (dict,), "list": (list,)}
 
 
 @dataclass(frozen=True)
@@ -141,12 +143,13 @@ class _Shape:
 
     allowed: frozenset
     required: frozenset
-    fields: dict[str, tuple[tuple | None, bool, "_Shape | None"]]
+    fields: dict[str, tuple[tuple | None, bool, "_Shape | None", int | None]]
 
 
 def _shape(schema: dict[str, tuple[str, bool]], extra: tuple = ()) -> _Shape:
     fields = {name: (None if kind == "maps" else _EXACT.get(kind), kind in _NESTED,
-                     _shape(ITEMS[name]) if kind == "maps" else None) for name, (kind, _) in schema.items()}
+                     _shape(ITEMS[name]) if kind == "maps" else None, MAX_NAME if kind == "name" else None)
+              for name, (kind, _) in schema.items()}
     return _Shape(frozenset(schema) | frozenset(extra), frozenset(n for n, (_, req) in schema.items() if req), fields)
 
 
@@ -161,7 +164,7 @@ def _fits(msg: dict[str, Any], shape: _Shape, depth: int | None) -> bool:
         spec = shape.fields.get(name)
         if spec is None:  # "v" and "type", checked before
             continue
-        types, nested, items = spec
+        types, nested, items, longest = spec
         t = type(value)
         if items is not None:
             if t is not list or len(value) > MAX_BATCH:
@@ -171,6 +174,8 @@ def _fits(msg: dict[str, Any], shape: _Shape, depth: int | None) -> bool:
                 if type(item) is not dict or not _fits(item, items, inner):
                     return False
         elif types is not None and t not in types or t is float and not math.isfinite(value):
+            return False
+        elif longest is not None and not 0 < len(value) <= longest:
             return False
         elif nested and depth is not None:
             _check_item(value, depth - 1)
@@ -202,7 +207,8 @@ def _check_fields(where: str, msg: dict[str, Any], schema: dict[str, tuple[str, 
                     raise ValidationError(f"{where}.{name}[{i}]: expected map, got {_describe(item)}")
                 _check_fields(f"{where}.{name}[{i}]", item, items, (), inner)
         elif not _is(field_kind, value):
-            raise ValidationError(f"{where}.{name}: expected {field_kind}, got {_describe(value)}")
+            want = f"a name of 1 to {MAX_NAME} characters" if field_kind == "name" else field_kind
+            raise ValidationError(f"{where}.{name}: expected {want}, got {_describe(value)}")
         elif depth is not None and field_kind in _NESTED:
             _check_item(value, depth - 1)
 
@@ -210,6 +216,8 @@ def _check_fields(where: str, msg: dict[str, Any], schema: dict[str, tuple[str, 
 def _is(kind: str, v: Any) -> bool:
     if kind == "str":
         return isinstance(v, str)
+    if kind == "name":
+        return isinstance(v, str) and 0 < len(v) <= MAX_NAME
     if kind == "int":
         return isinstance(v, int) and not isinstance(v, bool)
     if kind == "num":
@@ -264,8 +272,9 @@ def _check_item(x: Any, depth: int) -> None:
 
 
 def _describe(v: Any) -> str:
-    text = repr(v)
-    return f"{type(v).__name__} {text[:40]}"
+    if isinstance(v, (str, bytes)) and len(v) > 40:  # a 64 Ki-character string is not repeated into the log
+        return f"{type(v).__name__} of {len(v)} characters {repr(v[:40])}..."
+    return f"{type(v).__name__} {repr(v)[:40]}"
 
 
 _SHAPES = {kind: _shape(schema, ("v", "type")) for kind, schema in SCHEMAS.items()}

@@ -637,3 +637,35 @@ def test_workers_of_another_evaluation_version_are_refused(procs, tmp_path):
     finally:
         os.killpg(newer.pid, signal.SIGTERM)
         newer.wait(20)
+
+
+def test_reports_with_huge_names_are_refused_and_status_stays_small(procs, tmp_path):
+    """Twelve reports with 60,000-character worker and host names for an unknown task made the
+    status 2.9 MB, over the wire cap: `evofarm status` then said "no server answered" until a
+    restart, and every such message wrote its names into the log. Names are now bounded at the
+    wire: the reports are refused and counted, the status stays small, the log grows by a
+    bounded line per message."""
+    port = free_port()
+    srv = server(procs, tmp_path, "darwin-e16", "names", port)
+    probe = Probe(port)
+    try:
+        before = len(srv.text())
+        big = "w" * 60_000
+        for i in range(12):
+            report = msgpack.packb({"v": V, "type": "report", "worker": f"{big}{i}", "host": big,
+                                    "results": [dict(RESULT, task_id=10_000 + i)]})
+            (reply,) = probe.raw_get("evofarm/names/result", report)
+            assert wire.decode(reply)["type"] == "error"
+            ask = msgpack.packb({"v": V, "type": "get_task", "worker": f"{big}{i}", "host": "h"})
+            (reply,) = probe.raw_get("evofarm/names/task", ask)
+            assert "a name of 1 to" in wire.decode(reply)["error"]
+        status = probe.status("names")
+        assert status["counters"]["invalid_messages"] >= 24 and status["workers"] == []
+        done = subprocess.run([EVOFARM, "status", "--connect", endpoint(port), "--farm", "names", "--json"],
+                              capture_output=True, text=True, timeout=60)
+        assert done.returncode == 0, done.stderr
+        assert len(done.stdout) < 100_000
+    finally:
+        probe.close()
+    time.sleep(0.5)
+    assert len(srv.text()) - before < 24 * 400, "each refused message logs a bounded line"
