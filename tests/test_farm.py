@@ -669,3 +669,47 @@ def test_reports_with_huge_names_are_refused_and_status_stays_small(procs, tmp_p
         probe.close()
     time.sleep(0.5)
     assert len(srv.text()) - before < 24 * 400, "each refused message logs a bounded line"
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().split(") ")[-1].split()[0]
+    except FileNotFoundError:
+        return False
+    return state != "Z"
+
+
+@pytest.mark.parametrize("router", [False, True], ids=["waiting for a router", "serving"])
+def test_worker_processes_end_when_their_spawner_is_killed(procs, tmp_path, router):
+    """kill -9 of a fleet's spawner left its worker processes running for good, and those waiting
+    for a router ignored SIGTERM (they sit inside the session's open): each now gets SIGTERM when
+    its spawner dies, and the default action ends it while it waits."""
+    port = free_port()
+    if router:
+        srv = server(procs, tmp_path, "darwin-e16", "orphans", port)
+    fleet = workers(procs, tmp_path, port, 2)
+    deadline = time.monotonic() + 30
+    while len(children(fleet.pid)) < 2 and time.monotonic() < deadline:
+        time.sleep(0.2)
+    kids = children(fleet.pid)
+    assert len(kids) == 2
+    if router:
+        deadline = time.monotonic() + 30
+        while fleet.text().count("serving farm orphans") < 2 and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert fleet.text().count("serving farm orphans") == 2
+    else:
+        time.sleep(1.0)  # inside zenoh.open, waiting
+        os.kill(kids[0], signal.SIGTERM)  # a stop while waiting ends the process
+        deadline = time.monotonic() + 5
+        while _alive(kids[0]) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not _alive(kids[0]), "a worker waiting for its router ignored SIGTERM"
+        kids = [k for k in children(fleet.pid) if k != kids[0]] or kids[1:]
+    os.kill(fleet.pid, signal.SIGKILL)
+    deadline = time.monotonic() + 20
+    while any(map(_alive, kids)) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not any(map(_alive, kids)), "worker processes outlived their spawner"
+    if router:
+        assert srv.proc.poll() is None

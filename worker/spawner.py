@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import logging
 import multiprocessing as mp
+import os
 import signal
 import time
 from dataclasses import dataclass
@@ -35,7 +36,6 @@ STOP_WAIT_S = 15.0
 
 def child_main(conn: dict[str, Any], worker_id: str, farm: str | None, once: bool, registered, heartbeat=None) -> None:
     """Entry point of one worker process (spawned: a fresh interpreter)."""
-    import os
     import sys
 
     from evofarm.logs import setup_logging
@@ -47,19 +47,27 @@ def child_main(conn: dict[str, Any], worker_id: str, farm: str | None, once: boo
     setup_logging(conn.get("log_level", "INFO"))
     # PyBullet's C code prints engine warnings on stdout; a worker's stdout carries nothing of ours.
     os.dup2(os.open(os.devnull, os.O_WRONLY), 1)
+    _die_with_parent(conn.get("spawner_pid"))
     worker = session = None
+    asked = []
 
     def stop(signum, frame):
+        asked.append(signum)
         if worker is not None:
             worker.stopping = True
 
-    signal.signal(signal.SIGTERM, stop)  # (while the session waits for its router, a stop ends the process)
-    signal.signal(signal.SIGINT, stop)
+    # While the session waits for its router, zenoh.open does not return to Python, so no handler
+    # of ours could run: the default action stops the process (it holds nothing yet).
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
     status = 1
     try:
         session = open_session(_child_config(conn), "worker", wait_notice_s=None)  # the spawner says it once for all
+        signal.signal(signal.SIGTERM, stop)  # from now on a stop hands the tasks back first
+        signal.signal(signal.SIGINT, stop)
         worker = Worker(session, worker_id, farm, once, ack_log=conn.get("ack_log"), prefetch=conn.get("prefetch", 1),
                         heartbeat=heartbeat)
+        worker.stopping = bool(asked)
         status = worker.run(registered=registered.set)
     except Exception as err:
         log.error("worker %s stopped: %s", worker_id, err)
@@ -70,6 +78,21 @@ def child_main(conn: dict[str, Any], worker_id: str, farm: str | None, once: boo
             session.close()  # without it the interpreter hangs at exit (zenoh-notes.md)
     sys.stdout.flush()
     os._exit(status)
+
+
+def _die_with_parent(spawner_pid: int | None) -> None:
+    """A worker process gets SIGTERM when its spawner dies (killed with -9 too): Linux's parent-death
+    signal. If the spawner is gone already, the process ends here."""
+    import ctypes
+    import sys
+
+    if sys.platform.startswith("linux"):
+        try:
+            ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGTERM), 0, 0, 0)  # PR_SET_PDEATHSIG = 1
+        except (OSError, AttributeError):
+            pass
+    if spawner_pid is not None and os.getppid() != spawner_pid:
+        os._exit(1)
 
 
 def _child_config(conn: dict[str, Any]) -> zenoh.Config:
@@ -120,7 +143,8 @@ class Spawner:
         slot.beat_seen, slot.still_s = 0, 0.0
         wid = f"{self.id_prefix}-{slot.index}"
         slot.proc = self.ctx.Process(target=child_main, name=f"evofarm-worker-{slot.index}",
-                                     args=(self.conn, wid, self.farm, self.once, slot.registered, slot.heartbeat))
+                                     args=({**self.conn, "spawner_pid": os.getpid()}, wid, self.farm, self.once,
+                                           slot.registered, slot.heartbeat))
         slot.proc.start()
         slot.started = time.monotonic()
 
