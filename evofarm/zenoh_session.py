@@ -81,10 +81,21 @@ def make_config(mode: str, connect: list[str] | None = None, listen: list[str] |
     for key, endpoints in (("connect/endpoints", connect), ("listen/endpoints", listen)):
         if endpoints:
             for ep in endpoints:
-                if "/" not in ep:
-                    raise ConfigError("--" + key.split("/")[0], ep, "an endpoint such as tcp/HOST:PORT or tls/HOST:PORT")
+                _check_endpoint("--" + key.split("/")[0], ep)
             conf.insert_json5(key, json.dumps(list(endpoints)))
     return conf
+
+
+def _check_endpoint(flag: str, ep: str) -> None:
+    """An endpoint of a flag: PROTO/HOST:PORT with a port from 1 to 65535 (a file's are Zenoh's to check)."""
+    allowed = "an endpoint such as tcp/HOST:PORT or tls/HOST:PORT, the port from 1 to 65535"
+    proto, _, address = ep.partition("/")
+    if not proto or not address:
+        raise ConfigError(flag, ep, allowed)
+    if proto in ("tcp", "udp", "tls", "quic", "ws"):  # the ones with ports (unix sockets have none)
+        port = address.rpartition(":")[2].split("#")[0].split("?")[0] if ":" in address else ""
+        if not port.isdigit() or not 1 <= int(port) <= 65535:
+            raise ConfigError(flag, ep, allowed)
 
 
 def endpoints_of(conf: zenoh.Config, what: str) -> list[str]:
@@ -133,7 +144,9 @@ def open_session(conf: zenoh.Config, what: str, wait_notice_s: float | None = WA
         reason = zenoh_reason(err)
         kind = EvofarmError
         if "Address already in use" in reason:  # mostly another farm's server, or a router, already there
-            reason += " (another server or router listens there: give this one another port with --listen, or --connect to it)"
+            where = ", ".join(endpoints_of(conf, "listen")) or "the configured endpoints"
+            raise ConfigError("--listen", where, "a free port: another server or router listens there (give this one "
+                              "another port with --listen, or --connect to it); Zenoh: " + reason) from None
         elif "Unable to connect to any of" in reason:  # a client that does not wait (status, control, dashboard)
             reason, kind = _unreachable(conf), RouterUnreachable
         raise kind(f"cannot open the {what}'s Zenoh session: {reason}") from None

@@ -589,8 +589,8 @@ def test_a_port_in_use_is_one_line_and_leaves_no_run_directory(procs, tmp_path):
     router.wait_for("router listening")
     done = subprocess.run([EVOFARM, "server", "darwin-e16", "--listen", endpoint(port), "--run-dir", str(tmp_path / "r")],
                           capture_output=True, text=True, timeout=60, stdin=subprocess.DEVNULL)
-    assert done.returncode == 1 and "Address already in use" in done.stderr and "--listen" in done.stderr
-    assert done.stderr.count("\n") == 1 and "Traceback" not in done.stderr
+    assert done.returncode == 2 and "Address already in use" in done.stderr and "--listen" in done.stderr
+    assert "a free port" in done.stderr and done.stderr.count("\n") == 1 and "Traceback" not in done.stderr
     assert ".rs:" not in done.stderr, "Zenoh's source locations tell a user nothing"
     assert not (tmp_path / "r").exists(), "a run directory that holds no run would block the next start"
 
@@ -713,3 +713,17 @@ def test_worker_processes_end_when_their_spawner_is_killed(procs, tmp_path, rout
     assert not any(map(_alive, kids)), "worker processes outlived their spawner"
     if router:
         assert srv.proc.poll() is None
+
+
+@pytest.mark.parametrize("args", [
+    ["router", "--listen", "tcp/127.0.0.1:99999"], ["server", "darwin-e16", "--listen", "tcp/127.0.0.1:0x10"],
+    ["status", "--connect", "tcp/127.0.0.1"], ["worker", "--connect", "tcp/127.0.0.1:-3"],
+    ["control", "pause", "--connect", "127.0.0.1:7447", "--token", "t"],
+])
+def test_a_bad_port_is_a_usage_mistake(args, tmp_path):
+    """A bad port number exited 1 ("invalid port value" from Zenoh) while other usage mistakes
+    exit 2; it is now said like them, before any session opens."""
+    done = subprocess.run([EVOFARM, *args], capture_output=True, text=True, timeout=30, stdin=subprocess.DEVNULL,
+                          cwd=tmp_path)
+    assert done.returncode == 2, done.stderr
+    assert "the port from 1 to 65535" in done.stderr and done.stderr.count("\n") == 1
