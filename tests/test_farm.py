@@ -465,7 +465,17 @@ def test_a_genome_that_breaks_the_simulation_is_retried_then_marked_failed(procs
         tau = [1e-300, 2e-300]
     """)
     srv = server(procs, tmp_path, exp, "boom", port, "--max-evaluations", "6")
+    # Paused until both workers have asked: a retry goes to another worker only if the server
+    # knows one (a worker that joins after the failures would find them all made on the first).
+    control = [EVOFARM, "control", "--connect", endpoint(port), "--farm", "boom", "--run-dir", str(tmp_path / "boom")]
+    assert subprocess.run([*control, "pause"], capture_output=True, timeout=30).returncode == 0
     workers(procs, tmp_path, port, 2)
+    probe = Probe(port)
+    try:
+        probe.wait_status("boom", lambda s: len(s["workers"]) == 2, timeout=30, what="both workers asking")
+    finally:
+        probe.close()
+    assert subprocess.run([*control, "resume"], capture_output=True, timeout=30).returncode == 0
     assert srv.wait(120) == 0
     events = (tmp_path / "boom" / "events.log").read_text()
     failed = re.findall(r"individual (\d+) marked failed after 3 attempts", events)
@@ -510,6 +520,31 @@ def test_one_worker_serves_two_busy_farms_in_turn(procs, tmp_path):
         assert all(st["finished"] is None for st in later.values())
     finally:
         probe.close()
+
+
+def test_a_busy_fleet_picks_up_a_farm_that_starts_later_and_drops_one_that_vanishes(procs, tmp_path):
+    """A fleet serving one farm with work never looked for others: a farm started 5 s after it
+    got no worker in 65 s. Farms come and go by their servers' liveliness tokens now: the new one
+    is served within seconds, and one that goes (killed) is no longer asked."""
+    port = free_port()
+    router = Proc(["router", "--listen", endpoint(port)], tmp_path, "router")
+    procs.append(router)
+    router.wait_for("router listening")
+    first = server(procs, tmp_path, "darwin-e16", "early", port, "--max-evaluations", "100000", connect=True, name="early")
+    fleet = workers(procs, tmp_path, port, 1)
+    probe = Probe(port)
+    try:
+        probe.wait_status("early", lambda s: s["evaluations"] >= 20, timeout=60, what="the first farm served")
+        time.sleep(5.0)
+        server(procs, tmp_path, "darwin-e16", "late", port, "--max-evaluations", "100000", connect=True, name="late")
+        probe.wait_status("late", lambda s: s["evaluations"] >= 10, timeout=20, what="the late farm served")
+        first.kill()
+        time.sleep(1.0)
+        served = probe.status("late")["evaluations"]
+        probe.wait_status("late", lambda s: s["evaluations"] >= served + 100, timeout=30, what="the late farm alone")
+    finally:
+        probe.close()
+    assert "Traceback" not in fleet.text()
 
 
 def test_sigterm_hands_the_task_back(procs, tmp_path):
@@ -727,3 +762,15 @@ def test_a_bad_port_is_a_usage_mistake(args, tmp_path):
                           cwd=tmp_path)
     assert done.returncode == 2, done.stderr
     assert "the port from 1 to 65535" in done.stderr and done.stderr.count("\n") == 1
+
+
+def test_a_worker_for_a_farm_that_is_not_there_says_so_and_once_gives_up(procs, tmp_path):
+    """`evofarm worker --farm nosuchfarm --once` waited forever in silence."""
+    port = free_port()
+    router = Proc(["router", "--listen", endpoint(port)], tmp_path, "router")
+    procs.append(router)
+    router.wait_for("router listening")
+    fleet = workers(procs, tmp_path, port, 1, "--farm", "nosuchfarm", "--once")
+    fleet.wait_for("farm nosuchfarm is not on the router yet: waiting for it (with --once, 15 s)", timeout=20)
+    assert fleet.wait(40) == 0
+    assert "giving up (--once)" in fleet.text() and "serving farm nosuchfarm" not in fleet.text()

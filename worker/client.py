@@ -33,7 +33,8 @@ log = logging.getLogger("evofarm.worker")
 
 GET_TIMEOUT_S = 10.0  # above the server's longest long poll
 REPORT_GIVE_UP_S = 600.0
-FARM_GONE_S = 15.0  # with --once, a farm gone from the router this long counts as over
+FARM_GONE_S = 15.0  # with --once, a farm gone from the router this long counts as over (or never seen: given up)
+FARM_MISSING_S = 3.0  # no farm to serve this long after the start is said, once
 FARM_TURN_S = 2.0  # serving several farms, a worker takes tasks from one for this long, then the next
 STOP_REPORT_S = 10.0  # a stopping worker waits this long for its last acknowledgements
 BATCH_S = 0.1  # a report carries about this much evaluation time (see batch_size)
@@ -82,6 +83,12 @@ class Worker:
         self._turn = 0
         # With --farm, only that farm's keys (an access-control list may allow no others).
         self._pinger = session.declare_queryable(f"evofarm/{farm or '*'}/ping/{worker_id}", self._on_ping)
+        # The farms on the router, kept by their servers' liveliness tokens (a PUT when one comes or
+        # is back after a router restart, a DELETE when it goes), so that a worker busy with one
+        # farm still sees others arrive and its own vanish.
+        self.present: set[str] = set()
+        self._presence = session.liveliness().declare_subscriber(
+            f"evofarm/{farm or '*'}/server", self._on_presence, history=True)
 
     # ---- liveness --------------------------------------------------------------------------
 
@@ -99,6 +106,14 @@ class Worker:
         finally:
             query.drop()
 
+    def _on_presence(self, sample: zenoh.Sample) -> None:
+        """Runs on a Zenoh thread: a farm's server came or went."""
+        farm = str(sample.key_expr).split("/")[1]
+        if sample.kind == zenoh.SampleKind.PUT:
+            self.present.add(farm)
+        else:
+            self.present.discard(farm)
+
     def _join(self, farm: str) -> None:
         if farm not in self.tokens:
             self.tokens[farm] = self.session.liveliness().declare_token(f"evofarm/{farm}/alive/{self.id}")
@@ -107,6 +122,7 @@ class Worker:
         for token in self.tokens.values():
             token.undeclare()
         self._pinger.undeclare()
+        self._presence.undeclare()
         for ev in self.evaluators.values():
             ev.close()
 
@@ -114,19 +130,10 @@ class Worker:
 
     def farms(self) -> list[str]:
         """Farms to serve now, in the order to visit them."""
-        if self.only_farm:
-            found = [self.only_farm]
-        else:
-            found = []
-            try:
-                for reply in self.session.liveliness().get("evofarm/*/server", timeout=1.0):
-                    if reply.ok is not None:
-                        found.append(str(reply.ok.key_expr).split("/")[1])
-            except Exception as err:
-                log.debug("discovery failed: %s", err)
-            found = sorted(set(found))
-            now = time.monotonic()
-            self.farm_last_seen.update((f, now) for f in found)
+        present = set(self.present)  # a copy: the Zenoh thread changes it
+        found = sorted(present) if not self.only_farm else [self.only_farm] if self.only_farm in present else []
+        now = time.monotonic()
+        self.farm_last_seen.update((f, now) for f in found)
         for farm in found:
             if farm not in self.seen_farms:  # the line that says this process has found work
                 log.info("worker %s: serving farm %s", self.id, farm)
@@ -147,9 +154,19 @@ class Worker:
         """Serves until stopped (or, with ``once``, until its farms are done). Returns an exit status."""
         if registered is not None:
             registered()
-        idle_since = time.monotonic()
+        idle_since = started = time.monotonic()
+        said_missing = False
         while not self.stopping:
             farms = self.farms()
+            if not self.seen_farms and time.monotonic() - started > FARM_MISSING_S:
+                what = f"farm {self.only_farm} is not" if self.only_farm else "no farm is"
+                if self.once and self.only_farm and time.monotonic() - started > FARM_GONE_S:
+                    log.warning("worker %s: %s on the router after %.0f s: giving up (--once)", self.id, what, FARM_GONE_S)
+                    return 0
+                if not said_missing:
+                    log.warning("worker %s: %s on the router yet: waiting for it%s", self.id, what,
+                                f" (with --once, {FARM_GONE_S:.0f} s)" if self.once and self.only_farm else "")
+                    said_missing = True
             if self.once and self._all_done():
                 log.info("worker %s: nothing left to serve (finished: %s; refused for their evaluation version: %s), "
                          "exiting", self.id, ", ".join(sorted(self.done_farms)) or "none",
@@ -169,7 +186,7 @@ class Worker:
                 if answer is None:
                     continue
                 if answer["type"] == "tasks":
-                    self._work(farm, answer, None if len(farms) == 1 else FARM_TURN_S)
+                    self._work(farm, answer, None if len(farms) == 1 else FARM_TURN_S, set(farms))
                     worked = True
                 elif answer["type"] == "done":
                     log.info("worker %s: farm %s is done (%s)", self.id, farm, answer["reason"])
@@ -227,9 +244,11 @@ class Worker:
         (no more than the server's cap, its share of the grid for this worker)."""
         return min(self._batch() + self.prefetch, self._cap)
 
-    def _work(self, farm: str, first: dict[str, Any], turn_s: float | None = None) -> None:
+    def _work(self, farm: str, first: dict[str, Any], turn_s: float | None = None,
+              farms: set[str] | None = None) -> None:
         """Evaluates tasks of one farm while the server keeps sending them (with several farms
-        to serve, for ``turn_s``: then it asks for no more and finishes what it holds).
+        to serve, for ``turn_s``: then it asks for no more and finishes what it holds). The turn
+        ends too when the farms on the router are no longer ``farms`` (one came, or this one went).
 
         Results go back in batches (`_batch`); each report asks for as many tasks as keep
         `_hold()` in hand, so while the worker evaluates what it holds the next ones are on
@@ -251,7 +270,9 @@ class Worker:
                 done.append(self._evaluate(farm, *ready.popleft()))
                 continue
             if done and (len(done) >= self._batch() or not waiting):  # full, or no more tasks coming: report
-                over = self.stopping or (turn_ends is not None and time.monotonic() > turn_ends)
+                over = (self.stopping or (turn_ends is not None and time.monotonic() > turn_ends)
+                        or (farms is not None and not self.only_farm
+                            and set(self.present) - self.done_farms - self.refused_farms != farms))
                 want = 0 if over else max(0, self._hold() - len(ready) - owed)
                 pending = self._report(farm, done, want)
                 done = []
