@@ -28,8 +28,39 @@ from evofarm.common.genome import pack_values
 from .selection.grid_tournament import GridTournament, ProgressRow, TellOutcome, TournamentRecord
 from .stop import StopCondition
 
+EVENT_BURST = 5  # lines of one kind a client can cause at will, shown per minute (then summarised)
+BURST_WINDOW_S = 60.0
 RECENT_EVENTS = 200  # events the status carries (the run directory's events.log has them all)
 HISTORY_POINTS = 400  # points of the progress curve the status carries (evenly thinned)
+
+
+class Bursts:
+    """Holds lines of a kind to `EVENT_BURST` a minute: `allow` says whether to show one, and
+    counts those it holds back; `overdue` gives, once a kind's minute is over, how many were held
+    (so a flood of forged or invalid messages writes a few lines, not one per message)."""
+
+    def __init__(self, burst: int = EVENT_BURST, window_s: float = BURST_WINDOW_S):
+        self.burst, self.window_s = burst, window_s
+        self._kinds: dict[str, list] = {}  # kind -> [window start, shown, held]
+
+    def allow(self, kind: str, now: float) -> bool:
+        entry = self._kinds.get(kind)
+        if entry is None or now - entry[0] >= self.window_s:
+            entry = self._kinds[kind] = [now, 0, entry[2] if entry else 0]
+        if entry[1] >= self.burst:
+            entry[2] += 1
+            return False
+        entry[1] += 1
+        return True
+
+    def overdue(self, now: float) -> list[tuple[str, int]]:
+        out = []
+        for kind, entry in list(self._kinds.items()):
+            if now - entry[0] >= self.window_s:
+                del self._kinds[kind]
+                if entry[2]:
+                    out.append((kind, entry[2]))
+        return out
 
 
 class LeaseTokens:
@@ -128,6 +159,7 @@ class Scheduler:
     _held: dict[str, dict[int, None]] = field(default_factory=dict)  # task ids each worker holds, oldest first
     _cap: tuple[float, int] = (float("-inf"), 2)  # (when computed, tasks a worker may hold)
     _tokens: LeaseTokens = field(default_factory=LeaseTokens)
+    _bursts: Bursts = field(default_factory=lambda: Bursts())
 
     # ---- workers ---------------------------------------------------------------------------
 
@@ -143,10 +175,19 @@ class Scheduler:
         info.host = host
         return info
 
-    def event(self, now: float, text: str) -> None:
+    def event(self, now: float, text: str, kind: str | None = None) -> None:
+        """Records an event (the log, events.log, the dashboards). Events of a ``kind`` that a
+        client can make at will (forged reports) are held to a few a minute (`Bursts`)."""
+        if kind is not None and not self._bursts.allow(kind, now):
+            return
         self.events.append((now, text))
         self.event_count += 1
         self.recent_events.append((self.event_count, time.time(), text))
+
+    def summarise(self, now: float) -> None:
+        """Says how many events of each kind whose minute is over were not shown."""
+        for kind, held in self._bursts.overdue(now):
+            self.event(now, f"{held} more {kind} event(s) in the last {BURST_WINDOW_S:.0f} s not shown")
 
     # ---- controls (the dashboard's keys, `evofarm control`) ------------------------------
 
@@ -247,7 +288,7 @@ class Scheduler:
             return ReportOutcome("unknown")
         if lease.worker != worker or not secrets.compare_digest(lease.token, msg["lease"]):
             self.counters["forged_results"] += 1
-            self.event(now, f"forged report for task {task_id} from {worker} ignored")
+            self.event(now, f"forged report for task {task_id} from {worker} ignored", kind="forged report")
             return ReportOutcome("forged")
         del self.leases[task_id]
         held = self._held[worker]

@@ -32,7 +32,7 @@ from evofarm.common.experiment import Experiment
 from evofarm.common import versions, wire
 
 from .run_store import RunStore, encode_checkpoint, individual_record
-from .scheduler import ReportOutcome, Scheduler, Task
+from .scheduler import BURST_WINDOW_S, Bursts, ReportOutcome, Scheduler, Task
 
 log = logging.getLogger("evofarm.server")
 
@@ -113,6 +113,7 @@ class FarmService:
         self._entities: list[Any] = []
         self._last_ping = 0.0
         self._last_deadline_check = 0.0
+        self._invalid_said = Bursts()  # a flood of invalid messages: a few log lines a minute
         self._pings: list = []  # reply channels of the pings in flight, read on the periodic tick
         self._checkpoint_writer = ThreadPoolExecutor(1, thread_name_prefix="checkpoint")
         self._checkpointing: tuple[int, Future] | None = None  # (tournaments, its write) not yet landed
@@ -280,7 +281,8 @@ class FarmService:
                 keep = bool(getattr(self, f"_on_{kind}")(item, now))
         except ValidationError as err:
             self.scheduler.counters["invalid_messages"] += 1
-            log.warning("invalid %s message ignored: %s", kind, err)
+            if self._invalid_said.allow(kind, now):
+                log.warning("invalid %s message ignored: %s", kind, err)
             if is_query:
                 self._reply(item, "error", error=str(err))
         except Exception:  # a bug, not a message's fault: log it, keep serving
@@ -433,6 +435,9 @@ class FarmService:
             self._ping_all(now)
             if self.scheduler.expire(now):
                 self._serve_waiting(now)
+            self.scheduler.summarise(now)
+            for kind, held in self._invalid_said.overdue(now):
+                log.warning("%d more invalid %s message(s) ignored in the last %.0f s", held, kind, BURST_WINDOW_S)
         if now - self._last_best_write >= self.settings.best_interval_s:
             self._write_best(now)
         if now - self._last_feed >= self.settings.feed_interval_s:

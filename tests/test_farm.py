@@ -774,3 +774,35 @@ def test_a_worker_for_a_farm_that_is_not_there_says_so_and_once_gives_up(procs, 
     fleet.wait_for("farm nosuchfarm is not on the router yet: waiting for it (with --once, 15 s)", timeout=20)
     assert fleet.wait(40) == 0
     assert "giving up (--once)" in fleet.text() and "serving farm nosuchfarm" not in fleet.text()
+
+
+def test_a_flood_of_forged_reports_writes_a_few_lines_not_one_per_result(procs, tmp_path):
+    """A forged result logged an event carrying the sender's name, up to 64 per message: 10
+    messages of ~0.7 MB wrote 8.9 MB to events.log and as much to the server log. Now names are
+    bounded and events a client can make at will are held to a few a minute, then summarised;
+    every forged result is still counted."""
+    port = free_port()
+    exp = experiment_file(tmp_path, "slow", SLOW.format(timeout=60))
+    srv = server(procs, tmp_path, exp, "flood", port)
+    workers(procs, tmp_path, port, 1)
+    probe = Probe(port)
+    name = "intruder-" + "x" * 280
+    try:
+        held = probe.wait_status("flood", lambda s: s["workers"] and s["workers"][0]["task_id"] is not None,
+                                 timeout=60, what="a task in evaluation")["workers"][0]["task_id"]
+        before = len(srv.text())
+        for _ in range(100):
+            forged = wire.encode("report", worker=name, host="h" * 300, results=[
+                {"task_id": held, "lease": "0" * 16, "outcome": "result", "fitness": 1e9}] * 64)
+            probe.raw_get("evofarm/flood/result", forged)
+            probe.raw_get("evofarm/flood/task", b"garbage" * 100)
+        status = probe.status("flood")
+        assert status["counters"]["forged_results"] == 100 * 64
+        assert status["counters"]["invalid_messages"] >= 100
+        assert status["best"] is None or status["best"]["fitness"] < 1e9
+    finally:
+        probe.close()
+    events = (tmp_path / "flood" / "events.log").read_text()
+    assert events.count("forged report") <= 5 and len(events) < 20_000, len(events)
+    grown = srv.text()[before:]
+    assert grown.count("invalid task message ignored") <= 5 and len(grown) < 20_000, len(grown)

@@ -247,3 +247,18 @@ def test_a_closed_session_revokes_every_lease_of_that_worker_only():
     s.worker_gone("a", 1.0)
     assert set(s.leases) == {b1.task_id}
     assert s.request("b", "h", 1.5).individual in (a1.individual, a2.individual), "requeued first"
+
+
+def test_forged_reports_are_counted_each_but_shown_a_few_a_minute_then_summarised():
+    s = make()
+    t = s.request("a", "h", 0.0)
+    for i in range(40):
+        assert s.report(dict(result(t), worker="intruder"), 1.0 + i * 0.01).status == "forged"
+    shown = [text for _, text in s.events if "forged report" in text]
+    assert len(shown) == 5 and s.counters["forged_results"] == 40
+    s.summarise(30.0)  # the minute is not over
+    assert not any("more forged report" in text for _, text in s.events)
+    s.summarise(61.5)
+    assert any(text == "35 more forged report event(s) in the last 60 s not shown" for _, text in s.events)
+    assert s.report(dict(result(t), worker="intruder"), 62.0).status == "forged"  # a new minute shows again
+    assert sum("forged report for task" in text for _, text in s.events) == 6
