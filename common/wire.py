@@ -303,7 +303,9 @@ STATUS: dict[str, Any] = {
     "event_count": "int",
     "counters": "map",
 }
-STATUS_OPTIONAL = {"server_session": "str"}  # the server adds it to the feed and the reply
+# The server adds these to the feed and the reply: its session (events are numbered per
+# session), and why its journal cannot be written (None while it can).
+STATUS_OPTIONAL = {"server_session": "str", "journal_error": ("?", "str")}
 
 
 def check_status(status: Any) -> None:

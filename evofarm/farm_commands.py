@@ -356,6 +356,8 @@ def _format_status(s: dict[str, Any]) -> str:
         f"in flight {s['in_flight']}  best {best_text}",
         f"workers ({len(s['workers'])}):",
     ]
+    if s.get("journal_error"):
+        lines.insert(1, f"JOURNAL CANNOT BE WRITTEN: {s['journal_error']} (no work handed out, nothing acknowledged)")
     for w in s["workers"]:
         pong = "-" if w["last_pong_s"] is None else f"{w['last_pong_s']:.1f} s"
         lines.append(f"  {w['id']:<30} {w['host']:<16} {w['state']:<10} evaluations {w['evaluations']:<6} "

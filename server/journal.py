@@ -19,6 +19,8 @@ from typing import Any, Iterator
 
 import msgpack
 
+from evofarm.common.errors import EvofarmError
+
 HEADER = struct.Struct(">II")
 MAX_RECORD = 1 << 24
 
@@ -71,6 +73,14 @@ def read(path: Path) -> ReadResult:
     return ReadResult(records, good, len(data) - good, problem)
 
 
+RETRY_FIRST_S = 0.1  # a failed write is tried again after this, doubling up to RETRY_MAX_S
+RETRY_MAX_S = 5.0
+
+
+class JournalError(EvofarmError):
+    """The journal's records cannot be written now (disk full, an I/O error)."""
+
+
 class Journal:
     """An open journal: `append` buffers records, a sync makes them durable.
 
@@ -94,7 +104,11 @@ class Journal:
                 f.truncate(found.good_bytes)
                 f.flush()
                 os.fsync(f.fileno())
-        self._file = open(self.path, "ab")
+        # Unbuffered: after a failed write nothing of it stays in a buffer to be written later.
+        self._fd = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+        self._size = os.fstat(self._fd).st_size  # bytes on disk, fsynced
+        self.error: str | None = None  # why the last write failed (disk full, ...); None while it works
+        self.failures = 0  # failed writes, for the log and the status
         self._pending: list[bytes] = []
         self.count = len(found.records)  # records appended (durable or not)
         self.durable = self.count  # records on disk
@@ -129,19 +143,36 @@ class Journal:
     def dirty(self) -> bool:
         return self.durable < self.count
 
-    def _write_pending(self) -> None:
-        """Writes and fsyncs what is buffered now (called with no lock held)."""
+    def _write_pending(self) -> bool:
+        """Writes and fsyncs what is buffered now (called with no lock held). A write that fails
+        (disk full, an I/O error) is cut off the file and its records go back to the front of the
+        buffer, to be written again: returns False, with `error` saying why."""
         with self._cond:
             chunk, upto = b"".join(self._pending), self.count
             self._pending.clear()
         if chunk:
-            self._file.write(chunk)
-            self._file.flush()
-            os.fsync(self._file.fileno())
+            try:
+                view = memoryview(chunk)
+                while view:
+                    view = view[os.write(self._fd, view):]
+                os.fsync(self._fd)
+            except OSError as err:
+                try:
+                    os.ftruncate(self._fd, self._size)  # what part of it reached the file counts for nothing
+                except OSError:
+                    pass  # a torn tail is cut at the next open
+                with self._cond:
+                    self._pending.insert(0, chunk)
+                    self.error, self.failures = f"{err.strerror or err} ({self.path})", self.failures + 1
+                    self._cond.notify_all()
+                return False
+            self._size += len(chunk)
             self.syncs += 1
         with self._cond:
             self.durable = max(self.durable, upto)
+            self.error = None
             self._cond.notify_all()
+        return True
 
     def start_syncing(self, on_durable=None, window_s: float = 0.0) -> None:
         """Starts the syncing thread. With ``window_s``, an fsync waits that long after the
@@ -152,37 +183,59 @@ class Journal:
         self._thread.start()
 
     def _run(self) -> None:
+        backoff = 0.0
         while True:
             with self._cond:
                 while not self._pending and not self._closing:
                     self._cond.wait()
-                if self._closing and not self._pending:
+                if self._closing and (not self._pending or self.error):
                     return
-                if self._window > 0.0:
+                if backoff:  # the last write failed: try again later (space may come back)
+                    self._cond.wait_for(lambda: self._closing, backoff)
+                elif self._window > 0.0:
                     self._cond.wait_for(lambda: self._urgent or self._closing, self._window)
                 self._urgent = False
-            self._write_pending()
+            ok = self._write_pending()
+            backoff = 0.0 if ok else min(RETRY_MAX_S, max(RETRY_FIRST_S, 2 * backoff))
             if self.on_durable is not None:
                 self.on_durable()
 
     def sync(self) -> None:
-        """Returns once every record appended so far is on disk."""
+        """Returns once every record appended so far is on disk.
+
+        Raises:
+            JournalError: the records cannot be written now (`error` says why); they stay
+                buffered, and the syncing thread keeps trying.
+        """
         if self._thread is None:
-            self._write_pending()
+            if not self._write_pending():
+                raise JournalError(self.error)
             return
         with self._cond:
             target = self.count
             self._urgent = True
             self._cond.notify_all()
             while self.durable < target:
+                if self.error is not None:
+                    raise JournalError(self.error)
                 self._cond.wait(1.0)
 
+    @property
+    def unwritten(self) -> int:
+        """Records appended but not on disk."""
+        return self.count - self.durable
+
     def close(self) -> None:
-        self.sync()
+        """Writes what is buffered and closes; what cannot be written then is left out (said by
+        the caller: `unwritten`), the file ending at its last good record."""
+        try:
+            self.sync()
+        except JournalError:
+            pass
         if self._thread is not None:
             with self._cond:
                 self._closing = True
                 self._cond.notify_all()
             self._thread.join(5)
             self._thread = None
-        self._file.close()
+        os.close(self._fd)

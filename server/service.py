@@ -31,6 +31,7 @@ from evofarm.common.errors import ValidationError
 from evofarm.common.experiment import Experiment
 from evofarm.common import versions, wire
 
+from .journal import JournalError
 from .run_store import RunStore, encode_checkpoint, individual_record
 from .scheduler import BURST_WINDOW_S, Bursts, ReportOutcome, Scheduler, Task
 
@@ -113,6 +114,9 @@ class FarmService:
         self._entities: list[Any] = []
         self._last_ping = 0.0
         self._last_deadline_check = 0.0
+        self._journal_failing: float | None = None  # since when the journal cannot be written
+        self._store_said = Bursts()  # run-directory files that could not be written, said a few times a minute
+        self._unwritten_events: list[str] = []  # events.log lines waiting for room on the disk
         self._invalid_said = Bursts()  # a flood of invalid messages: a few log lines a minute
         self._pings: list = []  # reply channels of the pings in flight, read on the periodic tick
         self._checkpoint_writer = ThreadPoolExecutor(1, thread_name_prefix="checkpoint")
@@ -172,7 +176,11 @@ class FarmService:
         """Writes the whole state (after the journal it refers to is on disk): encoded here,
         compressed and written by the checkpoint thread (``wait``: this one waits for it). One
         write at a time, in order. Returns, when waiting, why it was not written (else None)."""
-        self.journal.sync()
+        try:
+            self.journal.sync()
+        except JournalError as err:  # a checkpoint may only refer to records on disk
+            self._last_checkpoint_at = now
+            return f"checkpoint not written: the journal cannot be written ({err})"
         s = self.scheduler
         encoded = encode_checkpoint({
             "journal_records": self.journal.count,
@@ -210,7 +218,12 @@ class FarmService:
         """Makes everything durable, writes a final checkpoint and leaves the key space."""
         now = self.clock()
         self._journal_told()
-        self.journal.sync()
+        try:
+            self.journal.sync()
+        except JournalError as err:
+            log.error("%d journal record(s) could not be written (%s): their results were not acknowledged, so "
+                      "their workers still hold them; start the server again on its run directory once the disk "
+                      "has room", self.journal.unwritten, err)
         self._make_durable(now)
         appended = self.journal.count - self._journal_at_start
         self.scheduler.event(now, f"journal: {appended} records in {self.journal.syncs} fsyncs this session")
@@ -313,6 +326,8 @@ class FarmService:
         """Up to ``count`` tasks for a worker (as many as are pending now and its share allows),
         or "none" or "done"."""
         tasks: list[Task] = []
+        if self.journal.error is not None:  # nothing new while results cannot be made durable
+            return "none"
         count = min(count, self.scheduler.allowance(worker, now))
         if count <= 0:
             return "done" if self.scheduler.finished else "none"
@@ -382,6 +397,7 @@ class FarmService:
     def _status(self, now: float, events_after: int = 0) -> dict[str, Any]:
         status = self.scheduler.status(now, self.farm, self.experiment.source, events_after)
         status["server_session"] = self.session_id  # events are numbered per server session
+        status["journal_error"] = self.journal.error  # while set: no work handed out, nothing acknowledged
         return status
 
     def _on_status(self, query: zenoh.Query, now: float) -> None:
@@ -429,7 +445,22 @@ class FarmService:
 
     # ---- periodic work ---------------------------------------------------------------------
 
+    def _watch_journal(self, now: float) -> None:
+        """Says once when the journal stops being writable and once when it writes again."""
+        error = self.journal.error
+        if (error is None) == (self._journal_failing is None):
+            return
+        if error is not None:
+            self.scheduler.counters["journal_failures"] += 1
+            self.scheduler.event(now, f"journal cannot be written: {error}; no work is handed out and no result "
+                                      "acknowledged until it can (its records are kept and tried again)")
+        else:
+            self.scheduler.event(now, f"journal written again after {now - self._journal_failing:.0f} s; work goes on")
+        self._journal_failing = None if error is None else now
+        self._flush_events()
+
     def _periodic(self, now: float) -> None:
+        self._watch_journal(now)
         if now - self._last_ping >= self.settings.ping_interval_s:
             self._last_ping = now
             self._ping_all(now)
@@ -529,18 +560,30 @@ class FarmService:
         if tell is None:
             return
         s = self.scheduler
-        for row in tell.progress:
-            self.store.progress(row, s.elapsed(now))
+        for row in tell.progress:  # a row not written is written again by a resume (from the journal)
+            self._write("stats.csv", self.store.progress, row, s.elapsed(now))
         if tell.new_best and s.strategy.best is not None:
             self._best_record = individual_record(s.strategy.best, s.strategy.tournaments, s.strategy.evaluations)
-            self.store.new_best(self._best_record)
+            self._write("bests.jsonl", self.store.new_best, self._best_record)
+
+    def _write(self, what: str, write: Callable[..., Any], *args: Any) -> bool:
+        """A run-directory file other than the journal: one that cannot be written (disk full)
+        is said a few times a minute and counted; the run goes on (the journal holds it)."""
+        try:
+            write(*args)
+            return True
+        except OSError as err:
+            self.scheduler.counters["store_errors"] += 1
+            if self._store_said.allow(what, time.monotonic()):
+                log.error("%s not written: %s (the journal holds the run)", what, err)
+            return False
 
     def _write_best(self, now: float) -> None:
         """best.json, if a new best came since it was written (early in a run bests come in
         bursts: a file replaced and fsynced per new best cost ~8 % of a no-op farm's time)."""
-        if self._best_record is not None:
-            self.store.best(self._best_record)
-            self._best_record, self._last_best_write = None, now
+        if self._best_record is not None and self._write("best.json", self.store.best, self._best_record):
+            self._best_record = None
+        self._last_best_write = now
 
     def _flush_events(self) -> None:
         events = self.scheduler.events
@@ -548,11 +591,17 @@ class FarmService:
         self._events_seen = len(events)
         for text in texts:
             log.info("%s", text)
-        if texts:
-            self.store.event(*texts)  # one open of events.log for them all
+        texts = self._unwritten_events + texts
+        if texts and not self._write("events.log", self.store.event, *texts):  # one open for them all
+            self._unwritten_events = texts[-EVENTS_KEPT:]  # written with the next ones
+        else:
+            self._unwritten_events = []
         if len(events) > 10_000:  # the log keeps them; memory need not
             del events[: self._events_seen]
             self._events_seen = 0
+
+
+EVENTS_KEPT = 10_000  # events.log lines kept while the disk is full
 
 
 def _count(field: str, value: int, least: int) -> int:

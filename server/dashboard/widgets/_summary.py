@@ -69,6 +69,8 @@ class Summary(Static):
             self.update(text, layout=False)
             return
         text.append(f"  farm {s['farm']}  ({PurePath(s['experiment']).name})\n", style="bold")
+        if s.get("journal_error"):
+            text.append(f"JOURNAL CANNOT BE WRITTEN: {s['journal_error']} (no work handed out)\n", style="bold red")
         if s.get("finished"):
             text.append(f"finished: {s['finished']}\n", style="bold magenta")
         elif s.get("paused"):
