@@ -28,6 +28,7 @@ from evofarm.common.genome import pack_values
 from .selection.grid_tournament import GridTournament, ProgressRow, TellOutcome, TournamentRecord
 from .stop import StopCondition
 
+WORKER_EXPIRE_S = 60.0  # a worker holding nothing and not heard of this long leaves the status
 EVENT_BURST = 5  # lines of one kind a client can cause at will, shown per minute (then summarised)
 BURST_WINDOW_S = 60.0
 RECENT_EVENTS = 200  # events the status carries (the run directory's events.log has them all)
@@ -406,10 +407,16 @@ class Scheduler:
         return [(lease.worker, lease.task_id) for lease in self.leases.values()]
 
     def expire(self, now: float) -> list[Lease]:
-        """Revokes leases whose holder has been silent too long; returns them."""
+        """Revokes leases whose holder has been silent too long; returns them. Forgets workers
+        that hold nothing and have not been heard of for `WORKER_EXPIRE_S` (gone, or names that
+        only ever sent a report), so the status lists the fleet of now, not every name ever sent."""
         lost = [lease for lease in self.leases.values() if now - lease.last_pong > self.pong_timeout_s]
         for lease in lost:
             self._revoke(lease, now, f"no pong for {now - lease.last_pong:.0f} s")
+        for worker, info in list(self.workers.items()):
+            if not self._held.get(worker) and now - max(info.last_seen, info.last_pong or info.last_seen) > WORKER_EXPIRE_S:
+                del self.workers[worker]
+                self._held.pop(worker, None)
         return lost
 
     def worker_gone(self, worker: str, now: float) -> None:

@@ -262,3 +262,19 @@ def test_forged_reports_are_counted_each_but_shown_a_few_a_minute_then_summarise
     assert any(text == "35 more forged report event(s) in the last 60 s not shown" for _, text in s.events)
     assert s.report(dict(result(t), worker="intruder"), 62.0).status == "forged"  # a new minute shows again
     assert sum("forged report for task" in text for _, text in s.events) == 6
+
+
+def test_workers_that_hold_nothing_and_are_silent_leave_the_status_after_a_minute():
+    """Every report, even one for an unknown task, adds its sender to the workers; entries were
+    never removed (12 reports with huge names broke the status until a restart)."""
+    s = make()
+    t = s.request("a", "h", 0.0)
+    for i in range(12):
+        assert s.report(dict(result(t), worker=f"stranger-{i}", task_id=999), 1.0).status == "unknown"
+    assert len(s.status(1.0, "f", "e")["workers"]) == 13
+    s.pong("a", "h", t.task_id, 5, 50.0)
+    s.expire(62.0)  # a's lease keeps it; the strangers said nothing for a minute
+    assert [w["id"] for w in s.status(62.0, "f", "e")["workers"]] == ["a"]
+    s.report(result(t), 63.0)
+    s.expire(200.0)  # a holds nothing now and has been silent too
+    assert s.status(200.0, "f", "e")["workers"] == []
