@@ -177,7 +177,11 @@ class GaitController:
         self.ticks = max(1, int(round(frame_ms / walking_engine.TICK_MS)))
         self._targets = np.array([self.pose[n] for n in self.driven])
         self._readings: Sequence[float] = ()
-        self.last_outputs = (self._targets - w.out_mid) / w.out_half
+
+    @property
+    def last_outputs(self) -> np.ndarray:
+        """The last targets as outputs in [-1, 1] over each servo's range (a network's outputs)."""
+        return (self._targets - self.wiring.out_mid) / self.wiring.out_half
 
     @property
     def last_inputs(self) -> np.ndarray:
@@ -199,7 +203,6 @@ class GaitController:
         out = self._targets
         for k, i in enumerate(self.wiring.engine_index):
             out[k] = angles[i]
-        self.last_outputs = (out - self.wiring.out_mid) / self.wiring.out_half
         return out
 
 
