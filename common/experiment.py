@@ -328,10 +328,9 @@ class Experiment:
             return self.shape.template(self.layout)
         # One locus per gait parameter: an evolved one spans its range, a fixed one is its value.
         evolved = [n in self.gait.evolve for n in engine.EVOLVABLE]
-        lo = [engine.PARAMETERS[n][1][0] if e else getattr(self.gait, n) for n, e in zip(engine.EVOLVABLE, evolved)]
-        hi = [engine.PARAMETERS[n][1][1] if e else getattr(self.gait, n) for n, e in zip(engine.EVOLVABLE, evolved)]
-        return GenomeTemplate(np.array(lo, dtype=np.float64), np.array(hi, dtype=np.float64),
-                              np.array(evolved, dtype=bool), self.layout)
+        bounds = np.array([engine.PARAMETERS[n][1] if e else (getattr(self.gait, n),) * 2
+                           for n, e in zip(engine.EVOLVABLE, evolved)], dtype=np.float64)
+        return GenomeTemplate(bounds[:, 0].copy(), bounds[:, 1].copy(), np.array(evolved, dtype=bool), self.layout)
 
     def summary(self) -> str:
         """One line in the columns of Table 4.1."""

@@ -282,8 +282,8 @@ _SHAPES = {kind: _shape(schema, ("v", "type")) for kind, schema in SCHEMAS.items
 
 # ---- the status object (the `status` reply and the state feed) ----------------------------------
 # A spec is a kind of `_is` ("str", "int", "num", "bool", "map"), ("?", spec) for the spec or
-# None, ("list", spec) for a list of it, ("row", spec, n) for a list of exactly n, or a dict of
-# field -> spec (every field required, and no other). Readers (dashboards) check a status whole
+# None, ("list", spec) for a list of it, ("tuple", (spec, ...)) for a list of exactly those, or a
+# dict of field -> spec (every field required, and no other). Readers (dashboards) check a status whole
 # before they show it: a message that fits the map-of-plain-types rule can still lack a field.
 _OPT_INT, _OPT_NUM = ("?", "int"), ("?", "num")
 STATUS: dict[str, Any] = {
@@ -298,7 +298,7 @@ STATUS: dict[str, Any] = {
     "cells": ("list", {"id": "int", "state": "str", "fitness": _OPT_NUM, "parents": ("list", "int"), "born": "int",
                        "details": ("?", "map")}),
     "last_window": ("?", ("list", "int")),
-    "history": ("list", ("row", _OPT_NUM, 4)),
+    "history": ("list", ("tuple", (_OPT_NUM,) * 4)),
     "events": ("list", ("tuple", ("int", "num", "str"))),
     "event_count": "int",
     "counters": "map",
@@ -342,10 +342,9 @@ def _check_spec(where: str, v: Any, spec: Any) -> None:
     elif spec[0] == "?":
         if v is not None:
             _check_spec(where, v, spec[1])
-    elif spec[0] == "list" or spec[0] == "row":
-        if not isinstance(v, list) or (spec[0] == "row" and len(v) != spec[2]):
-            want = f"a list of {spec[2]}" if spec[0] == "row" else "a list"
-            raise ValidationError(f"{where}: expected {want}, got {_describe(v)}")
+    elif spec[0] == "list":
+        if not isinstance(v, list):
+            raise ValidationError(f"{where}: expected a list, got {_describe(v)}")
         for i, x in enumerate(v):
             _check_spec(f"{where}[{i}]", x, spec[1])
     else:  # ("tuple", (spec, ...))

@@ -108,7 +108,6 @@ class Journal:
         self._fd = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
         self._size = os.fstat(self._fd).st_size  # bytes on disk, fsynced
         self.error: str | None = None  # why the last write failed (disk full, ...); None while it works
-        self.failures = 0  # failed writes, for the log and the status
         self._pending: list[bytes] = []
         self.count = len(found.records)  # records appended (durable or not)
         self.durable = self.count  # records on disk
@@ -163,7 +162,7 @@ class Journal:
                     pass  # a torn tail is cut at the next open
                 with self._cond:
                     self._pending.insert(0, chunk)
-                    self.error, self.failures = f"{err.strerror or err} ({self.path})", self.failures + 1
+                    self.error = f"{err.strerror or err} ({self.path})"
                     self._cond.notify_all()
                 return False
             self._size += len(chunk)

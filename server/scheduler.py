@@ -160,7 +160,7 @@ class Scheduler:
     _held: dict[str, dict[int, None]] = field(default_factory=dict)  # task ids each worker holds, oldest first
     _cap: tuple[float, int] = (float("-inf"), 2)  # (when computed, tasks a worker may hold)
     _tokens: LeaseTokens = field(default_factory=LeaseTokens)
-    _bursts: Bursts = field(default_factory=lambda: Bursts())
+    _bursts: Bursts = field(default_factory=Bursts)
 
     # ---- workers ---------------------------------------------------------------------------
 

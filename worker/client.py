@@ -271,8 +271,7 @@ class Worker:
                 continue
             if done and (len(done) >= self._batch() or not waiting):  # full, or no more tasks coming: report
                 over = (self.stopping or (turn_ends is not None and time.monotonic() > turn_ends)
-                        or (farms is not None and not self.only_farm
-                            and set(self.present) - self.done_farms - self.refused_farms != farms))
+                        or (farms is not None and set(self.farms()) != farms))
                 want = 0 if over else max(0, self._hold() - len(ready) - owed)
                 pending = self._report(farm, done, want)
                 done = []
