@@ -10,6 +10,7 @@ float64, checked against the layout by `GenomeTemplate.from_wire`).
 
 from __future__ import annotations
 
+import hashlib
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -18,12 +19,13 @@ import msgpack
 
 from .errors import ValidationError
 
-PROTOCOL = 2  # 2: tasks and results travel in batches (lists); 1 had one per message
+PROTOCOL = 3  # 3: pings carry a token of a lease, pongs a proof; 2: batches (lists); 1: one per message
 MAX_MESSAGE = 1 << 20  # bytes; a 16/10/10 genome is ~6 KB
 MAX_TEXT = 1 << 16  # characters of one string (an experiment's TOML fits)
 MAX_ITEMS = 100_000  # entries of one list or map
 MAX_BATCH = 64  # tasks, results or acknowledgements in one message
 MAX_NAME = 300  # characters of a worker's or host's name (log lines, events and statuses carry them)
+STATUS_WORKERS = 500  # workers one status carries, a page (~350 KB with the longest names: under MAX_MESSAGE)
 
 # field -> (kind, required). Kinds: str, name (a str of 1 to MAX_NAME characters), int, num
 # (finite float or int), bool, map, list, any, and "maps": a list of at most MAX_BATCH maps, each
@@ -53,15 +55,16 @@ SCHEMAS: dict[str, dict[str, tuple[str, bool]]] = {
                "next": ("int", False)},  # tasks wanted in return, 0..MAX_BATCH (default 0)
     "ack": {"acks": ("maps", True)},
     # server -> worker on evofarm/<farm>/ping/<worker>, and its reply
-    "ping": {"farm": ("str", True)},
+    "ping": {"farm": ("str", True), "token": ("str", True)},  # ping_token of a lease the worker holds
     "pong": {
         "worker": ("name", True), "host": ("name", True), "task_id": ("int", False), "frame": ("int", True),
-        "farm": ("str", False),
+        "farm": ("str", False), "proof": ("str", True),  # pong_proof of that lease
     },
     # anyone -> server
     "get_experiment": {"hash": ("str", True)},
     "experiment": {"hash": ("str", True), "toml": ("str", True)},
-    "get_status": {"events_after": ("int", False)},
+    "get_status": {"events_after": ("int", False),
+                   "workers_from": ("int", False)},  # the first worker of the page wanted (default 0)
     # server -> anyone: the status reply, and the state feed on evofarm/<farm>/state
     "status": {"status": ("map", True)},
     # operator -> server, on evofarm/<farm>/control
@@ -70,6 +73,18 @@ SCHEMAS: dict[str, dict[str, tuple[str, bool]]] = {
 }
 CONTROL_ACTIONS = ("pause", "resume", "drain", "undrain", "checkpoint", "stop")
 REPORT_OUTCOMES = ("result", "failed", "released")
+
+
+def ping_token(lease: str) -> str:
+    """What a ping carries of a lease token: a hash, so that a client that reads pings (any
+    queryable on the ping keys gets them) learns nothing it could report a result with."""
+    return hashlib.blake2b(lease.encode(), digest_size=8, person=b"evofarm-ping").hexdigest()
+
+
+def pong_proof(lease: str) -> str:
+    """What a pong carries: another hash of the lease token, which only its holder (and the
+    server) can make, so that nobody else keeps a lease alive by answering its pings."""
+    return hashlib.blake2b(lease.encode(), digest_size=8, person=b"evofarm-pong").hexdigest()
 
 
 def encode(kind: str, deep: bool = True, **fields: Any) -> bytes:
@@ -292,6 +307,7 @@ STATUS: dict[str, Any] = {
     "stop": {"tournaments": _OPT_INT, "evaluations": _OPT_INT, "wall_time_s": _OPT_NUM, "fitness": _OPT_NUM},
     "workers": ("list", {"id": "str", "host": "str", "state": "str", "last_pong_s": _OPT_NUM, "evaluations": "int",
                          "task_id": _OPT_INT, "frame": "int", "mean_eval_s": _OPT_NUM}),
+    "workers_from": "int", "workers_total": "int",  # the workers are a page: these, of that many
     "best": ("?", {"id": "int", "fitness": _OPT_NUM}),
     "grid": ("list", ("list", _OPT_NUM)),
     "rows": "int", "cols": "int",

@@ -337,7 +337,7 @@ def cmd_status(args: argparse.Namespace, out: TextIO) -> int:
     link.open()
     try:
         link.farm = one_farm(link, args.farm)
-        status = link.status()
+        status = link.full_status()
     finally:
         link.close()
     if args.json:

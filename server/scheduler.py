@@ -6,16 +6,22 @@ It wraps a selection strategy (ask/tell) and decides who evaluates what (seed 00
 - a result counts once, only from the lease holder with the right token; late results (the
   lease was revoked) and duplicates (already applied) are acknowledged, ignored and counted;
   a wrong token changes nothing and is counted as forged;
+- leases go only to registered workers: those whose liveliness token
+  (``evofarm/<farm>/alive/<worker>``) the server sees; only they appear in the workers table;
 - a lease whose worker has not answered a ping for ``pong_timeout_s`` is revoked and its
   individual goes first in line; so is every lease of a worker whose session closed;
 - a failed evaluation, or a lost one, counts as an attempt; after ``max_attempts`` the
   individual is marked failed (lowest fitness); a retry goes to another worker where possible.
+  A lease that times out before its first pong is no attempt (its holder never showed that it
+  evaluates: a client that takes tasks and goes silent cannot fail individuals); one whose
+  holder's session closes is, pong or not (a genome that kills its workers is still capped).
 
 Pure and single-threaded: the service calls it from one thread with the current time.
 """
 
 from __future__ import annotations
 
+import itertools
 import os
 import secrets
 import time
@@ -24,6 +30,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from evofarm.common.genome import pack_values
+from evofarm.common.wire import STATUS_WORKERS, pong_proof
 
 from .selection.grid_tournament import GridTournament, ProgressRow, TellOutcome, TournamentRecord
 from .stop import StopCondition
@@ -87,6 +94,7 @@ class Lease:
     issued: float
     last_pong: float
     frame: int = 0
+    ponged: bool = False  # its holder has answered a ping since it was issued
 
 
 @dataclass
@@ -147,6 +155,7 @@ class Scheduler:
     finished: str | None = None
     paused: bool = False
     drained: set[str] = field(default_factory=set)  # hosts whose workers get no new tasks
+    registered: set[str] = field(default_factory=set)  # workers whose liveliness token is up
     history: list[ProgressRow] = field(default_factory=list)  # the progress curve (stats.csv rows)
     last_window: int | None = None  # anchor cell of the latest tournament
     recent_events: deque = field(default_factory=lambda: deque(maxlen=RECENT_EVENTS))  # (seq, wall time, text)
@@ -164,9 +173,17 @@ class Scheduler:
 
     # ---- workers ---------------------------------------------------------------------------
 
-    def seen(self, worker: str, host: str, now: float) -> WorkerInfo:
+    def register(self, worker: str, now: float) -> None:
+        """The worker's liveliness token appeared: it may take leases."""
+        self.registered.add(worker)
+
+    def seen(self, worker: str, host: str, now: float) -> WorkerInfo | None:
+        """The worker's entry, made on its first message if it is registered (None if it is
+        neither registered nor known: a name a client chose gets no entry)."""
         info = self.workers.get(worker)
         if info is None:
+            if worker not in self.registered:
+                return None
             info = self.workers[worker] = WorkerInfo(worker, host, now, now)
             self.event(now, f"worker {worker} joined from {host}")
         elif info.state in ("lost", "gone"):
@@ -211,10 +228,14 @@ class Scheduler:
     # ---- handing out -----------------------------------------------------------------------
 
     def request(self, worker: str, host: str, now: float) -> Task | str:
-        """A task for ``worker``, or "none" (nothing now) or "done" (the run is over)."""
-        info = self.seen(worker, host, now)
+        """A task for ``worker``, or "none" (nothing now), "done" (the run is over) or
+        "unregistered" (no liveliness token seen for it: it may yet come, so ask again)."""
         if self.finished:
             return "done"
+        if worker not in self.registered:
+            self.counters["unregistered_requests"] += 1
+            return "unregistered"
+        info = self.seen(worker, host, now)
         if self.paused or info.host in self.drained or self._all_needed_out():
             return "none"
         ind = self._ask_for(worker)
@@ -243,7 +264,7 @@ class Scheduler:
         tournaments wait for their windows and tasks run short). Recomputed once a second."""
         when, cap = self._cap
         if now - when >= 1.0 or now < when:
-            live = sum(1 for w in self.workers.values() if w.state not in ("lost", "gone"))
+            live = sum(1 for w in self.workers.values() if w.state not in ("lost", "gone") and w.id in self.registered)
             cap = max(2, len(self.strategy.grid) // (3 * max(1, live)))
             self._cap = (now, cap)
         return cap
@@ -276,7 +297,7 @@ class Scheduler:
     def report(self, msg: dict[str, Any], now: float) -> ReportOutcome:
         """Applies a worker's report (already validated as a message)."""
         worker, task_id = msg["worker"], msg["task_id"]
-        info = self.seen(worker, msg["host"], now)
+        self.seen(worker, msg["host"], now)
         lease = self.leases.get(task_id)
         if lease is None:
             if task_id in self._done_tasks:
@@ -291,6 +312,7 @@ class Scheduler:
             self.counters["forged_results"] += 1
             self.event(now, f"forged report for task {task_id} from {worker} ignored", kind="forged report")
             return ReportOutcome("forged")
+        info = self.workers[worker]  # a lease holder has an entry until its leases are gone
         del self.leases[task_id]
         held = self._held[worker]
         del held[task_id]
@@ -390,21 +412,27 @@ class Scheduler:
 
     # ---- liveness --------------------------------------------------------------------------
 
-    def pong(self, worker: str, host: str, task_id: int | None, frame: int, now: float) -> None:
+    def pong(self, worker: str, host: str, task_id: int | None, frame: int, now: float, proof: str) -> None:
         """A worker answered a ping: every lease it holds is alive (a worker may hold a task
-        ahead of the one it evaluates); the frame is that of ``task_id``."""
+        ahead of the one it evaluates); the frame is that of ``task_id``. A pong counts only with
+        the proof of one of its leases (`wire.pong_proof`): another client's pong is ignored."""
+        held = self._held.get(worker)
+        if not held or not any(pong_proof(self.leases[t].token) == proof for t in held):
+            self.counters["ignored_pongs"] += 1
+            return
         info = self.seen(worker, host, now)
         info.last_pong = now
         for held in self._held.get(worker, ()):
             lease = self.leases[held]
-            lease.last_pong = now
+            lease.last_pong, lease.ponged = now, True
             if held == task_id:
                 lease.frame = info.frame = frame
                 info.task_id = task_id
 
-    def to_ping(self) -> list[tuple[str, int]]:
-        """(worker, task id) of every lease holder."""
-        return [(lease.worker, lease.task_id) for lease in self.leases.values()]
+    def to_ping(self) -> dict[str, str]:
+        """Every lease holder, with the token of its oldest lease (the ping proves it comes
+        from the server that issued the lease: see `wire.ping_token`)."""
+        return {worker: self.leases[next(iter(held))].token for worker, held in self._held.items() if held}
 
     def expire(self, now: float) -> list[Lease]:
         """Revokes leases whose holder has been silent too long; returns them. Forgets workers
@@ -421,14 +449,15 @@ class Scheduler:
 
     def worker_gone(self, worker: str, now: float) -> None:
         """The worker's session closed (its liveliness token went away)."""
+        self.registered.discard(worker)
         info = self.workers.get(worker)
         for task_id in list(self._held.get(worker, ())):
-            self._revoke(self.leases[task_id], now, "its session closed")
+            self._revoke(self.leases[task_id], now, "its session closed", session_closed=True)
         if info is not None and info.state != "lost":
             info.state = "gone"
             info.task_id = None
 
-    def _revoke(self, lease: Lease, now: float, why: str) -> None:
+    def _revoke(self, lease: Lease, now: float, why: str, session_closed: bool = False) -> None:
         del self.leases[lease.task_id]
         del self._held[lease.worker][lease.task_id]
         self._revoked.add(lease.task_id)
@@ -436,8 +465,13 @@ class Scheduler:
         if info is not None:
             info.state, info.task_id = "lost", None
         self.counters["lost_leases"] += 1
-        self.event(now, f"worker {lease.worker} lost ({why}); individual {lease.individual} requeued")
-        self._attempt_failed(lease, f"worker lost: {why}", now)
+        self.event(now, f"worker {lease.worker} lost ({why}); individual {lease.individual} requeued",
+                   kind=None if lease.ponged else "unconfirmed lease lost")
+        if lease.ponged or session_closed:
+            self._attempt_failed(lease, f"worker lost: {why}", now)
+        else:  # never answered a ping: no sign it evaluated anything, so no attempt
+            self.counters["unconfirmed_losses"] += 1
+            self.strategy.requeue(lease.individual)
 
     # ---- reading ---------------------------------------------------------------------------
 
@@ -449,9 +483,11 @@ class Scheduler:
     def elapsed(self, now: float) -> float:
         return self.elapsed_before + now - self.started
 
-    def status(self, now: float, farm: str, experiment: str, events_after: int = 0) -> dict[str, Any]:
+    def status(self, now: float, farm: str, experiment: str, events_after: int = 0,
+               workers_from: int = 0) -> dict[str, Any]:
         """The farm's state: the fields `evofarm status --json` prints (SPEC 8) and the
-        dashboard's feed shows (SPEC 7). Events are those numbered above ``events_after``."""
+        dashboard's feed shows (SPEC 7). Events are those numbered above ``events_after``;
+        workers are a page of `STATUS_WORKERS` from ``workers_from`` (of ``workers_total``)."""
         s = self.strategy
         best = s.best
         leased = {lease.individual for lease in self.leases.values()}
@@ -485,8 +521,10 @@ class Scheduler:
                     "evaluations": w.evaluations, "task_id": w.task_id, "frame": w.frame,
                     "mean_eval_s": None if w.mean_eval_s is None else round(w.mean_eval_s, 4),
                 }
-                for w in self.workers.values()
+                for w in itertools.islice(self.workers.values(), workers_from, workers_from + STATUS_WORKERS)
             ],
+            "workers_from": workers_from,
+            "workers_total": len(self.workers),
             "best": None if best is None else {"id": best.id, "fitness": best.fitness},
             "grid": s.fitness_grid(),
             "rows": s.grid.rows,

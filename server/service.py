@@ -324,7 +324,7 @@ class FarmService:
 
     def _hand_out(self, worker: str, host: str, count: int, now: float) -> list[Task] | str:
         """Up to ``count`` tasks for a worker (as many as are pending now and its share allows),
-        or "none" or "done"."""
+        or "none", "done" or "unregistered" (its liveliness token not seen yet: the query waits)."""
         tasks: list[Task] = []
         if self.journal.error is not None:  # nothing new while results cannot be made durable
             return "none"
@@ -394,15 +394,15 @@ class FarmService:
             raise ValidationError(f"no experiment {msg['hash']!r} here (this farm runs {self.experiment.hash})")
         self._reply(query, "experiment", hash=self.experiment.hash, toml=self.experiment_toml)
 
-    def _status(self, now: float, events_after: int = 0) -> dict[str, Any]:
-        status = self.scheduler.status(now, self.farm, self.experiment.source, events_after)
+    def _status(self, now: float, events_after: int = 0, workers_from: int = 0) -> dict[str, Any]:
+        status = self.scheduler.status(now, self.farm, self.experiment.source, events_after, workers_from)
         status["server_session"] = self.session_id  # events are numbered per server session
         status["journal_error"] = self.journal.error  # while set: no work handed out, nothing acknowledged
         return status
 
     def _on_status(self, query: zenoh.Query, now: float) -> None:
         msg = wire.decode(self._payload(query), "get_status")
-        self._reply(query, "status", status=self._status(now, msg.get("events_after", 0)))
+        self._reply(query, "status", status=self._status(now, msg.get("events_after", 0), msg.get("workers_from", 0)))
 
     def _on_control(self, query: zenoh.Query, now: float) -> None:
         msg = wire.decode(self._payload(query), "control")
@@ -435,13 +435,18 @@ class FarmService:
 
     def _on_alive(self, sample: zenoh.Sample, now: float) -> None:
         worker = str(sample.key_expr).rsplit("/", 1)[-1]
+        if len(worker) > wire.MAX_NAME:  # no message could name it: a client's junk token
+            self.scheduler.counters["invalid_tokens"] += 1
+            return
         if sample.kind == zenoh.SampleKind.DELETE:
             self.scheduler.worker_gone(worker, now)
-            self._serve_waiting(now)
+        else:
+            self.scheduler.register(worker, now)
+        self._serve_waiting(now)  # leases freed, or a worker whose task query came first may have its task
 
     def _on_pong(self, payload: bytes, now: float) -> None:
         msg = wire.decode(payload, "pong")
-        self.scheduler.pong(msg["worker"], msg["host"], msg.get("task_id"), msg["frame"], now)
+        self.scheduler.pong(msg["worker"], msg["host"], msg.get("task_id"), msg["frame"], now, msg["proof"])
 
     # ---- periodic work ---------------------------------------------------------------------
 
@@ -498,11 +503,11 @@ class FarmService:
         (a callback handler would start a Python thread per ping: ~0.3 ms more CPU each, 8 %
         of a core with 500 workers, measured with zenoh-python 1.10)."""
         self._read_pongs(now)
-        ping = wire.encode("ping", farm=self.farm)
-        for worker in {w for w, _ in self.scheduler.to_ping()}:
+        for worker, lease in self.scheduler.to_ping().items():
             try:
                 self._pings.append(self.session.get(
-                    f"{self.keys['ping']}/{worker}", zenoh.handlers.FifoChannel(2), payload=ping,
+                    f"{self.keys['ping']}/{worker}", zenoh.handlers.FifoChannel(2),
+                    payload=wire.encode("ping", farm=self.farm, token=wire.ping_token(lease)),
                     timeout=self.settings.ping_interval_s,
                 ))
             except Exception as err:

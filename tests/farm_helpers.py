@@ -122,6 +122,13 @@ class Probe:
                            ("connect/retry", {"period_init_ms": 100, "period_max_ms": 500, "period_increase_factor": 2})):
             conf.insert_json5(key, json.dumps(value))
         self.session = zenoh.open(conf)
+        self.tokens: list = []  # a token dropped is undeclared
+
+    def register(self, farm: str, worker: str) -> None:
+        """Declares ``worker``'s liveliness token, as a worker does before asking for tasks (the
+        server hands tasks only to registered workers), and gives it time to reach the server."""
+        self.tokens.append(self.session.liveliness().declare_token(f"evofarm/{farm}/alive/{worker}"))
+        time.sleep(0.5)
 
     def close(self) -> None:
         self.session.close()

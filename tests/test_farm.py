@@ -400,6 +400,9 @@ def test_reports_carry_batches_of_results_and_ask_for_more(procs, tmp_path):
 
     try:
         (got,) = ask("get_task", count=3, wait_s=0.0)
+        assert got["type"] == "none", "no lease for a worker without its liveliness token"
+        probe.register("batch", "p")
+        (got,) = ask("get_task", count=3, wait_s=0.0)
         assert got["type"] == "tasks" and len(got["tasks"]) == 3
         assert got["hold"] == 56 // 3  # the one worker's share of a third of the grid
         assert len({t["individual"] for t in got["tasks"]}) == 3

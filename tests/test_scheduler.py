@@ -5,6 +5,7 @@ import numpy as np
 from evofarm.common import wire
 from evofarm.common.genome import GenomeTemplate
 from evofarm.common.mutation import ConservativeGaussMutator
+from evofarm.common.wire import STATUS_WORKERS
 from evofarm.server.scheduler import LeaseTokens, Scheduler, Task
 from evofarm.server.selection import GridTournament
 from evofarm.server.stop import StopCondition
@@ -13,7 +14,15 @@ from evofarm.server.stop import StopCondition
 def make(stop=StopCondition(), max_attempts=3, timeout=20.0):
     t = GenomeTemplate(np.full(4, -1.0), np.full(4, 1.0), np.ones(4, bool), "t")
     strategy = GridTournament(t, ConservativeGaussMutator(), 2, 2, np.random.default_rng(0))
-    return Scheduler(strategy, stop, max_attempts=max_attempts, pong_timeout_s=timeout, started=0.0)
+    s = Scheduler(strategy, stop, max_attempts=max_attempts, pong_timeout_s=timeout, started=0.0)
+    for worker in "abc":  # their liveliness tokens are up
+        s.register(worker, 0.0)
+    return s
+
+
+def pong(s, worker, task, frame, now, task_id=None):
+    """``worker`` answers a ping for ``task``'s lease (the proof only its holder can make)."""
+    s.pong(worker, "h", task.task_id if task_id is None else task_id, frame, now, wire.pong_proof(task.token))
 
 
 def result(task, worker="a", fitness=1.0, **extra):
@@ -45,8 +54,7 @@ def test_a_result_is_applied_once_and_only_from_the_lease_holder():
 def test_a_silent_lease_holder_is_lost_and_its_individual_goes_first_in_line():
     s = make(timeout=20.0)
     t1 = s.request("a", "h", 0.0)
-    s.request("b", "h", 0.0)
-    s.pong("b", "h", 2, 0, 15.0)
+    pong(s, "b", s.request("b", "h", 0.0), 0, 15.0)
     assert s.expire(19.9) == []
     lost = s.expire(20.5)
     assert [lease.task_id for lease in lost] == [t1.task_id]
@@ -61,7 +69,7 @@ def test_pongs_keep_a_lease_alive():
     s = make(timeout=5.0)
     t = s.request("a", "h", 0.0)
     for now in (2.0, 4.0, 6.0, 8.0):
-        s.pong("a", "h", t.task_id, int(now * 10), now)
+        pong(s, "a", t, int(now * 10), now)
     assert s.expire(12.0) == []
     assert s.leases[t.task_id].frame == 80
 
@@ -134,7 +142,7 @@ def test_paused_hands_out_nothing():
 def test_status_has_the_spec_fields():
     s = make()
     t = s.request("a", "h", 0.0)
-    s.pong("a", "h", t.task_id, 10, 1.0)
+    pong(s, "a", t, 10, 1.0)
     st = s.status(2.0, "farm", "exp")
     assert st["in_flight"] == 1 and st["pending"] == 3 and st["grid"] == [[None, None], [None, None]]
     (w,) = st["workers"]
@@ -186,7 +194,7 @@ def test_every_status_fits_the_schema_dashboards_check():
     s = make(stop=StopCondition(tournaments=4))
     wire.check_status(s.status(0.0, "f", "e"))
     t = s.request("a", "h", 0.0)
-    s.pong("a", "h", t.task_id, 3, 0.2)
+    pong(s, "a", t, 3, 0.2)
     wire.check_status(s.status(0.5, "f", "e"))
     s.report(result(t), 1.0)
     while not s.finished:
@@ -200,11 +208,13 @@ def test_a_worker_may_hold_its_share_of_a_third_of_the_grid_and_at_least_two():
     t = GenomeTemplate(np.full(4, -1.0), np.full(4, 1.0), np.ones(4, bool), "t")
     s = Scheduler(GridTournament(t, ConservativeGaussMutator(), 7, 8, np.random.default_rng(0)), StopCondition(),
                   started=0.0)
+    s.register("a", 0.0)
     s.seen("a", "h", 0.0)
     assert s.hold_cap(0.0) == 18 and s.allowance("a", 0.0) == 18  # alone: 56 // 3
     held = [s.request("a", "h", 0.0) for _ in range(5)]
     assert s.allowance("a", 0.0) == 13
     for w in "bcdefghij":
+        s.register(w, 0.5)
         s.seen(w, "h", 0.5)
     assert s.hold_cap(0.5) == 18  # recomputed once a second, not per request
     assert s.hold_cap(1.5) == 2 and s.allowance("a", 1.5) == -3 and s.allowance("b", 1.5) == 2
@@ -224,7 +234,7 @@ def test_a_worker_holding_a_batch_is_evaluating_its_oldest_task_until_it_has_non
     assert (w.state, w.task_id) == ("evaluating", t1.task_id)
     s.report(result(t1), 1.0)
     assert (w.state, w.task_id) == ("evaluating", t2.task_id)
-    s.pong("a", "h", t3.task_id, 7, 1.5)  # it says what it evaluates, and how far
+    pong(s, "a", t3, 7, 1.5)  # it says what it evaluates, and how far
     assert (w.task_id, w.frame) == (t3.task_id, 7)
     s.report(result(t3), 2.0)
     s.report(result(t2), 2.0)
@@ -235,7 +245,7 @@ def test_a_pong_keeps_all_its_workers_leases_alive_and_no_one_elses():
     s = make(timeout=20.0)
     a1, a2 = s.request("a", "h", 0.0), s.request("a", "h", 0.0)
     b1 = s.request("b", "h", 0.0)
-    s.pong("a", "h", a1.task_id, 3, 15.0)  # about the task it evaluates; the one held ahead lives too
+    pong(s, "a", a1, 3, 15.0)  # about the task it evaluates; the one held ahead lives too
     assert [lease.task_id for lease in s.expire(21.0)] == [b1.task_id]
     assert {a1.task_id, a2.task_id} <= set(s.leases) and s.leases[a1.task_id].frame == 3
 
@@ -264,17 +274,71 @@ def test_forged_reports_are_counted_each_but_shown_a_few_a_minute_then_summarise
     assert sum("forged report for task" in text for _, text in s.events) == 6
 
 
-def test_workers_that_hold_nothing_and_are_silent_leave_the_status_after_a_minute():
-    """Every report, even one for an unknown task, adds its sender to the workers; entries were
-    never removed (12 reports with huge names broke the status until a restart)."""
+def test_only_registered_workers_get_leases_or_entries_and_entries_leave_after_a_minute():
+    """Reports and task requests under self-chosen names made worker entries that were never
+    removed (12 reports with huge names broke the status until a restart), and leases went to
+    any name (26 of them stalled dispatch for the pong timeout)."""
     s = make()
     t = s.request("a", "h", 0.0)
     for i in range(12):
         assert s.report(dict(result(t), worker=f"stranger-{i}", task_id=999), 1.0).status == "unknown"
-    assert len(s.status(1.0, "f", "e")["workers"]) == 13
-    s.pong("a", "h", t.task_id, 5, 50.0)
-    s.expire(62.0)  # a's lease keeps it; the strangers said nothing for a minute
+        assert s.request(f"stranger-{i}", "h", 1.0) == "unregistered"
+    assert [w["id"] for w in s.status(1.0, "f", "e")["workers"]] == ["a"]
+    assert s.counters["unregistered_requests"] == 12 and len(s.leases) == 1
+    s.register("late", 1.5)  # its token came after its first request: now it may have work
+    assert isinstance(s.request("late", "h", 1.5), Task)
+    s.worker_gone("late", 2.0)
+    pong(s, "a", t, 5, 50.0)
+    s.expire(62.0)  # a's lease keeps it; "late" left and said nothing for a minute
     assert [w["id"] for w in s.status(62.0, "f", "e")["workers"]] == ["a"]
     s.report(result(t), 63.0)
+    s.worker_gone("a", 63.0)
     s.expire(200.0)  # a holds nothing now and has been silent too
     assert s.status(200.0, "f", "e")["workers"] == []
+
+
+def test_a_lease_that_times_out_before_its_first_pong_is_no_attempt_but_a_closed_session_is():
+    """Clients that take tasks and go silent must not fail individuals (26 did); a genome whose
+    workers die before their first pong must still end after max_attempts (SPEC 5)."""
+    s = make(max_attempts=3, timeout=20.0)
+    first = s.request("a", "h", 0.0)
+    s.expire(25.0)
+    for k in range(1, 5):  # five silent holders in a row: requeued each time, never failed
+        assert s.request("a", "h", 30.0 * k).individual == first.individual
+        s.expire(30.0 * k + 25.0)
+    assert s.counters["unconfirmed_losses"] == 5 and s.counters["marked_failed"] == 0
+    for k in range(3):  # its workers die: each death is an attempt, pong or not
+        worker = f"dies-{k}"
+        s.register(worker, 200.0 + k)
+        t = s.request(worker, "h", 200.0 + k)
+        assert t.individual == first.individual
+        s.worker_gone(worker, 200.5 + k)
+    assert s.counters["marked_failed"] == 1
+    silent = [text for _, text in s.events if "lost (no pong" in text]
+    assert len(silent) == 5  # shown a few a minute: a flood of them is summarised
+
+
+def test_a_pong_counts_only_with_the_proof_of_one_of_its_leases():
+    s = make(timeout=20.0)
+    t = s.request("a", "h", 0.0)
+    s.pong("a", "h", t.task_id, 9, 10.0, "0" * 16)  # someone else answering a's pings
+    s.pong("a", "h", t.task_id, 9, 10.0, wire.pong_proof("another lease"))
+    assert s.counters["ignored_pongs"] == 2 and s.leases[t.task_id].frame == 0
+    assert [lease.task_id for lease in s.expire(21.0)] == [t.task_id]
+    assert s.to_ping() == {}
+    t2 = s.request("b", "h", 22.0)
+    assert s.to_ping() == {"b": t2.token}  # pinged with (a hash of) its lease's token
+    pong(s, "b", t2, 4, 23.0)
+    assert s.leases[t2.task_id].frame == 4 and s.leases[t2.task_id].ponged
+
+
+def test_the_status_carries_a_page_of_workers():
+    s = make()
+    for i in range(STATUS_WORKERS + 20):
+        s.register(f"w{i:04d}", 0.0)
+        s.seen(f"w{i:04d}", "h", 0.0)
+    first = s.status(1.0, "f", "e")
+    assert len(first["workers"]) == STATUS_WORKERS and first["workers_total"] == STATUS_WORKERS + 20
+    rest = s.status(1.0, "f", "e", workers_from=STATUS_WORKERS)
+    assert [w["id"] for w in rest["workers"]] == [f"w{i:04d}" for i in range(STATUS_WORKERS, STATUS_WORKERS + 20)]
+    wire.check_status(rest)

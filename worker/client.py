@@ -39,6 +39,7 @@ FARM_TURN_S = 2.0  # serving several farms, a worker takes tasks from one for th
 STOP_REPORT_S = 10.0  # a stopping worker waits this long for its last acknowledgements
 BATCH_S = 0.1  # a report carries about this much evaluation time (see batch_size)
 MAX_RESULTS = 16  # results per report, at most (the wire allows wire.MAX_BATCH)
+LEASES_KEPT = 1024  # lease tokens a worker answers pings for (it holds a few at a time)
 
 
 class Interrupted(Exception):
@@ -81,6 +82,7 @@ class Worker:
         self._eval_s: float | None = None  # recent evaluation time (a moving average)
         self._cap = MAX_RESULTS + prefetch  # tasks the server lets this worker hold (it says so with each batch)
         self._turn = 0
+        self._proofs: dict[str, str] = {}  # ping token -> pong proof, of the leases held lately
         # With --farm, only that farm's keys (an access-control list may allow no others).
         self._pinger = session.declare_queryable(f"evofarm/{farm or '*'}/ping/{worker_id}", self._on_ping)
         # The farms on the router, kept by their servers' liveliness tokens (a PUT when one comes or
@@ -93,11 +95,17 @@ class Worker:
     # ---- liveness --------------------------------------------------------------------------
 
     def _on_ping(self, query: zenoh.Query) -> None:
-        """Runs on a Zenoh thread while the main thread simulates: reply at once, nothing else."""
+        """Runs on a Zenoh thread while the main thread simulates: reply at once, nothing else.
+        Only a ping that carries the token of a lease this worker holds gets a pong (with that
+        lease's proof): nobody else learns the worker's host and task by asking."""
         try:
             farm = str(query.key_expr).split("/")[1]
+            proof = self._proofs.get(wire.decode(query.payload.to_bytes() if query.payload else None, "ping")["token"])
+            if proof is None:
+                return
             current = self.current
-            fields: dict[str, Any] = {"worker": self.id, "host": self.host, "frame": self.frame, "farm": farm}
+            fields: dict[str, Any] = {"worker": self.id, "host": self.host, "frame": self.frame, "farm": farm,
+                                      "proof": proof}
             if current is not None and current[0] == farm:
                 fields["task_id"] = current[1]
             query.reply(query.key_expr, wire.encode("pong", **fields))
@@ -105,6 +113,13 @@ class Worker:
             log.debug("pong failed: %s", err)
         finally:
             query.drop()
+
+    def _holding(self, tasks: list[dict[str, Any]]) -> None:
+        """Keeps what answering pings for these tasks' leases takes (the last LEASES_KEPT)."""
+        for task in tasks:
+            self._proofs[wire.ping_token(task["lease"])] = wire.pong_proof(task["lease"])
+        while len(self._proofs) > LEASES_KEPT:
+            del self._proofs[next(iter(self._proofs))]
 
     def _on_presence(self, sample: zenoh.Sample) -> None:
         """Runs on a Zenoh thread: a farm's server came or went."""
@@ -256,6 +271,7 @@ class Worker:
         """
         turn_ends = None if turn_s is None else time.monotonic() + turn_s
         self._cap = first.get("hold", self._cap)
+        self._holding(first["tasks"])
         ready = deque((first["experiment"], t) for t in first["tasks"])
         done: list[tuple[int, dict[str, Any]]] = []  # (individual, result) not yet sent
         waiting: list[_Pending] = []  # reports whose tasks have not come yet
@@ -373,6 +389,7 @@ class Worker:
             return
         if msg["type"] == "tasks":
             pending.next = [(msg["experiment"], t) for t in msg["tasks"]]
+            self._holding(msg["tasks"])
             self._cap = msg.get("hold", self._cap)
         elif msg["type"] == "ack":
             self._acked(pending, msg["acks"])

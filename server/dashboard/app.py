@@ -3,7 +3,8 @@
 It shows the population grid, the workers, the fitness curves, the counts and the event log of
 the farm it follows, from the server's state feed (see `link`). Keys pause and resume dispatch,
 drain and undrain the machine of the selected worker, write a checkpoint and stop the run (after
-a confirmation); quitting never stops the run. When the server goes away the app says so and
+a confirmation); ``[`` and ``]`` page through a fleet larger than a status carries
+(`wire.STATUS_WORKERS`); quitting never stops the run. When the server goes away the app says so and
 picks the farm up again when it comes back (Zenoh reconnects the session by itself).
 """
 
@@ -23,6 +24,8 @@ from textual.message import Message
 from textual.screen import ModalScreen
 from textual.widgets import Button, Footer, Header, Label, OptionList, RichLog
 
+from evofarm.common import wire
+
 from .widgets import CellDetails, FitnessCurves, PopulationGrid, Summary, WorkersTable
 
 STALE_S = 3.0  # no feed message for this long (6 periods) means the server is unreachable
@@ -30,6 +33,14 @@ RATE_WINDOW_S = 10.0  # evaluations per second are averaged over this window
 
 
 class StatusArrived(Message):
+    def __init__(self, status: dict[str, Any]) -> None:
+        super().__init__()
+        self.status = status
+
+
+class WorkersPage(Message):
+    """A status asked for with a later page of workers than the feed carries."""
+
     def __init__(self, status: dict[str, Any]) -> None:
         super().__init__()
         self.status = status
@@ -98,6 +109,8 @@ class DashboardApp(App):
         Binding("u", "drain(False)", "undrain"),
         Binding("c", "checkpoint", "checkpoint"),
         Binding("s", "stop", "stop run"),
+        Binding("[", "workers_page(-1)", "workers page", show=False),
+        Binding("]", "workers_page(1)", "workers page", show=False),
         Binding("q", "quit", "quit"),
         Binding("ctrl+c", "interrupt", "quit", show=False, priority=True),
     ]
@@ -116,6 +129,8 @@ class DashboardApp(App):
         self.update_s = 0.0  # time spent applying states (the benchmark reads it)
         self.interrupted = False  # left with Ctrl-C (`evofarm run` then stops the run too)
         self.ends_with = None  # a thread whose end closes the app (`evofarm run`: the server's)
+        self.workers_page = 0  # the page of workers shown (0: the feed's own)
+        self.page_status: dict[str, Any] | None = None  # the status holding that page, once asked
 
     # ---- layout ------------------------------------------------------------------------------
 
@@ -142,6 +157,7 @@ class DashboardApp(App):
         if self.link is not None:
             self.query_one("#summary", Summary).connection = f"connecting to {self.where}".strip()
             self.set_interval(1.0, self._check_stale)
+            self.set_interval(1.0, lambda: self.workers_page and self.fetch_page())
             self.connect()
         if self.ends_with is not None:
             self.set_interval(0.2, lambda: self.ends_with.is_alive() or self.exit())
@@ -197,6 +213,15 @@ class DashboardApp(App):
         if status is not None:
             self.post_message(StatusArrived(status))
 
+    @work(thread=True, exclusive=True, group="page")
+    def fetch_page(self) -> None:
+        """The status with the page of workers shown (the feed carries the first only)."""
+        try:
+            status = self.link.status(workers_from=self.workers_page * wire.STATUS_WORKERS)
+        except Exception:  # no server right now: the page waits for the next try
+            return
+        self.post_message(WorkersPage(status))
+
     @work(thread=True, group="control")
     def send_control(self, action: str, host: str | None = None) -> None:
         try:
@@ -210,6 +235,31 @@ class DashboardApp(App):
     def on_status_arrived(self, message: StatusArrived) -> None:
         if self.farm is None or message.status.get("farm") == self.farm:
             self.apply_status(message.status)
+
+    def on_workers_page(self, message: WorkersPage) -> None:
+        if message.status.get("farm") == self.farm and self.workers_page:
+            self.page_status = message.status
+            self._show_workers()
+
+    def _show_workers(self) -> None:
+        """The workers table: the feed's page, or the one asked for; its title says which."""
+        status = self.page_status if self.workers_page and self.page_status else self.status
+        if status is None:
+            return
+        table = self.query_one("#workers", WorkersTable)
+        table.update_state(status)
+        total, first = status["workers_total"], status["workers_from"]
+        table.border_title = (f"workers {first + 1}-{first + len(status['workers'])} of {total} ([ ] page)"
+                              if total > wire.STATUS_WORKERS else "workers")
+
+    def action_workers_page(self, step: int) -> None:
+        pages = -(-(self.status or {}).get("workers_total", 0) // wire.STATUS_WORKERS)
+        page = max(0, min(self.workers_page + step, pages - 1))
+        if page != self.workers_page:
+            self.workers_page, self.page_status = page, None
+            if page and self.link is not None:
+                self.fetch_page()
+            self._show_workers()
 
     def on_presence(self, message: Presence) -> None:
         if message.up:
@@ -255,7 +305,7 @@ class DashboardApp(App):
         grid.update_state(status)
         self.query_one("#details", CellDetails).show(grid.selected, status)
         self.query_one("#curves", FitnessCurves).update_state(status, list(self.rates))
-        self.query_one("#workers", WorkersTable).update_state(status)
+        self._show_workers()
         self._show_events(status)
         self.updates += 1
         self.update_s += time.perf_counter() - t0

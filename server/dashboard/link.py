@@ -94,14 +94,29 @@ class FarmLink:
         self._entities.append(s.declare_subscriber(f"evofarm/{farm}/state", feed))
         self._entities.append(s.liveliness().declare_subscriber(f"evofarm/{farm}/server", presence, history=True))
 
-    def status(self, events_after: int = 0) -> dict[str, Any] | None:
-        """The server's full status (None if no server answered).
+    def status(self, events_after: int = 0, workers_from: int = 0) -> dict[str, Any]:
+        """The server's status, with the page of workers from ``workers_from``.
 
         Raises:
             ValidationError: the reply is not a whole status.
+            EvofarmError: no server answered.
         """
-        status = self._ask("status", wire.encode("get_status", events_after=events_after), "status")["status"]
+        status = self._ask("status", wire.encode("get_status", events_after=events_after, workers_from=workers_from),
+                           "status")["status"]
         wire.check_status(status)
+        return status
+
+    def full_status(self) -> dict[str, Any]:
+        """The status with every worker: its pages asked for in turn (a fleet that changes
+        meanwhile may show a worker twice or not at all, as any listing of a moving fleet)."""
+        status = self.status()
+        workers = status["workers"]
+        while len(workers) < status["workers_total"]:
+            page = self.status(workers_from=len(workers))["workers"]
+            if not page:
+                break
+            workers.extend(page)
+        status["workers_total"] = len(workers)
         return status
 
     def control(self, action: str, host: str | None = None) -> str:

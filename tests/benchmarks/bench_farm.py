@@ -506,6 +506,7 @@ def _capacity_process(port: int, farm: str, n: int, seconds: float, eval_ms: flo
     count, stop_at = 0, time.perf_counter() + seconds
     ids = [f"cap-{os.getpid()}-{i}" for i in range(n)]
     asks = [wire.encode("get_task", worker=w, host="bench", wait_s=1.0) for w in ids]
+    tokens = [session.liveliness().declare_token(f"evofarm/{farm}/alive/{w}") for w in ids]  # registered, as workers are
 
     def query(i: int, key: str, payload: bytes) -> None:
         gen[i] += 1
@@ -676,6 +677,7 @@ def cmd_serverloop(args) -> None:
         return _serverloop_instructions(args.results)
     import msgpack
 
+    from evofarm.common import wire
     from evofarm.server.runner import new_run
     from evofarm.server.service import FarmService, ServiceSettings
 
@@ -692,11 +694,12 @@ def cmd_serverloop(args) -> None:
                 held[worker].extend(msg["tasks"])
 
     def ask(worker: str) -> None:
-        q = _Query(msgpack.packb({"v": 2, "type": "get_task", "worker": worker, "host": "h", "count": 8}))
+        q = _Query(msgpack.packb({"v": wire.PROTOCOL, "type": "get_task", "worker": worker, "host": "h", "count": 8}))
         server._handle("task", q, time.monotonic())
         take_tasks(worker, q)
 
     for worker in held:
+        run.scheduler.register(worker, time.monotonic())
         ask(worker)
     done, served, chunk, chunks = 0, 0.0, [0.0, 0], []
     try:
@@ -709,7 +712,7 @@ def cmd_serverloop(args) -> None:
                 results = [{"task_id": t["task_id"], "lease": t["lease"], "outcome": "result",
                             "fitness": float(np.frombuffer(t["genome"]["values"], "<f8").sum()),
                             "components": {"fitness": 1.0}, "eval_s": 0.0} for t in batch]
-                q = _Query(msgpack.packb({"v": 2, "type": "report", "worker": worker, "host": "h",
+                q = _Query(msgpack.packb({"v": wire.PROTOCOL, "type": "report", "worker": worker, "host": "h",
                                           "results": results, "next": len(batch)}))
                 if args.pause_ms:
                     time.sleep(args.pause_ms / 1000.0)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from evofarm.common.genome import GenomeTemplate
+from evofarm.common.wire import pong_proof
 from evofarm.common.mutation import ConservativeGaussMutator
 from evofarm.server.scheduler import Scheduler, Task
 from evofarm.server.selection import GridTournament
@@ -19,6 +20,8 @@ def farm_state(workers: int = 6, results: int = 400, hosts: int = 3, seed: int =
                   StopCondition(tournaments=3000), started=0.0)
     now = 0.0
     names = [(f"lab{w % hosts:02d}-{w:03d}", f"lab{w % hosts:02d}") for w in range(workers)]
+    for worker, _ in names:
+        s.register(worker, now)
     for k in range(results):
         worker, host = names[k % workers]
         now += 0.05
@@ -29,10 +32,11 @@ def farm_state(workers: int = 6, results: int = 400, hosts: int = 3, seed: int =
         s.report({"worker": worker, "host": host, "task_id": task.task_id, "lease": task.token,
                   "outcome": "result", "fitness": fitness, "eval_s": 0.37,
                   "components": {"alpha": 0.5, "beta": 0.25, "termination": "time"}}, now)
-        s.pong(worker, host, None, 0, now)
+        s.seen(worker, host, now).last_pong = now  # it answered a ping (holding nothing now)
     for worker, host in names[: workers // 2]:  # half of them busy
         task = s.request(worker, host, now)
-        s.pong(worker, host, getattr(task, "task_id", None), 412, now)
+        if isinstance(task, Task):
+            s.pong(worker, host, task.task_id, 412, now, pong_proof(task.token))
     s.workers[names[-1][0]].state = "lost"
     s.drained.add(names[0][1])
     s.event(now, f"machine {names[0][1]} drained: its workers get no new tasks")

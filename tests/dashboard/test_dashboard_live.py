@@ -152,3 +152,53 @@ def test_a_state_message_that_is_not_a_whole_status_is_ignored_and_counted(tmp_p
     finally:
         rogue.close()
     assert not app.is_running
+
+
+def test_a_fleet_larger_than_a_status_is_paged_by_status_and_the_dashboard(tmp_path, procs):
+    """A status carries `wire.STATUS_WORKERS` workers, so that it stays under the wire cap
+    however large the fleet; `evofarm status` asks for every page, the dashboard pages with ]."""
+    import json
+    import subprocess
+
+    import zenoh
+
+    from evofarm.common import wire
+
+    from ..farm_helpers import EVOFARM
+
+    port = free_port()
+    exp = experiment_file(tmp_path, "slow", SLOW.format(timeout=5))
+    server(procs, tmp_path, exp, "big", port)
+    fleet = zenoh.open(make_config("client", [endpoint(port)]))
+    n = wire.STATUS_WORKERS + 20
+    names = [f"w{i:04d}" for i in range(n)]
+    tokens = [fleet.liveliness().declare_token(f"evofarm/big/alive/{w}") for w in names]
+    time.sleep(1.0)
+    asks = [fleet.get("evofarm/big/task", zenoh.handlers.FifoChannel(2),
+                      payload=wire.encode("get_task", worker=w, host="h", wait_s=0.0), timeout=10.0) for w in names]
+    for replies in asks:
+        list(replies)  # a task or "none": either way the worker has its entry now
+    app = dashboard(port, "big")
+
+    async def scenario():
+        async with app.run_test(size=(160, 50)) as pilot:
+            table = app.query_one(WorkersTable)
+            await until(pilot, lambda: app.status and app.status["workers_total"] == n, 30, f"{n} workers")
+            assert table.row_count == wire.STATUS_WORKERS and f"of {n}" in str(table.border_title)
+            await pilot.press("]")
+            await until(pilot, lambda: table.row_count == 20, 10, "the second page")
+            assert str(table.border_title).startswith(f"workers {wire.STATUS_WORKERS + 1}-{n} of {n}")
+            await pilot.press("[")
+            await until(pilot, lambda: table.row_count == wire.STATUS_WORKERS, 10, "the first page again")
+            await pilot.press("q")
+
+    try:
+        asyncio.run(scenario())
+        done = subprocess.run([EVOFARM, "status", "--connect", endpoint(port), "--farm", "big", "--json"],
+                              capture_output=True, text=True, timeout=60)
+        assert done.returncode == 0, done.stderr
+        listed = json.loads(done.stdout)["workers"]
+        assert sorted(w["id"] for w in listed) == names
+    finally:
+        del tokens
+        fleet.close()
