@@ -233,7 +233,6 @@ class Scheduler:
         if self.finished:
             return "done"
         if worker not in self.registered:
-            self.counters["unregistered_requests"] += 1
             return "unregistered"
         info = self.seen(worker, host, now)
         if self.paused or info.host in self.drained or self._all_needed_out():

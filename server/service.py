@@ -324,7 +324,7 @@ class FarmService:
 
     def _hand_out(self, worker: str, host: str, count: int, now: float) -> list[Task] | str:
         """Up to ``count`` tasks for a worker (as many as are pending now and its share allows),
-        or "none", "done" or "unregistered" (its liveliness token not seen yet: the query waits)."""
+        or "none", "done" or "unregistered" (its liveliness token not seen)."""
         tasks: list[Task] = []
         if self.journal.error is not None:  # nothing new while results cannot be made durable
             return "none"
@@ -355,6 +355,12 @@ class FarmService:
             self._reply(query, "tasks", **self._tasks_reply(answer, now))
         elif answer == "done":
             self._reply(query, "done", reason=self.scheduler.finished)
+        elif answer == "unregistered":
+            # "none" at once, not held: held queries are looked at whenever work appears, so a
+            # flood of them would cost every result. A worker whose token is still on its way
+            # (it declares it just before its first ask) asks again.
+            self.scheduler.counters["unregistered_requests"] += 1
+            self._reply(query, "none")
         else:
             wait = min(float(msg.get("wait_s", self.settings.long_poll_s)), self.settings.long_poll_s)
             self.waiting.append((now + max(0.0, wait), query, msg))
@@ -442,7 +448,7 @@ class FarmService:
             self.scheduler.worker_gone(worker, now)
         else:
             self.scheduler.register(worker, now)
-        self._serve_waiting(now)  # leases freed, or a worker whose task query came first may have its task
+        self._serve_waiting(now)  # leases freed: held queries may have work
 
     def _on_pong(self, payload: bytes, now: float) -> None:
         msg = wire.decode(payload, "pong")

@@ -1,10 +1,10 @@
-"""Durable runs with real processes and real files: kill -9 of the server at many moments,
-torn and corrupt journals, a corrupt newest checkpoint; resume gives back the exact run."""
+"""Durable runs with real processes and real files: torn and corrupt journals, a corrupt newest
+checkpoint, a killed run's name; resume gives back the exact run. (Kill -9 at many moments and a
+full disk are chaos campaigns: `tests/chaos/`.)"""
 
 from __future__ import annotations
 
 import os
-import random
 import signal
 import subprocess
 import time
@@ -17,7 +17,7 @@ from evofarm.server.recovery import replay
 from evofarm.server.run_store import RunStore
 from evofarm.server.runner import fresh_strategy, resume_run
 
-from .farm_helpers import EVOFARM, Probe, Proc, endpoint, free_port
+from .farm_helpers import EVOFARM, Proc, endpoint, free_port
 
 pytestmark = pytest.mark.farm
 
@@ -29,31 +29,6 @@ def run(args, timeout=120):
 def journal_results(run_dir: Path) -> dict[int, float]:
     found = journal_mod.read(run_dir / "journal.bin")
     return {r["i"]: r["f"] for r in found.records if r.get("k") == "result"}
-
-
-def test_kill_9_of_the_server_at_many_moments_loses_no_acknowledged_result(tmp_path):
-    port, run_dir, acks = free_port(), tmp_path / "run", tmp_path / "acks.log"
-    rng = random.Random(7)
-    fleet = Proc(["worker", "--connect", endpoint(port), "--procs", "2", "--ack-log", str(acks)], tmp_path, "fleet")
-    try:
-        first = ["darwin-e16", "--run-dir", str(run_dir), "--seed", "3"]
-        for cycle in range(6):
-            srv = Proc(["server", *(first if cycle == 0 else [str(run_dir)]), "--listen", endpoint(port)],
-                       tmp_path, f"server{cycle}")
-            srv.wait_for("run directory")
-            time.sleep(rng.uniform(0.5, 2.5))  # a different moment of the run each time
-            srv.kill()  # SIGKILL: no checkpoint, no flush, mid-write or not
-        last = Proc(["server", str(run_dir), "--listen", endpoint(port), "--max-evaluations", "700"], tmp_path, "last")
-        assert last.wait(120) == 0, last.text()[-2000:]
-    finally:
-        fleet.kill()
-    acked = [line.split() for line in acks.read_text().splitlines()]
-    assert len(acked) > 100
-    results = journal_results(run_dir)
-    missing = [(i, f) for _, i, f in acked if results.get(int(i)) != float(f)]
-    assert not missing, f"{len(missing)} acknowledged results lost, e.g. {missing[:3]}"
-    events = (run_dir / "events.log").read_text()
-    assert events.count("resumed at") == 6
 
 
 @pytest.fixture(scope="module")
@@ -210,79 +185,3 @@ def test_a_run_killed_and_resumed_keeps_its_farm_name_unless_renamed(tmp_path, p
     procs.append(again)
     again.wait_for("run directory")
     assert "farm other:" in again.text()  # the name it was last given
-
-
-def _fill(disk: Path) -> Path:
-    """Fills a file system to the last byte; returns the filler file."""
-    filler = disk / "filler"
-    with open(filler, "wb", buffering=0) as f:
-        try:
-            while True:
-                f.write(b"\0" * 65536)
-        except OSError:
-            pass
-        try:  # the last few kilobytes too
-            while True:
-                f.write(b"\0" * 512)
-        except OSError:
-            pass
-    return filler
-
-
-def test_a_full_disk_stops_the_farm_until_space_returns_and_loses_nothing(tmp_path, procs):
-    """The journal's thread died on ENOSPC and the server waited for it for good: no replies, no
-    progress, Ctrl-C ignored, the failed write's records dropped from memory. Now a real full disk
-    (a small tmpfs) stops the handing out of work and every acknowledgement, says why once (log,
-    status), keeps the records and tries again, and the farm goes on by itself when space comes
-    back; Ctrl-C on a full disk still stops the server, and no acknowledged result is lost."""
-    disk = tmp_path / "disk"
-    disk.mkdir()
-    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=8m", "tmpfs", str(disk)], capture_output=True)
-    if mounted.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs here: {mounted.stderr.decode().strip()}")
-    try:
-        port, run_dir, acks = free_port(), disk / "run", tmp_path / "acks.log"
-        srv = Proc(["server", "darwin-e16", "--run-dir", str(run_dir), "--seed", "4", "--listen", endpoint(port)],
-                   tmp_path, "server")
-        procs.append(srv)
-        srv.wait_for("run directory")
-        fleet = Proc(["worker", "--connect", endpoint(port), "--procs", "2", "--ack-log", str(acks)], tmp_path, "fleet")
-        procs.append(fleet)
-        probe = Probe(port)
-        try:
-            probe.wait_status(run_dir.name, lambda s: s["evaluations"] >= 100, timeout=60, what="100 evaluations")
-            filler = _fill(disk)
-            full = probe.wait_status(run_dir.name, lambda s: s.get("journal_error"), timeout=30, what="a journal error")
-            assert "No space left on device" in full["journal_error"]
-            time.sleep(1.0)
-            frozen = probe.status(run_dir.name)
-            time.sleep(3.0)
-            still = probe.status(run_dir.name)
-            assert still["evaluations"] == frozen["evaluations"], "no work while full"
-            assert still["in_flight"] <= frozen["in_flight"], "no task handed out while full"
-            acked_then = len(acks.read_text().splitlines())
-            assert len(acks.read_text().splitlines()) == acked_then
-            filler.unlink()
-            probe.wait_status(run_dir.name, lambda s: s.get("journal_error") is None
-                              and s["evaluations"] >= still["evaluations"] + 100, timeout=60,
-                              what="the farm going on once space is back")
-            _fill(disk)
-            probe.wait_status(run_dir.name, lambda s: s.get("journal_error"), timeout=30, what="full again")
-        finally:
-            probe.close()
-        srv.signal(signal.SIGINT)
-        assert srv.wait(30) == 130, srv.text()[-3000:]
-        fleet.kill()
-        text = srv.text()
-        assert text.count("journal cannot be written") == 2 and "journal written again" in text
-        assert "could not be written" in text and "Traceback" not in text
-        (disk / "filler").unlink()
-        acked = [line.split() for line in acks.read_text().splitlines()]
-        results = journal_results(run_dir)
-        missing = [(i, f) for _, i, f in acked if results.get(int(i)) != float(f)]
-        assert len(acked) > 100 and not missing, f"{len(missing)} acknowledged results lost"
-        resumed = run(["run", str(run_dir), "--workers", "1", "--max-evaluations", str(len(results) + 20),
-                       "--listen", endpoint(free_port())])
-        assert resumed.returncode == 0, resumed.stderr[-2000:]
-    finally:
-        subprocess.run(["umount", "-l", str(disk)], capture_output=True)

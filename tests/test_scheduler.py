@@ -284,7 +284,7 @@ def test_only_registered_workers_get_leases_or_entries_and_entries_leave_after_a
         assert s.report(dict(result(t), worker=f"stranger-{i}", task_id=999), 1.0).status == "unknown"
         assert s.request(f"stranger-{i}", "h", 1.0) == "unregistered"
     assert [w["id"] for w in s.status(1.0, "f", "e")["workers"]] == ["a"]
-    assert s.counters["unregistered_requests"] == 12 and len(s.leases) == 1
+    assert len(s.leases) == 1
     s.register("late", 1.5)  # its token came after its first request: now it may have work
     assert isinstance(s.request("late", "h", 1.5), Task)
     s.worker_gone("late", 2.0)

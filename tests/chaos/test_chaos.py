@@ -1,0 +1,52 @@
+"""Short versions of the chaos campaigns (`campaigns.py`; the full ones are in the README's
+"Reliability" section): real processes killed with -9, a real hostile client, a real full disk."""
+
+from __future__ import annotations
+
+import pytest
+
+from . import campaigns
+
+pytestmark = pytest.mark.farm
+
+
+def test_kills_of_server_workers_and_router_lose_no_acknowledged_result(tmp_path):
+    out = campaigns.kills(server_kills=3, worker_kills=3, router_kills=1, seed=7, tmp=tmp_path, say=lambda _: None)
+    assert (out["server_kills"], out["router_kills"]) == (3, 1) and out["worker_kills"] >= 2
+    assert out["acknowledged"] > 100, out
+    assert out["lost"] == 0 and out["duplicated"] == 0, out
+    assert out["last_server_exit"] == 130 and out["server_tracebacks"] == 0, out
+    events = (tmp_path / "run" / "events.log").read_text()
+    assert events.count("resumed at") == 3
+
+
+def test_a_hostile_flood_crashes_nothing_changes_nothing_and_costs_little(tmp_path):
+    out = campaigns.hostile(messages=4000, seed=3, window_s=5.0, tmp=tmp_path, say=lambda _: None)
+    assert out["messages"] >= 4000 and set(out["per_key"]) >= {"task", "result", "control", "ping", "state", "status"}
+    assert out["server_alive"] and out["server_tracebacks"] == 0 and out["fleet_restarts"] == 0, out
+    assert out["dashboard_running"] and out["dashboard_invalid_feed"] > 0, out
+    assert out["results_from_rogues"] == 0 and not out["forged_best"] and out["marked_failed"] == 0, out
+    assert out["leaked_pongs"] == 0, "a worker answered a ping that did not carry its lease's token"
+    assert out["counters"]["unconfirmed_losses"] >= 20, "the sitters' leases timed out without counting as attempts"
+    assert out["log_bytes_per_message"] < 50, out
+    assert out["server_rss_kb_after"] - out["server_rss_kb_before"] < 30_000, out
+    assert out["rate_kept"] >= 0.6, out  # the full campaign's figure is in the README (>= 0.8 over longer windows)
+
+
+def test_a_full_disk_stops_the_farm_until_space_returns_and_loses_nothing(tmp_path):
+    """The journal's thread died on ENOSPC and the server waited for it for good: no replies, no
+    progress, Ctrl-C ignored, the failed write's records dropped from memory. Now a real full disk
+    (a small tmpfs) stops the handing out of work and every acknowledgement, says why once (log,
+    status), keeps the records and tries again, and the farm goes on by itself when space comes
+    back; Ctrl-C on a full disk still stops the server, and no acknowledged result is lost."""
+    try:
+        out = campaigns.disk_full(cycles=1, seed=4, tmp=tmp_path, say=lambda _: None)
+    except campaigns.NoTmpfs as err:
+        pytest.skip(f"cannot mount a tmpfs here: {err}")
+    assert "No space left on device" in out["journal_error"]
+    assert out["evaluations_while_full"] == 0 and out["acks_while_full"] == 0, out
+    assert len(out["resume_s"]) == 1, out
+    assert out["ctrl_c_exit"] == 130, out
+    assert out["said_full"] == 2 and out["said_again"] == 1 and out["server_tracebacks"] == 0, out
+    assert out["acknowledged"] > 20 and out["lost"] == 0 and out["duplicated"] == 0, out
+    assert out["resume_exit"] == 0, "the run resumes once the disk has room"
