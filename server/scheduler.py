@@ -296,7 +296,6 @@ class Scheduler:
     def report(self, msg: dict[str, Any], now: float) -> ReportOutcome:
         """Applies a worker's report (already validated as a message)."""
         worker, task_id = msg["worker"], msg["task_id"]
-        self.seen(worker, msg["host"], now)
         lease = self.leases.get(task_id)
         if lease is None:
             if task_id in self._done_tasks:
@@ -311,7 +310,7 @@ class Scheduler:
             self.counters["forged_results"] += 1
             self.event(now, f"forged report for task {task_id} from {worker} ignored", kind="forged report")
             return ReportOutcome("forged")
-        info = self.workers[worker]  # a lease holder has an entry until its leases are gone
+        info = self.seen(worker, msg["host"], now)  # only the lease holder's entry: nobody else's changes
         del self.leases[task_id]
         held = self._held[worker]
         del held[task_id]

@@ -29,7 +29,7 @@ import zenoh
 
 from evofarm.common.errors import ValidationError
 from evofarm.common.experiment import Experiment
-from evofarm.common import versions, wire
+from evofarm.common import keys, versions, wire
 
 from .journal import JournalError
 from .run_store import RunStore, encode_checkpoint, individual_record
@@ -71,15 +71,6 @@ def take(inbox: queue.SimpleQueue, timeout: float) -> Any:
         return inbox.get(timeout=timeout)
 
 
-def keys(farm: str) -> dict[str, str]:
-    base = f"evofarm/{farm}"
-    return {
-        "task": f"{base}/task", "result": f"{base}/result", "experiment": f"{base}/experiment",
-        "status": f"{base}/status", "server": f"{base}/server", "alive": f"{base}/alive/*",
-        "ping": f"{base}/ping", "control": f"{base}/control", "state": f"{base}/state",
-    }
-
-
 class FarmService:
     """Serves one run over a Zenoh session.
 
@@ -105,7 +96,6 @@ class FarmService:
         self._checkpoint_every = settings.checkpoint_every or 10 * len(scheduler.strategy.grid)
         self._journal_at_start = journal.count
         self.scheduler, self.store, self.settings, self.clock = scheduler, store, settings, clock
-        self.keys = keys(farm)
         self.inbox: queue.SimpleQueue = queue.SimpleQueue()
         self.waiting: list[tuple[float, zenoh.Query, dict[str, Any]]] = []
         self.stop_requested = threading.Event()
@@ -135,18 +125,18 @@ class FarmService:
     # ---- Zenoh edges: enqueue only --------------------------------------------------------
 
     def start(self) -> None:
-        s, k = self.session, self.keys
+        s, farm = self.session, self.farm
         self.journal.start_syncing(on_durable=lambda: self.inbox.put(("durable", None)),
                                    window_s=self.settings.commit_window_s)
-        for name in ("task", "result", "experiment", "status", "control"):
-            self._entities.append(s.declare_queryable(k[name], lambda q, n=name: self.inbox.put((n, q))))
+        for name in keys.QUERYABLES:
+            self._entities.append(s.declare_queryable(keys.of(farm, name), lambda q, n=name: self.inbox.put((n, q))))
         # DROP: a feed message lost under load is replaced by the next one.
-        self._feed = s.declare_publisher(k["state"], congestion_control=zenoh.CongestionControl.DROP)
+        self._feed = s.declare_publisher(keys.of(farm, "state"), congestion_control=zenoh.CongestionControl.DROP)
         self._entities.append(self._feed)
         self._entities.append(
-            s.liveliness().declare_subscriber(k["alive"], lambda sample: self.inbox.put(("alive", sample)), history=True)
+            s.liveliness().declare_subscriber(keys.alive(farm), lambda sample: self.inbox.put(("alive", sample)), history=True)
         )
-        self._entities.append(s.liveliness().declare_token(k["server"]))
+        self._entities.append(s.liveliness().declare_token(keys.server(farm)))
         log.info("farm %s serving %s (%s)", self.farm, self.experiment.source or "experiment", self.experiment.summary())
 
     def _journal_told(self) -> int:
@@ -344,8 +334,9 @@ class FarmService:
         theirs = msg.get("evaluation")
         if theirs is not None and theirs != versions.EVALUATION:  # tools that do not say (benchmarks) may ask
             self.scheduler.counters["refused_workers"] += 1
-            if msg["worker"] not in self._refused:
-                self._refused.add(msg["worker"])
+            if msg["worker"] not in self._refused and self._invalid_said.allow("refused worker", now):
+                if len(self._refused) < 10_000:  # names a client may make up: the memory of them is bounded
+                    self._refused.add(msg["worker"])
                 log.warning("worker %s (%s) refused: evaluation version %d, this farm's is %d",
                             msg["worker"], msg["host"], theirs, versions.EVALUATION)
             self._reply(query, "error", error=versions.refusal(theirs))
@@ -417,7 +408,8 @@ class FarmService:
             raise ValidationError(f"control.action: {action!r} is not one of {', '.join(wire.CONTROL_ACTIONS)}")
         if self.control_token is None or not secrets.compare_digest(msg["token"].encode(), self.control_token.encode()):
             self.scheduler.counters["refused_controls"] += 1
-            log.warning("control %r refused: wrong control token", action)
+            if self._invalid_said.allow("refused control", now):
+                log.warning("control %r refused: wrong control token", action)
             self._reply(query, "error", error="refused: wrong control token (see the run directory's control.token)")
             return
         if action in ("drain", "undrain") and not host:
@@ -440,7 +432,7 @@ class FarmService:
         self._serve_waiting(now)
 
     def _on_alive(self, sample: zenoh.Sample, now: float) -> None:
-        worker = str(sample.key_expr).rsplit("/", 1)[-1]
+        worker = keys.last(sample.key_expr)
         if len(worker) > wire.MAX_NAME:  # no message could name it: a client's junk token
             self.scheduler.counters["invalid_tokens"] += 1
             return
@@ -479,7 +471,8 @@ class FarmService:
                 self._serve_waiting(now)
             self.scheduler.summarise(now)
             for kind, held in self._invalid_said.overdue(now):
-                log.warning("%d more invalid %s message(s) ignored in the last %.0f s", held, kind, BURST_WINDOW_S)
+                what = kind if kind.startswith("refused") else f"invalid {kind} message"
+                log.warning("%d more %s(s) ignored in the last %.0f s", held, what, BURST_WINDOW_S)
         if now - self._last_best_write >= self.settings.best_interval_s:
             self._write_best(now)
         if now - self._last_feed >= self.settings.feed_interval_s:
@@ -512,7 +505,7 @@ class FarmService:
         for worker, lease in self.scheduler.to_ping().items():
             try:
                 self._pings.append(self.session.get(
-                    f"{self.keys['ping']}/{worker}", zenoh.handlers.FifoChannel(2),
+                    keys.ping(self.farm, worker), zenoh.handlers.FifoChannel(2),
                     payload=wire.encode("ping", farm=self.farm, token=wire.ping_token(lease)),
                     timeout=self.settings.ping_interval_s,
                 ))

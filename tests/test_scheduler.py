@@ -266,10 +266,12 @@ def test_forged_reports_are_counted_each_but_shown_a_few_a_minute_then_summarise
         assert s.report(dict(result(t), worker="intruder"), 1.0 + i * 0.01).status == "forged"
     shown = [text for _, text in s.events if "forged report" in text]
     assert len(shown) == 5 and s.counters["forged_results"] == 40
+    assert s.report(dict(result(t), lease="0" * 16, host="elsewhere"), 1.5).status == "forged"
+    assert s.workers["a"].host == "h", "a forged report under a worker's name changes nothing of it"
     s.summarise(30.0)  # the minute is not over
     assert not any("more forged report" in text for _, text in s.events)
     s.summarise(61.5)
-    assert any(text == "35 more forged report event(s) in the last 60 s not shown" for _, text in s.events)
+    assert any(text == "36 more forged report event(s) in the last 60 s not shown" for _, text in s.events)
     assert s.report(dict(result(t), worker="intruder"), 62.0).status == "forged"  # a new minute shows again
     assert sum("forged report for task" in text for _, text in s.events) == 6
 

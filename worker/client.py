@@ -22,7 +22,7 @@ from typing import Any, Callable
 
 import zenoh
 
-from evofarm.common import versions, wire
+from evofarm.common import keys, versions, wire
 from evofarm.common.errors import EvofarmError, ValidationError
 from evofarm.common.experiment import Experiment, experiment_from_dict
 from evofarm.robots import catalog
@@ -84,13 +84,13 @@ class Worker:
         self._turn = 0
         self._proofs: dict[str, str] = {}  # ping token -> pong proof, of the leases held lately
         # With --farm, only that farm's keys (an access-control list may allow no others).
-        self._pinger = session.declare_queryable(f"evofarm/{farm or '*'}/ping/{worker_id}", self._on_ping)
+        self._pinger = session.declare_queryable(keys.ping(farm or "*", worker_id), self._on_ping)
         # The farms on the router, kept by their servers' liveliness tokens (a PUT when one comes or
         # is back after a router restart, a DELETE when it goes), so that a worker busy with one
         # farm still sees others arrive and its own vanish.
         self.present: set[str] = set()
         self._presence = session.liveliness().declare_subscriber(
-            f"evofarm/{farm or '*'}/server", self._on_presence, history=True)
+            keys.server(farm or "*"), self._on_presence, history=True)
 
     # ---- liveness --------------------------------------------------------------------------
 
@@ -99,7 +99,7 @@ class Worker:
         Only a ping that carries the token of a lease this worker holds gets a pong (with that
         lease's proof): nobody else learns the worker's host and task by asking."""
         try:
-            farm = str(query.key_expr).split("/")[1]
+            farm = keys.farm_of(query.key_expr)
             proof = self._proofs.get(wire.decode(query.payload.to_bytes() if query.payload else None, "ping")["token"])
             if proof is None:
                 return
@@ -123,7 +123,7 @@ class Worker:
 
     def _on_presence(self, sample: zenoh.Sample) -> None:
         """Runs on a Zenoh thread: a farm's server came or went."""
-        farm = str(sample.key_expr).split("/")[1]
+        farm = keys.farm_of(sample.key_expr)
         if sample.kind == zenoh.SampleKind.PUT:
             self.present.add(farm)
         else:
@@ -131,7 +131,7 @@ class Worker:
 
     def _join(self, farm: str) -> None:
         if farm not in self.tokens:
-            self.tokens[farm] = self.session.liveliness().declare_token(f"evofarm/{farm}/alive/{self.id}")
+            self.tokens[farm] = self.session.liveliness().declare_token(keys.alive(farm, self.id))
 
     def close(self) -> None:
         for token in self.tokens.values():
@@ -242,7 +242,7 @@ class Worker:
         self._join(farm)
         payload = wire.encode("get_task", worker=self.id, host=self.host, wait_s=wait, count=self._hold(),
                               evaluation=versions.EVALUATION)
-        answer = self._query(f"evofarm/{farm}/task", payload, errors=True)
+        answer = self._query(keys.of(farm, "task"), payload, errors=True)
         if answer is not None and answer["type"] == "error" and versions.is_refusal(answer["error"]):
             log.error("worker %s: not serving farm %s: %s", self.id, farm, answer["error"])
             self.refused_farms.add(farm)  # once: its version will not change while it runs
@@ -353,7 +353,7 @@ class Worker:
         pending.answered = pending.ended = False
         try:
             pending.replies = self.session.get(
-                f"evofarm/{pending.farm}/result", zenoh.handlers.FifoChannel(4), payload=payload,
+                keys.of(pending.farm, "result"), zenoh.handlers.FifoChannel(4), payload=payload,
                 timeout=GET_TIMEOUT_S, consolidation=zenoh.ConsolidationMode.NONE)
         except Exception as err:
             log.debug("report failed to send: %s", err)
@@ -460,7 +460,7 @@ class Worker:
         exp = self.experiments.get(digest)
         if exp is not None:
             return exp
-        answer = self._query(f"evofarm/{farm}/experiment", wire.encode("get_experiment", hash=digest))
+        answer = self._query(keys.of(farm, "experiment"), wire.encode("get_experiment", hash=digest))
         if answer is None or answer["type"] != "experiment":
             raise EvofarmError(f"farm {farm} did not send experiment {digest}")
         exp = experiment_from_dict(tomllib.loads(answer["toml"]), catalog(), source=f"{farm}:{digest}")

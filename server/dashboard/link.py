@@ -15,7 +15,7 @@ from typing import Any, Callable
 
 import zenoh
 
-from evofarm.common import wire
+from evofarm.common import keys, wire
 from evofarm.common.errors import EvofarmError, ValidationError
 
 log = logging.getLogger("evofarm.dashboard")
@@ -69,8 +69,8 @@ class FarmLink:
 
     def farms(self) -> list[str]:
         """Farms whose server is on the router now."""
-        replies = self.session.liveliness().get("evofarm/*/server", timeout=2.0)
-        return sorted({str(r.ok.key_expr).split("/")[1] for r in replies if r.ok is not None})
+        replies = self.session.liveliness().get(keys.server(), timeout=2.0)
+        return sorted({keys.farm_of(r.ok.key_expr) for r in replies if r.ok is not None})
 
     def watch(self, farm: str, on_status: Callable[[dict], None], on_presence: Callable[[bool], None]) -> None:
         """Follows one farm: its state feed and its server's presence."""
@@ -91,8 +91,8 @@ class FarmLink:
             on_presence(sample.kind == zenoh.SampleKind.PUT)
 
         s = self.session
-        self._entities.append(s.declare_subscriber(f"evofarm/{farm}/state", feed))
-        self._entities.append(s.liveliness().declare_subscriber(f"evofarm/{farm}/server", presence, history=True))
+        self._entities.append(s.declare_subscriber(keys.of(farm, "state"), feed))
+        self._entities.append(s.liveliness().declare_subscriber(keys.server(farm), presence, history=True))
 
     def status(self, events_after: int = 0, workers_from: int = 0) -> dict[str, Any]:
         """The server's status, with the page of workers from ``workers_from``.
@@ -133,14 +133,14 @@ class FarmLink:
         return self._ask("control", wire.encode("control", **fields), "control_ok")["message"]
 
     def _ask(self, key: str, payload: bytes, expect: str) -> dict[str, Any]:
-        for reply in self.session.get(f"evofarm/{self.farm}/{key}", payload=payload, timeout=QUERY_TIMEOUT_S):
+        for reply in self.session.get(keys.of(self.farm, key), payload=payload, timeout=QUERY_TIMEOUT_S):
             if reply.ok is None:
                 continue
             msg = wire.decode(reply.ok.payload.to_bytes(), (expect, "error"))
             if msg["type"] == "error":
                 raise EvofarmError(msg["error"])
             return msg
-        raise EvofarmError(f"no server answered on evofarm/{self.farm}/{key}")
+        raise EvofarmError(f"no server answered on {keys.of(self.farm, key)}")
 
     def close(self) -> None:
         for entity in self._entities:

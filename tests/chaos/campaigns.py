@@ -146,12 +146,15 @@ def _hostile_payloads(rng: random.Random, live_tasks: list[int], workers: list[s
     return out
 
 
-def hostile(messages: int, seed: int = 1, procs: int = 1, window_s: float = 10.0, tmp: Path | None = None,
-            say=print) -> dict[str, Any]:
+def hostile(messages: int, seed: int = 1, procs: int = 1, window_s: float = 10.0, rate_limit: float | None = None,
+            nice: int = 0, tmp: Path | None = None, say=print) -> dict[str, Any]:
     """A farm with one open dashboard, flooded with malformed, oversized and forged messages on
     every key by one client (and sat on by registered clients that take tasks and go silent):
     crashes, changes to the population, counters, log bytes per message, server memory, and the
-    evaluation rate during the flood against the rate without it (windows of ``window_s``)."""
+    evaluation rate during the flood against the rate without it (windows of ``window_s``).
+    ``rate_limit``: messages per second at most (None: as fast as the client can send).
+    ``nice``: the flooding thread's niceness: a rogue elsewhere does not take the farm's CPU,
+    and on one small machine a niced one takes only what the farm leaves."""
     import zenoh
 
     from evofarm.server.dashboard.app import DashboardApp
@@ -180,11 +183,16 @@ def hostile(messages: int, seed: int = 1, procs: int = 1, window_s: float = 10.0
 
     def flood(stop_at_messages: int) -> None:
         live, workers, channels = [], [], []
+        began = time.monotonic()
+        if nice:
+            os.nice(nice)  # this thread only (Linux)
         while sum(sent.values()) < stop_at_messages:
+            if rate_limit:
+                time.sleep(max(0.0, sum(sent.values()) / rate_limit - (time.monotonic() - began)))
             status = probe.status(FARM) or {}
             live = [w["task_id"] for w in status.get("workers", []) if w.get("task_id") is not None]
             workers = [w["id"] for w in status.get("workers", [])]
-            for _ in range(50):
+            for _ in range(5 if rate_limit else 50):
                 for how, key, payload in _hostile_payloads(rng, live, workers):
                     if how == "put":
                         rogue.put(f"evofarm/{FARM}/{key}", payload)
@@ -222,20 +230,22 @@ def hostile(messages: int, seed: int = 1, procs: int = 1, window_s: float = 10.0
             log_before = len(server.text()) + _size(run_dir / "events.log")
             quiet = await asyncio.to_thread(rate, window_s)
             say(f"rate without a flood: {quiet:.2f}/s")
-            started = time.monotonic()
+            started, cpu = time.monotonic(), _cpu_s(pid)
             held = sitters(20)
             flooding = asyncio.create_task(asyncio.to_thread(flood, messages))
             busy = await asyncio.to_thread(rate, window_s)
             say(f"rate during the flood: {busy:.2f}/s ({sum(sent.values())} messages so far)")
             await flooding
             out["flood_s"] = round(time.monotonic() - started, 1)
+            out["server_cpu_s_in_flood"] = round(_cpu_s(pid) - cpu, 2)
             await pilot.pause(6.0)  # the sitters' leases time out (pong timeout 5 s)
             out["rate_quiet_per_s"], out["rate_flooded_per_s"] = round(quiet, 3), round(busy, 3)
             out["rate_kept"] = round(busy / quiet, 3) if quiet else None
             out["server_rss_kb_after"] = _rss_kb(pid)
             grown = len(server.text()) + _size(run_dir / "events.log") - log_before
             total = sum(sent.values())
-            out.update(messages=total, per_key=dict(sent), log_bytes=grown,
+            out.update(messages=total, messages_per_s=round(total / out["flood_s"]), per_key=dict(sent), log_bytes=grown,
+                       server_us_per_message=round(1e6 * out["server_cpu_s_in_flood"] / max(1, total), 1),
                        log_bytes_per_message=round(grown / max(1, total), 3))
             out["dashboard_running"] = app.is_running
             out["dashboard_invalid_feed"] = app.link.invalid
@@ -273,6 +283,12 @@ def _rss_kb(pid: int) -> int:
         if line.startswith("VmRSS:"):
             return int(line.split()[1])
     return 0
+
+
+def _cpu_s(pid: int) -> float:
+    """CPU seconds (user + system) a process has used."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def _size(path: Path) -> int:
@@ -391,6 +407,8 @@ def main() -> None:
     p.add_argument("--messages", type=int, default=100_000)
     p.add_argument("--procs", type=int, default=1)
     p.add_argument("--window-s", type=float, default=10.0)
+    p.add_argument("--rate", type=float, default=None, help="messages per second at most (default: as fast as it can)")
+    p.add_argument("--nice", type=int, default=0, help="the flooding thread's niceness (19: it gets what the farm leaves)")
     p = sub.add_parser("disk", help="the run directory's disk filled and freed")
     p.add_argument("--cycles", type=int, default=3)
     p.add_argument("--procs", type=int, default=2)
@@ -402,7 +420,8 @@ def main() -> None:
     if args.campaign == "kills":
         out = kills(args.server_kills, args.worker_kills, args.router_kills, args.seed, args.procs, tmp=args.dir, say=say)
     elif args.campaign == "hostile":
-        out = hostile(args.messages, args.seed, args.procs, args.window_s, tmp=args.dir, say=say)
+        out = hostile(args.messages, args.seed, args.procs, args.window_s, args.rate, args.nice, tmp=args.dir,
+                      say=say)
     else:
         try:
             out = disk_full(args.cycles, args.seed, args.procs, tmp=args.dir, say=say)
