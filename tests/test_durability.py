@@ -4,6 +4,7 @@ full disk are chaos campaigns: `tests/chaos/`.)"""
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -185,3 +186,19 @@ def test_a_run_killed_and_resumed_keeps_its_farm_name_unless_renamed(tmp_path, p
     procs.append(again)
     again.wait_for("run directory")
     assert "farm other:" in again.text()  # the name it was last given
+
+
+def test_a_run_directory_written_by_an_earlier_version_replays_and_resumes(tmp_path):
+    """`tests/data/run-v4`: 60 evaluations of darwin-e16 (seed 11) written by the code of
+    evaluation version 4, before the plug-in seams; it must replay its best with the stored
+    fitness, bit for bit, and resume, whatever the code around it becomes."""
+    run_dir = copy_run(Path(__file__).parent / "data" / "run-v4", tmp_path / "old")
+    best = json.loads((run_dir / "best.json").read_text())
+    replayed = run(["replay", str(run_dir), "--json"])
+    assert replayed.returncode == 0, replayed.stderr[-2000:]
+    summary = json.loads(replayed.stdout)
+    assert summary["fitness"] == summary["stored_fitness"] == best["fitness"]
+    before = len(journal_results(run_dir))
+    resumed = resume_to(run_dir, before + 20)
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    assert len(journal_results(run_dir)) >= before + 20

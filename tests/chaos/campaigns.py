@@ -231,10 +231,12 @@ def hostile(messages: int, seed: int = 1, procs: int = 1, window_s: float = 10.0
             quiet = await asyncio.to_thread(rate, window_s)
             say(f"rate without a flood: {quiet:.2f}/s")
             started, cpu = time.monotonic(), _cpu_s(pid)
-            held = sitters(20)
             flooding = asyncio.create_task(asyncio.to_thread(flood, messages))
             busy = await asyncio.to_thread(rate, window_s)
             say(f"rate during the flood: {busy:.2f}/s ({sum(sent.values())} messages so far)")
+            # Then the sitters (after the rate's window: holding leases until the pong timeout
+            # is what a registered client may do, by design; here only their losses are checked).
+            held = sitters(20)
             await flooding
             out["flood_s"] = round(time.monotonic() - started, 1)
             out["server_cpu_s_in_flood"] = round(_cpu_s(pid) - cpu, 2)

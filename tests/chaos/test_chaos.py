@@ -21,8 +21,10 @@ def test_kills_of_server_workers_and_router_lose_no_acknowledged_result(tmp_path
 
 
 def test_a_hostile_flood_crashes_nothing_changes_nothing_and_costs_little(tmp_path):
-    out = campaigns.hostile(messages=4000, seed=3, window_s=5.0, tmp=tmp_path, say=lambda _: None)
-    assert out["messages"] >= 4000 and set(out["per_key"]) >= {"task", "result", "control", "ping", "state", "status"}
+    # At 1,000 messages a second: faster, the flooding client takes one of this machine's two
+    # cores itself and the rate says more about the machine than the farm (README, Reliability).
+    out = campaigns.hostile(messages=6000, seed=3, window_s=5.0, rate_limit=1000, tmp=tmp_path, say=lambda _: None)
+    assert out["messages"] >= 6000 and set(out["per_key"]) >= {"task", "result", "control", "ping", "state", "status"}
     assert out["server_alive"] and out["server_tracebacks"] == 0 and out["fleet_restarts"] == 0, out
     assert out["dashboard_running"] and out["dashboard_invalid_feed"] > 0, out
     assert out["results_from_rogues"] == 0 and not out["forged_best"] and out["marked_failed"] == 0, out
@@ -30,7 +32,7 @@ def test_a_hostile_flood_crashes_nothing_changes_nothing_and_costs_little(tmp_pa
     assert out["counters"]["unconfirmed_losses"] >= 20, "the sitters' leases timed out without counting as attempts"
     assert out["log_bytes_per_message"] < 50, out
     assert out["server_rss_kb_after"] - out["server_rss_kb_before"] < 30_000, out
-    assert out["rate_kept"] >= 0.6, out  # the full campaign's figure is in the README (>= 0.8 over longer windows)
+    assert out["rate_kept"] >= 0.6, out  # 5 s windows of ~15 evaluations; the full campaign's figure is in the README
 
 
 def test_a_full_disk_stops_the_farm_until_space_returns_and_loses_nothing(tmp_path):
