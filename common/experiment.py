@@ -209,7 +209,7 @@ class FitnessSection:
 
 @dataclass(frozen=True)
 class EvolutionSection:
-    strategy: str = spec("grid-tournament", choice("grid-tournament"), "selection strategy")
+    strategy: str = spec("grid-tournament", text(), "selection strategy: grid-tournament, random-search (the server's registry)")
     rows: int = spec(7, integer(2, 1000), "population grid rows")
     cols: int = spec(8, integer(2, 1000), "population grid columns")
     seed: int | None = spec(None, optional(integer(0, 2**63 - 1)), "RNG seed; drawn and stored if unset")
@@ -344,10 +344,11 @@ class Experiment:
         h_min = f"{f.h_min * 100:.0f}cm" if f.h_min else "none"
         cod = f"{f.cod_speed:g}m/s" if f.cod_speed else "off"
         slopes = "flat" if f.slopes_deg == (0.0,) else "/".join(f"{s:+g}" for s in f.slopes_deg) + "deg"
+        strategy = "" if self.evolution.strategy == "grid-tournament" else f"  {self.evolution.strategy}"
         return (
             f"{len(c.inputs)}/{c.hidden}/{len(c.outputs)}  arms {self.robot.arms}{used}  "
             f"CPG {'yes' if CPG in c.inputs else 'no'}  h_min {h_min}  COD {cod}  slope {slopes}  "
-            f"{f.version}"
+            f"{f.version}{strategy}"
         )
 
     def to_toml(self) -> str:

@@ -302,7 +302,7 @@ _SHAPES = {kind: _shape(schema, ("v", "type")) for kind, schema in SCHEMAS.items
 # before they show it: a message that fits the map-of-plain-types rule can still lack a field.
 _OPT_INT, _OPT_NUM = ("?", "int"), ("?", "num")
 STATUS: dict[str, Any] = {
-    "farm": "str", "experiment": "str", "evaluations": "int", "tournaments": "int", "pending": "int",
+    "farm": "str", "experiment": "str", "evaluations": "int", "tournaments": "int", "unit": "str", "pending": "int",
     "in_flight": "int", "paused": "bool", "drained": ("list", "str"), "finished": ("?", "str"), "elapsed_s": "num",
     "stop": {"tournaments": _OPT_INT, "evaluations": _OPT_INT, "wall_time_s": _OPT_NUM, "fitness": _OPT_NUM},
     "workers": ("list", {"id": "str", "host": "str", "state": "str", "last_pong_s": _OPT_NUM, "evaluations": "int",

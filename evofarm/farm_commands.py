@@ -88,7 +88,7 @@ def _plan(args: argparse.Namespace):
     or the resumed one). Nothing here takes a port or writes a file: a mistake is said before
     the server opens its session, whatever listens where it would."""
     from evofarm.cli import load
-    from evofarm.server.runner import check_farm_name, check_new_run_dir, is_run_dir, new_run, resume_run
+    from evofarm.server.runner import check_farm_name, check_new_run_dir, is_run_dir, new_run, resume_run, strategy_class
 
     for name in ("max_evaluations", "max_tournaments", "workers"):
         _positive("--" + name.replace("_", "-"), getattr(args, name, None))
@@ -101,6 +101,7 @@ def _plan(args: argparse.Namespace):
     if Path(args.experiment).is_dir():
         raise ConfigError("EXPERIMENT", args.experiment, "a preset, a TOML file or a run directory (with experiment.toml)")
     exp = load(args.experiment)
+    strategy_class(exp.evolution.strategy)
     check_new_run_dir(args.run_dir)
     return lambda: new_run(exp, args.run_dir, args.farm, args.seed, args.max_evaluations, args.max_tournaments)
 
@@ -132,7 +133,7 @@ class Progress:
         self.last, self.last_evals, self.last_t = now, s.evaluations, now
         live = sum(1 for w in sched.workers.values() if w.state in ("idle", "evaluating"))
         best = sched.best_fitness
-        line = (f"tournaments {s.tournaments}  evaluations {s.evaluations}  best "
+        line = (f"{s.unit} {s.steps}  evaluations {s.evaluations}  best "
                 f"{'-' if best is None else f'{best:.3f}'}  eval/s {self.rate:.1f}  workers {live}  "
                 f"pending {s.pending}  in flight {len(sched.leases)}")
         if self.tty:
@@ -352,7 +353,7 @@ def _format_status(s: dict[str, Any]) -> str:
     best_text = "-" if best is None else f"{best['fitness']:.4f} (id {best['id']})"  # as replay prints it
     lines = [
         f"farm {s['farm']} ({s['experiment']}){' finished: ' + s['finished'] if s.get('finished') else ''}",
-        f"evaluations {s['evaluations']}  tournaments {s['tournaments']}  pending {s['pending']}  "
+        f"evaluations {s['evaluations']}  {s.get('unit', 'tournaments')} {s['tournaments']}  pending {s['pending']}  "
         f"in flight {s['in_flight']}  best {best_text}",
         f"workers ({len(s['workers'])}):",
     ]

@@ -143,13 +143,14 @@ def cmd_plot(args: argparse.Namespace, out: TextIO) -> int:
 
     fig, ax = plt.subplots(figsize=(7, 4))
     if rows:
-        t = [r.tournaments for r in rows]
+        t = [r.steps for r in rows]
         ax.plot(t, [r.max_fitness for r in rows], label="max fitness")
         ax.plot(t, [r.mean_fitness for r in rows], label="mean fitness")
-    ax.set_xlabel("tournaments")
+    unit = run.strategy.unit
+    ax.set_xlabel(unit)
     ax.set_ylabel("fitness")
     per = exp.evolution.rows * exp.evolution.cols
-    ax.set_title(f"{args.run_dir.name}: fitness (one point per {per} tournaments)")
+    ax.set_title(f"{args.run_dir.name}: fitness (one point per {per} {unit})")
     ax.legend()
     ax.grid(alpha=0.3)
     written.append(_save(fig, outdir / "fitness.png", plt))

@@ -2,8 +2,8 @@
 
 The strategy is deterministic given its seed and the sequence of results, so replaying the
 journal's results onto the newest good checkpoint (or onto the seeded initial population)
-gives back exactly the population the dead server had. Every tournament the replay holds is
-compared with the journaled one (same number, same offspring ids and genomes): a mismatch means
+gives back exactly the population the dead server had. Every step (tournament) the replay makes is
+compared with the journaled one (same number and fields, same offspring ids and genomes): a mismatch means
 the journal does not belong to this run and stops the resume with a clear error.
 """
 
@@ -13,12 +13,9 @@ from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
-
 from evofarm.common.errors import EvofarmError
-from evofarm.common.genome import unpack_values
 
-from .selection.grid_tournament import GridTournament, ProgressRow
+from .selection import ProgressRow, Strategy
 
 
 class RecoveryError(EvofarmError):
@@ -28,14 +25,14 @@ class RecoveryError(EvofarmError):
 @dataclass
 class Replayed:
     results: int = 0
-    tournaments: int = 0
+    steps: int = 0
     elapsed_s: float = 0.0
     epoch: int = 0
     progress: list[ProgressRow] = field(default_factory=list)
-    unjournaled: list = field(default_factory=list)  # tournaments held again that the journal lacks
+    unjournaled: list = field(default_factory=list)  # steps made again that the journal lacks
 
 
-def replay(strategy: GridTournament, records: list[dict[str, Any]], start: int = 0) -> Replayed:
+def replay(strategy: Strategy, records: list[dict[str, Any]], start: int = 0) -> Replayed:
     """Applies journal records ``records[start:]`` to ``strategy``; returns what was replayed.
 
     Raises:
@@ -55,31 +52,27 @@ def replay(strategy: GridTournament, records: list[dict[str, Any]], start: int =
                 told = strategy.tell(int(rec["i"]), float(rec["f"]), rec.get("d") or {})
             elif kind == "failed":
                 told = strategy.tell_failed(int(rec["i"]), str(rec.get("r", "failed")))
-            elif kind == "tournament":
-                _check_tournament(expected, rec, n)
-                out.tournaments += 1
+            elif kind == strategy.step_kind:
+                _check_step(expected, rec, n)
+                out.steps += 1
                 continue
             else:
                 continue
         except (KeyError, ValueError) as err:
             raise RecoveryError(f"journal record {n} ({kind}) does not fit the population: {err}") from None
         out.results += 1
-        expected.extend(told.tournaments)
+        expected.extend(told.steps)
         out.progress.extend(told.progress)
-    # A torn tail can keep a result and lose its tournaments: the replay held them again; the
-    # caller journals them so that the next resume finds them.
+    # A torn tail can keep a result and lose its steps: the replay made them again; the caller
+    # journals them so that the next resume finds them.
     out.unjournaled = list(expected)
-    out.tournaments += len(expected)
+    out.steps += len(expected)
     return out
 
 
-def _check_tournament(expected: deque, rec: dict[str, Any], n: int) -> None:
+def _check_step(expected: deque, rec: dict[str, Any], n: int) -> None:
     if not expected:
-        raise RecoveryError(f"journal record {n}: tournament {rec.get('n')} that no result caused")
-    mine = expected.popleft()
-    same = mine.number == rec.get("n") and [
-        [o.id, o.cell, o.parent] for o in mine.offspring] == [o[:3] for o in rec.get("offspring", [])] and all(
-        np.array_equal(o.genome.values, unpack_values(r[3])) for o, r in zip(mine.offspring, rec["offspring"]))
-    if not same:
+        raise RecoveryError(f"journal record {n}: {rec.get('k')} {rec.get('n')} that no result caused")
+    if not expected.popleft().matches(rec):
         raise RecoveryError(
-            f"journal record {n}: tournament {rec.get('n')} does not replay the same (another run's journal?)")
+            f"journal record {n}: {rec.get('k')} {rec.get('n')} does not replay the same (another run's journal?)")

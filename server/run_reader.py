@@ -15,7 +15,7 @@ from .runner import Rebuilt, fresh_strategy
 
 def find_individual(run: Rebuilt, ind_id: int) -> dict[str, Any]:
     """The record of an individual, living or not: from the population, the journal's
-    tournaments (offspring genomes) or the seeded initial population.
+    steps (offspring genomes) or the seeded initial population.
 
     Raises:
         ConfigError: no individual with that id in this run.
@@ -27,10 +27,10 @@ def find_individual(run: Rebuilt, ind_id: int) -> dict[str, Any]:
     told = results.get(ind_id, {})
     meta = {"fitness": told.get("f"), "failed": told.get("k") == "failed", "details": told.get("d", {})}
     for rec in run.journal_records:
-        if rec.get("k") == "tournament":
+        if rec.get("k") == strategy.step_kind:
             for oid, _cell, parent, values in rec["offspring"]:
                 if oid == ind_id:
-                    return {"id": ind_id, "parents": [parent], "born": rec["n"], **meta,
+                    return {"id": ind_id, "parents": [] if parent < 0 else [parent], "born": rec["n"], **meta,
                             "genome": {"layout": run.experiment.layout, "values": unpack_values(values).tolist()}}
     initial = fresh_strategy(run.experiment)
     if initial.is_alive(ind_id):
@@ -49,14 +49,13 @@ def best_individual(run_dir: Path, run: Rebuilt) -> dict[str, Any]:
 
 
 def population(run: Rebuilt) -> dict[str, Any]:
-    """{"cells": [...]}: every grid cell with row, col, id, fitness, parents, genome (SPEC 8)."""
-    grid = run.strategy.grid
+    """{"cells": [...]}: every cell with row, col, id, fitness, parents, genome (SPEC 8)."""
+    s = run.strategy
     cells = []
-    for index, ind in enumerate(grid.cells):
-        row, col = grid.position(index)
+    for index, ind in enumerate(s.cells()):
+        row, col = divmod(index, s.cols)
         cells.append({"row": row, "col": col, "id": ind.id, "fitness": ind.fitness, "failed": ind.failed,
                       "parents": list(ind.parents), "born": ind.born, "details": ind.details,
                       "genome": ind.genome.to_plain()})
-    s = run.strategy
-    return {"rows": grid.rows, "cols": grid.cols, "tournaments": s.tournaments, "evaluations": s.evaluations,
+    return {"rows": s.rows, "cols": s.cols, "tournaments": s.steps, "unit": s.unit, "evaluations": s.evaluations,
             "cells": cells}

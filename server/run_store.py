@@ -21,7 +21,7 @@ from evofarm.common.errors import ConfigError
 from evofarm.common.experiment import Experiment
 
 from .population import Individual
-from .selection.grid_tournament import ProgressRow
+from .selection import ProgressRow
 
 STATS_COLUMNS = ["tournaments", "evaluations", "max_fitness", "mean_fitness", "wall_time_s"]
 CHECKPOINT = "checkpoint.json.gz"
@@ -68,9 +68,9 @@ class RunStore:
         return self.path / "journal.bin"
 
     def last_progress(self) -> int:
-        """Tournaments of the last progress row (0 if none)."""
+        """Steps (tournaments) of the last progress row (0 if none)."""
         rows = self.progress_rows()
-        return rows[-1].tournaments if rows else 0
+        return rows[-1].steps if rows else 0
 
     def progress_rows(self) -> list[ProgressRow]:
         """The rows of stats.csv (a torn last line, from a crash mid-write, is left out)."""
@@ -93,7 +93,7 @@ class RunStore:
     def progress(self, row: ProgressRow, wall_time_s: float) -> None:
         with open(self.path / "stats.csv", "a", newline="") as f:
             csv.writer(f).writerow([
-                row.tournaments, row.evaluations,
+                row.steps, row.evaluations,
                 "" if row.max_fitness is None else f"{row.max_fitness:.6f}",
                 "" if row.mean_fitness is None else f"{row.mean_fitness:.6f}",
                 f"{wall_time_s:.3f}",

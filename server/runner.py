@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from evofarm.common import versions
+from evofarm.common import plugins, versions
 from evofarm.common.errors import ConfigError
 from evofarm.common.experiment import Experiment
 from evofarm.common.mutation import ConservativeGaussMutator
@@ -91,9 +91,21 @@ def _scheduler(exp: Experiment, strategy, now: float | None, elapsed_before: flo
     )
 
 
+def strategy_class(name: str) -> type:
+    """The strategy an experiment names (`selection.STRATEGIES`).
+
+    Raises:
+        ConfigError: no strategy of that name.
+    """
+    plugins.load()
+    if name not in STRATEGIES:
+        raise ConfigError("evolution.strategy", name, "one of " + ", ".join(repr(n) for n in STRATEGIES))
+    return STRATEGIES[name]
+
+
 def fresh_strategy(exp: Experiment):
     e = exp.evolution
-    return STRATEGIES[e.strategy](exp.template(), mutator_of(exp), e.rows, e.cols, np.random.default_rng(e.seed))
+    return strategy_class(e.strategy)(exp.template(), mutator_of(exp), e.rows, e.cols, np.random.default_rng(e.seed))
 
 
 def check_new_run_dir(run_dir: Path | None) -> None:
@@ -138,7 +150,6 @@ def rebuild(store: RunStore, exp: Experiment, records: list, notes: list) -> Reb
     """The population as the journal says: the newest good checkpoint plus the journal after it
     (or the seeded initial population plus the whole journal). Writes nothing."""
     from .recovery import replay
-    from .selection.grid_tournament import GridTournament
 
     strategy, start, checkpoint_state = None, 0, None
     for name, state, problem in store.checkpoints():
@@ -148,7 +159,7 @@ def rebuild(store: RunStore, exp: Experiment, records: list, notes: list) -> Reb
         if state["journal_records"] > len(records):
             notes.append(f"checkpoint {name} is newer than the journal; using an older one")
             continue
-        strategy = GridTournament.from_state(exp.template(), mutator_of(exp), state["strategy"])
+        strategy = strategy_class(exp.evolution.strategy).from_state(exp.template(), mutator_of(exp), state["strategy"])
         start, checkpoint_state = state["journal_records"], state
         break
     if strategy is None:
@@ -203,7 +214,6 @@ def resume_run(run_dir: Path, farm: str | None = None, max_evaluations: int | No
     """
     from .journal import Journal
     from .run_store import write_atomic
-    from .scheduler import tournament_record
 
     store = RunStore(run_dir)
     exp = load_run_experiment(store)
@@ -222,8 +232,8 @@ def resume_run(run_dir: Path, farm: str | None = None, max_evaluations: int | No
     farm = check_farm_name(farm or (named[-1] if named else Path(run_dir).resolve().name))
     state = rebuild(store, exp, journal.records_on_open, [journal.repaired] if journal.repaired else [])
     strategy, done, checkpoint_state = state.strategy, state.replayed, state.checkpoint
-    for t in done.unjournaled:
-        journal.append(tournament_record(t))
+    for step in done.unjournaled:
+        journal.append(step.record())
     strategy.requeue_all()
     epoch = done.epoch + 1
     elapsed = max(done.elapsed_s, (checkpoint_state or {}).get("elapsed_s", 0.0))
@@ -235,15 +245,15 @@ def resume_run(run_dir: Path, farm: str | None = None, max_evaluations: int | No
         scheduler.counters.update(checkpoint_state.get("counters", {}))
     last_row = store.last_progress()
     for row in done.progress:
-        if row.tournaments > last_row:
+        if row.steps > last_row:
             store.progress(row, elapsed)
     scheduler.history = store.progress_rows()
     if strategy.best is not None:
-        store.best(individual_record(strategy.best, strategy.tournaments, strategy.evaluations))
+        store.best(individual_record(strategy.best, strategy.steps, strategy.evaluations))
     other = other_versions_note(journal.records_on_open)
     if other:
         state.notes.append(f"{other}: results before and after this resume are not comparable bit for bit")
     notes = state.notes + [
-        f"resumed at {strategy.tournaments} tournaments, {strategy.evaluations} evaluations ({done.results} "
+        f"resumed at {strategy.steps} {strategy.unit}, {strategy.evaluations} evaluations ({done.results} "
         f"results replayed from the journal after {'a checkpoint' if checkpoint_state else 'the start'})"]
     return Run(exp, farm, store, scheduler, journal, notes)

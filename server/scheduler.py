@@ -29,10 +29,9 @@ from collections import Counter, deque
 from dataclasses import dataclass, field
 from typing import Any
 
-from evofarm.common.genome import pack_values
 from evofarm.common.wire import STATUS_WORKERS, pong_proof
 
-from .selection.grid_tournament import GridTournament, ProgressRow, TellOutcome, TournamentRecord
+from .selection import ProgressRow, Step, Strategy, TellOutcome
 from .stop import StopCondition
 
 WORKER_EXPIRE_S = 60.0  # a worker holding nothing and not heard of this long leaves the status
@@ -142,7 +141,7 @@ class Scheduler:
         started: the clock reading at the start (wall time for the stop condition).
     """
 
-    strategy: GridTournament
+    strategy: Strategy
     stop: StopCondition
     max_attempts: int = 3
     pong_timeout_s: float = 20.0
@@ -157,7 +156,7 @@ class Scheduler:
     drained: set[str] = field(default_factory=set)  # hosts whose workers get no new tasks
     registered: set[str] = field(default_factory=set)  # workers whose liveliness token is up
     history: list[ProgressRow] = field(default_factory=list)  # the progress curve (stats.csv rows)
-    last_window: int | None = None  # anchor cell of the latest tournament
+    last_window: tuple[int, ...] | None = None  # the cells of the latest step (a tournament's window)
     recent_events: deque = field(default_factory=lambda: deque(maxlen=RECENT_EVENTS))  # (seq, wall time, text)
     event_count: int = 0
     next_task_id: int = 1
@@ -264,7 +263,7 @@ class Scheduler:
         when, cap = self._cap
         if now - when >= 1.0 or now < when:
             live = sum(1 for w in self.workers.values() if w.state not in ("lost", "gone") and w.id in self.registered)
-            cap = max(2, len(self.strategy.grid) // (3 * max(1, live)))
+            cap = max(2, len(self.strategy.cells()) // (3 * max(1, live)))
             self._cap = (now, cap)
         return cap
 
@@ -351,7 +350,7 @@ class Scheduler:
         self.counters["results"] += 1
         if tell.new_best and (best_before is None or self.best_fitness > best_before):
             self.event(now, f"new best {self.best_fitness:.4g} (individual {lease.individual}, "
-                            f"tournament {self.strategy.tournaments})")
+                            f"after {self.strategy.steps} {self.strategy.unit})")
         self.check_stop(now)
         return ReportOutcome("applied", tell, self.finished)
 
@@ -372,21 +371,21 @@ class Scheduler:
         return ReportOutcome("retry")
 
     def _journal(self, record: dict[str, Any], tell: TellOutcome, now: float) -> None:
-        """Queues what one tell did: the result, then each tournament with its offspring
-        (and keeps the progress rows and the latest window for the dashboard)."""
+        """Queues what one tell did: the result, then each step with its offspring (and
+        keeps the progress rows and the latest step's cells for the dashboard)."""
         self.history.extend(tell.progress)
-        if tell.tournaments:
-            self.last_window = tell.tournaments[-1].anchor
+        if tell.steps:
+            self.last_window = tell.steps[-1].cells
         record["t"] = round(self.elapsed(now), 3)
         self.journal_out.append(record)
-        self.journal_out.extend(tell.tournaments)
+        self.journal_out.extend(tell.steps)
 
     def take_journal(self) -> list[dict[str, Any]]:
         """The records for the journal queued since the last call, in order, as plain data.
-        Tournaments wait in the queue as they are (their offspring may not be made yet: see
-        `GridTournament.deferring`); they are made, then written, here."""
+        Steps wait in the queue as they are (their offspring may not be made yet: see
+        `CellPopulation.deferring`); they are made, then written, here."""
         self.strategy.make_offspring()
-        out = [r if isinstance(r, dict) else tournament_record(r) for r in self.journal_out]
+        out = [r if isinstance(r, dict) else r.record() for r in self.journal_out]
         self.journal_out.clear()
         return out
 
@@ -398,7 +397,7 @@ class Scheduler:
         """Finishes the run if a stop condition is reached (also called when a run resumes)."""
         if self.finished is None:
             reason = self.stop.reason(
-                self.strategy.tournaments, self.strategy.evaluations, self.best_fitness, self.elapsed(now)
+                self.strategy.steps, self.strategy.evaluations, self.best_fitness, self.elapsed(now), self.strategy.unit
             )
             if reason:
                 self.finish(reason, now)
@@ -491,7 +490,7 @@ class Scheduler:
         leased = {lease.individual for lease in self.leases.values()}
         states = s.cell_states()
         cells = []
-        for ind, state in zip(s.grid.cells, states):
+        for ind, state in zip(s.cells(), states):
             if state == "out":
                 state = "evaluating" if ind.id in leased else "pending"
             cells.append({"id": ind.id, "state": state, "fitness": ind.fitness, "parents": list(ind.parents),
@@ -503,7 +502,8 @@ class Scheduler:
             "farm": farm,
             "experiment": experiment,
             "evaluations": s.evaluations,
-            "tournaments": s.tournaments,
+            "tournaments": s.steps,  # the strategy's steps: tournaments of the grid (see "unit")
+            "unit": s.unit,
             "pending": s.pending,
             "in_flight": len(self.leases),
             "paused": self.paused,
@@ -525,20 +525,12 @@ class Scheduler:
             "workers_total": len(self.workers),
             "best": None if best is None else {"id": best.id, "fitness": best.fitness},
             "grid": s.fitness_grid(),
-            "rows": s.grid.rows,
-            "cols": s.grid.cols,
+            "rows": s.rows,
+            "cols": s.cols,
             "cells": cells,
-            "last_window": None if self.last_window is None else list(s.grid.window(self.last_window)),
-            "history": [[r.tournaments, r.evaluations, r.max_fitness, r.mean_fitness] for r in history],
+            "last_window": None if self.last_window is None else list(self.last_window),
+            "history": [[r.steps, r.evaluations, r.max_fitness, r.mean_fitness] for r in history],
             "events": [[n, round(t, 3), text] for n, t, text in self.recent_events if n > events_after],
             "event_count": self.event_count,
             "counters": dict(self.counters),
         }
-
-
-def tournament_record(t: TournamentRecord) -> dict[str, Any]:
-    """A tournament as a journal record: the window, winners, losers and the offspring's genomes."""
-    return {
-        "k": "tournament", "n": t.number, "anchor": t.anchor, "winners": list(t.winners), "losers": list(t.losers),
-        "offspring": [[o.id, o.cell, o.parent, pack_values(o.genome.values)] for o in t.offspring],
-    }

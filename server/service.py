@@ -91,9 +91,9 @@ class FarmService:
                  clock: Callable[[], float] = time.monotonic, control_token: str | None = None):
         self.session, self.farm, self.experiment, self.journal = session, farm, experiment, journal
         self.deferred: list[tuple[int, zenoh.Query, dict[str, Any]]] = []  # (journal seq, query, ack) waiting for the disk
-        self._last_checkpoint = scheduler.strategy.tournaments
+        self._last_checkpoint = scheduler.strategy.steps
         self._last_checkpoint_at = clock()
-        self._checkpoint_every = settings.checkpoint_every or 10 * len(scheduler.strategy.grid)
+        self._checkpoint_every = settings.checkpoint_every or 10 * len(scheduler.strategy.cells())
         self._journal_at_start = journal.count
         self.scheduler, self.store, self.settings, self.clock = scheduler, store, settings, clock
         self.inbox: queue.SimpleQueue = queue.SimpleQueue()
@@ -110,7 +110,7 @@ class FarmService:
         self._invalid_said = Bursts()  # a flood of invalid messages: a few log lines a minute
         self._pings: list = []  # reply channels of the pings in flight, read on the periodic tick
         self._checkpoint_writer = ThreadPoolExecutor(1, thread_name_prefix="checkpoint")
-        self._checkpointing: tuple[int, Future] | None = None  # (tournaments, its write) not yet landed
+        self._checkpointing: tuple[int, Future] | None = None  # (steps, its write) not yet landed
         self._events_seen = 0
         self.started_wall = time.time()
         self.control_token = control_token
@@ -157,7 +157,7 @@ class FarmService:
                 else:
                     still.append((seq, query, fields))
             self.deferred = still
-        if (self.scheduler.strategy.tournaments - self._last_checkpoint >= self._checkpoint_every
+        if (self.scheduler.strategy.steps - self._last_checkpoint >= self._checkpoint_every
                 and now - self._last_checkpoint_at >= self.settings.checkpoint_min_s):
             self.checkpoint(now)
         self._checkpoint_landed(now)
@@ -179,9 +179,9 @@ class FarmService:
             "counters": dict(s.counters),
         })
         self._checkpoint_landed(now, wait=True)  # the one before, if still being written
-        self._checkpointing = (s.strategy.tournaments,
+        self._checkpointing = (s.strategy.steps,
                                self._checkpoint_writer.submit(self.store.write_encoded_checkpoint, encoded))
-        self._last_checkpoint, self._last_checkpoint_at = s.strategy.tournaments, now
+        self._last_checkpoint, self._last_checkpoint_at = s.strategy.steps, now
         self._write_best(now)
         return self._checkpoint_landed(now, wait=True) if wait else None
 
@@ -191,16 +191,17 @@ class FarmService:
         so the run goes on and the next checkpoint tries again. Returns the failure, if one."""
         if self._checkpointing is None or not (wait or self._checkpointing[1].done()):
             return None
-        tournaments, future = self._checkpointing
+        steps, future = self._checkpointing
+        at = f"{steps} {self.scheduler.strategy.unit}"
         self._checkpointing = None
         problem = None
         try:
             future.result()
         except OSError as err:
-            problem = f"checkpoint at {tournaments} tournaments not written: {err}"
+            problem = f"checkpoint at {at} not written: {err}"
             self.scheduler.counters["checkpoint_errors"] += 1
             log.error("%s (the journal holds the run)", problem)
-        self.scheduler.event(now, problem or f"checkpoint written at {tournaments} tournaments")
+        self.scheduler.event(now, problem or f"checkpoint written at {at}")
         self._flush_events()
         return problem
 
@@ -421,7 +422,7 @@ class FarmService:
             message = sched.drain(host, now, action == "drain")
         elif action == "checkpoint":
             self._journal_told()
-            message = self.checkpoint(now, wait=True) or f"checkpoint written at {sched.strategy.tournaments} tournaments"
+            message = self.checkpoint(now, wait=True) or f"checkpoint written at {sched.strategy.steps} {sched.strategy.unit}"
         else:
             self.stop_reason = "stopped on request"
             sched.event(now, "stop requested by a control message")
@@ -567,7 +568,7 @@ class FarmService:
         for row in tell.progress:  # a row not written is written again by a resume (from the journal)
             self._write("stats.csv", self.store.progress, row, s.elapsed(now))
         if tell.new_best and s.strategy.best is not None:
-            self._best_record = individual_record(s.strategy.best, s.strategy.tournaments, s.strategy.evaluations)
+            self._best_record = individual_record(s.strategy.best, s.strategy.steps, s.strategy.evaluations)
             self._write("bests.jsonl", self.store.new_best, self._best_record)
 
     def _write(self, what: str, write: Callable[..., Any], *args: Any) -> bool:

@@ -7,17 +7,19 @@ from dataclasses import dataclass
 
 @dataclass(frozen=True)
 class StopCondition:
-    """Limits on tournaments, evaluations, wall time and fitness; None means no limit."""
+    """Limits on the strategy's steps (``tournaments``: the grid's tournaments, or another
+    strategy's own unit), evaluations, wall time and fitness; None means no limit."""
 
     tournaments: int | None = None
     evaluations: int | None = None
     wall_time_s: float | None = None
     fitness: float | None = None
 
-    def reason(self, tournaments: int, evaluations: int, best_fitness: float | None, elapsed_s: float) -> str | None:
+    def reason(self, steps: int, evaluations: int, best_fitness: float | None, elapsed_s: float,
+               unit: str = "tournaments") -> str | None:
         """Why the run must stop now, or None. The caller supplies the clock reading."""
-        if self.tournaments is not None and tournaments >= self.tournaments:
-            return f"{tournaments} tournaments reached"
+        if self.tournaments is not None and steps >= self.tournaments:
+            return f"{steps} {unit} reached"
         if self.evaluations is not None and evaluations >= self.evaluations:
             return f"{evaluations} evaluations reached"
         if self.wall_time_s is not None and elapsed_s >= self.wall_time_s:

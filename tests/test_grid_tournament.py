@@ -50,9 +50,9 @@ def test_tournament_waits_for_a_fully_evaluated_window():
     g = s.grid
     window = g.window(g.index(3, 3))
     for cell in window[:3]:
-        assert s.tell(g.cells[cell].id, 1.0).tournaments == []
+        assert s.tell(g.cells[cell].id, 1.0).steps == []
     out = s.tell(g.cells[window[3]].id, 2.0)
-    assert len(out.tournaments) == 1 and out.tournaments[0].anchor == g.index(3, 3)
+    assert len(out.steps) == 1 and out.steps[0].field("anchor") == g.index(3, 3)
     assert s.tournaments == 1
 
 
@@ -64,9 +64,9 @@ def test_tournament_keeps_winners_replaces_losers_and_touches_nothing_else():
     before = list(g.cells)
     fitness = {window[0]: 4.0, window[1]: 1.0, window[2]: 3.0, window[3]: 2.0}
     outs = [s.tell(g.cells[c].id, f) for c, f in fitness.items()]
-    rec = outs[-1].tournaments[0]
-    assert set(rec.winners) == {before[window[0]].id, before[window[2]].id}
-    assert set(rec.losers) == {before[window[1]].id, before[window[3]].id}
+    rec = outs[-1].steps[0]
+    assert set(rec.field("winners")) == {before[window[0]].id, before[window[2]].id}
+    assert set(rec.field("losers")) == {before[window[1]].id, before[window[3]].id}
     for cell in range(56):
         if cell not in (window[1], window[3]):
             assert g.cells[cell] is before[cell], f"cell {cell} changed"
@@ -76,11 +76,11 @@ def test_tournament_keeps_winners_replaces_losers_and_touches_nothing_else():
         assert child.fitness is None and child.born == 1
         (parent_id,) = child.parents
         parent = before[window[0]] if parent_id == before[window[0]].id else before[window[2]]
-        assert parent_id in rec.winners
+        assert parent_id in rec.field("winners")
         changed = np.mean(child.genome.values != parent.genome.values)
         assert changed < 1.0, "a child is a mutated copy of its parent, not a new random genome"
     # one child per winner
-    assert {g.cells[c].parents[0] for c in (window[1], window[3])} == set(rec.winners)
+    assert {g.cells[c].parents[0] for c in (window[1], window[3])} == set(rec.field("winners"))
     # the children are pending, last in line
     assert s.pending == 56 - 4 + 2
 
@@ -91,7 +91,7 @@ def test_ties_are_broken_by_the_seeded_rng():
         s = make(seed=seed)
         g = s.grid
         outs = [s.tell(g.cells[c].id, 1.0) for c in g.window(0)]
-        winners.add(outs[-1].tournaments[0].winners)
+        winners.add(tuple(outs[-1].steps[0].field("winners")))
     assert len(winners) > 1
 
 
@@ -114,7 +114,7 @@ def test_progress_rows_every_grid_size_tournaments():
     while s.tournaments < 56 * 3:
         for out in evaluate_all_pending(s):
             rows += out.progress
-    assert [r.tournaments for r in rows][:3] == [56, 112, 168]
+    assert [r.steps for r in rows][:3] == [56, 112, 168]
     assert all(r.max_fitness >= r.mean_fitness for r in rows)
 
 
@@ -157,8 +157,8 @@ def test_failed_individuals_lose_every_tournament():
     failed_id = g.cells[window[0]].id
     s.tell_failed(failed_id, "simulation raised")
     outs = [s.tell(g.cells[c].id, -1e9) for c in window[1:]]
-    rec = outs[-1].tournaments[0]
-    assert failed_id in rec.losers
+    rec = outs[-1].steps[0]
+    assert failed_id in rec.field("losers")
 
 
 def test_stop_condition_reports_the_first_limit_reached():
@@ -267,8 +267,8 @@ def test_a_seeded_run_makes_the_same_tournaments_as_every_earlier_version(deferr
         batch = [s.ask() for _ in range(min(3, s.pending))]
         with s.deferring() if deferred else contextlib.nullcontext():
             told = [s.tell(ind.id, float(np.sum(ind.genome.values)) + float(noise.normal())) for ind in batch]
-        for t in (t for outcome in told for t in outcome.tournaments):
-            digest.update(repr((t.number, t.anchor, t.winners, t.losers)).encode())
+        for t in (t for outcome in told for t in outcome.steps):
+            digest.update(repr((t.number, t.field("anchor"), tuple(t.field("winners")), tuple(t.field("losers")))).encode())
             for o in t.offspring:
                 digest.update(repr((o.id, o.cell, o.parent)).encode() + o.genome.values.tobytes())
     assert s.tournaments == 4484
@@ -280,7 +280,7 @@ def test_deferred_offspring_are_made_when_the_block_ends_or_when_asked_for():
     inds = [s.ask() for _ in range(4)]
     with s.deferring():
         told = [s.tell(ind.id, float(k)) for k, ind in enumerate(inds)]
-        children = [o.genome for o in told[-1].tournaments[0].offspring]
+        children = [o.genome for o in told[-1].steps[0].offspring]
         assert all(np.isnan(c.values).all() for c in children)  # drawn, not yet made
         state = s.state_dict()  # a snapshot makes them first
         assert all(np.isfinite(c.values).all() for c in children)

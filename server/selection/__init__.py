@@ -1,7 +1,10 @@
-"""Provides the selection strategies, by the name experiments give them."""
+"""Provides the selection strategies, by the name experiments give them (``evolution.strategy``)."""
 
-from .grid_tournament import GridTournament, ProgressRow, TellOutcome, TournamentRecord
+from .base import CellPopulation, ProgressRow, Step, Strategy, TellOutcome
+from .grid_tournament import GridTournament
+from .random_search import RandomSearch
 
-STRATEGIES = {"grid-tournament": GridTournament}
+STRATEGIES: dict[str, type] = {"grid-tournament": GridTournament, "random-search": RandomSearch}
 
-__all__ = ["GridTournament", "ProgressRow", "STRATEGIES", "TellOutcome", "TournamentRecord"]
+__all__ = ["CellPopulation", "GridTournament", "ProgressRow", "RandomSearch", "STRATEGIES", "Step", "Strategy",
+           "TellOutcome"]

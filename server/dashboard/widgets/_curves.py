@@ -37,7 +37,7 @@ class FitnessCurves(Vertical):
         self.query_one("#rate", Sparkline).data = list(rates)
         # Fixed-size labels: new text needs a redraw, not a layout pass.
         self.query_one("#max-label", Label).update(
-            f"max fitness over {last_t} tournaments: {maxs[-1]:.3f}" if maxs else "max fitness: no progress row yet",
+            f"max fitness over {last_t} {status['unit']}: {maxs[-1]:.3f}" if maxs else "max fitness: no progress row yet",
             layout=False)
         self.query_one("#mean-label", Label).update(
             f"mean fitness: {means[-1]:.3f}" if means else "mean fitness", layout=False)

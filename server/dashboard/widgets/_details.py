@@ -19,7 +19,8 @@ def describe_cell(index: int, status: dict[str, Any]) -> Text:
     text.append(f"state {cell['state']}   fitness {'-' if fitness is None else f'{fitness:.4f}'}\n")
     parents = ", ".join(map(str, cell["parents"])) or "none (initial population)"
     text.append(f"parents {parents}\n")
-    text.append(f"born at tournament {cell['born']}, age {status['tournaments'] - cell['born']} tournaments\n")
+    unit = status["unit"]
+    text.append(f"born after {cell['born']} {unit}, age {status['tournaments'] - cell['born']} {unit}\n")
     for key, value in sorted((cell.get("details") or {}).items()):
         shown = f"{value:.4g}" if isinstance(value, float) else str(value)
         text.append(f"  {key} = {shown}\n", style="dim" if key.startswith("_") else "")

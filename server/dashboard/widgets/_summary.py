@@ -25,7 +25,7 @@ def stop_progress(status: dict[str, Any], rate: float) -> str:
     stop = status.get("stop") or {}
     parts = []
     per_tournament = status["evaluations"] / status["tournaments"] if status["tournaments"] else 2.0
-    for key, done, unit in (("tournaments", status["tournaments"], "tournaments"),
+    for key, done, unit in (("tournaments", status["tournaments"], status["unit"]),
                             ("evaluations", status["evaluations"], "evaluations")):
         limit = stop.get(key)
         if limit:
@@ -81,7 +81,7 @@ class Summary(Static):
         workers = s["workers"]
         live = sum(1 for w in workers if w["state"] in ("idle", "evaluating"))
         lost = sum(1 for w in workers if w["state"] == "lost")
-        text.append(f"tournaments {s['tournaments']}   evaluations {s['evaluations']}   "
+        text.append(f"{s['unit']} {s['tournaments']}   evaluations {s['evaluations']}   "
                     f"eval/s {self._rate:.1f}\n")
         text.append(f"best {best.get('fitness', float('nan')):.4g} (id {best.get('id', '-')})   " if best else "best -   ")
         text.append(f"pending {s['pending']}   in flight {s['in_flight']}\n")

@@ -1,0 +1,40 @@
+"""Provides the loading of plug-ins: modules that add robots, controllers, strategies or
+fitness functions to the registries, without an edit of the farm's code.
+
+A plug-in is a module that registers what it brings when it is imported (for a strategy,
+``STRATEGIES["name"] = Class``). evofarm imports, once, before it reads a registry: every
+module named in the ``EVOFARM_PLUGINS`` environment variable (comma-separated) and every entry
+point of the ``evofarm.plugins`` group of the installed packages. Every process that needs
+them (server, workers) must see the same variable or packages.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+from importlib import metadata
+
+from .errors import ConfigError
+
+ENV = "EVOFARM_PLUGINS"
+GROUP = "evofarm.plugins"
+_loaded = False
+
+
+def load() -> None:
+    """Imports the plug-ins (the first call only).
+
+    Raises:
+        ConfigError: a module named in EVOFARM_PLUGINS cannot be imported.
+    """
+    global _loaded
+    if _loaded:
+        return
+    _loaded = True
+    for name in filter(None, (n.strip() for n in os.environ.get(ENV, "").split(","))):
+        try:
+            importlib.import_module(name)
+        except ImportError as err:
+            raise ConfigError(ENV, name, f"an importable module ({err})") from None
+    for entry in metadata.entry_points(group=GROUP):
+        entry.load()

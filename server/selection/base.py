@@ -1,0 +1,366 @@
+"""Provides what every selection strategy shares: the interface the farm speaks to, and a
+population of cells with the bookkeeping of handing individuals out.
+
+A strategy is pure ask/tell (no clock, no thread, no network): `ask` hands out the next
+individual to evaluate, `tell` takes its fitness and returns what it did as *steps* (the
+grid's tournaments, random search's draws), each a journal record that a replay must make
+again the same. The scheduler, the service, recovery, the run reader and the dashboard use
+only `Strategy`; a new strategy is a module here and a line in `STRATEGIES`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from typing import Any, ClassVar, Iterator, Protocol, Sequence
+
+import numpy as np
+
+from evofarm.common.genome import Genome, GenomeTemplate, pack_values, unpack_values, values_text
+
+from ..population import Individual
+
+
+class Mutator(Protocol):
+    """Makes offspring genomes: ``draw(parents, rng)`` takes from ``rng`` what calls one per
+    parent would, and returns the children and a list of what it drew; ``make(drawn)``
+    computes the children's values of what one or more draws drew (see `CellPopulation.deferring`)."""
+
+    def draw(self, parents: Sequence[Genome], rng: np.random.Generator) -> tuple[list[Genome], list[Any]]: ...
+
+    def make(self, drawn: Sequence[Any]) -> None: ...
+
+
+@dataclass(frozen=True)
+class Offspring:
+    id: int
+    cell: int
+    parent: int | None  # None: drawn at random, no parent
+    genome: Genome
+
+
+@dataclass(frozen=True)
+class ProgressRow:
+    """One point of the progress curve (Figure 5.3), recorded every population-size steps."""
+
+    steps: int
+    evaluations: int
+    max_fitness: float | None
+    mean_fitness: float | None
+
+
+@dataclass(frozen=True)
+class Step:
+    """What one step did (a tournament, a draw): its journal record's kind, its number, the
+    cells it touched and the individuals it made; ``fields`` are the rest of the record."""
+
+    kind: str
+    number: int
+    cells: tuple[int, ...]
+    offspring: tuple[Offspring, ...]
+    fields: tuple[tuple[str, Any], ...] = ()
+
+    def field(self, name: str) -> Any:
+        """One of the strategy's own fields (a tournament's "anchor", "winners", "losers")."""
+        return dict(self.fields)[name]
+
+    def record(self) -> dict[str, Any]:
+        """The journal record: enough to check that a replay does the same."""
+        return {"k": self.kind, "n": self.number, **dict(self.fields), "offspring": [
+            [o.id, o.cell, -1 if o.parent is None else o.parent, pack_values(o.genome.values)] for o in self.offspring]}
+
+    def matches(self, rec: dict[str, Any]) -> bool:
+        """Whether a journal record says this step (genomes compared as values, so lists of
+        floats of older journals match too)."""
+        mine = self.record()
+        theirs = rec.get("offspring", [])
+        return (all(rec.get(k) == v for k, v in mine.items() if k != "offspring") and len(theirs) == len(mine["offspring"])
+                and all(a[:3] == b[:3] for a, b in zip(mine["offspring"], theirs))
+                and all(np.array_equal(o.genome.values, unpack_values(r[3])) for o, r in zip(self.offspring, theirs)))
+
+
+@dataclass
+class TellOutcome:
+    steps: list[Step] = field(default_factory=list)
+    progress: list[ProgressRow] = field(default_factory=list)
+    new_best: bool = False
+
+
+class Strategy(Protocol):
+    """What the farm needs of a selection strategy (see `CellPopulation` for the usual parts)."""
+
+    unit: ClassVar[str]  # what `steps` counts, in the status and the progress line ("tournaments")
+    step_kind: ClassVar[str]  # the journal records its steps make ("tournament")
+    steps: int
+    evaluations: int
+    next_id: int
+    best: Individual | None
+    rows: int  # the shape the dashboard shows `cells` in
+    cols: int
+
+    @property
+    def pending(self) -> int: ...
+
+    def ask(self) -> Individual | None: ...
+
+    def requeue(self, ind_id: int) -> None: ...
+
+    def requeue_all(self) -> None: ...
+
+    def tell(self, ind_id: int, fitness: float, details: dict[str, Any] | None = None) -> TellOutcome: ...
+
+    def tell_failed(self, ind_id: int, reason: str) -> TellOutcome: ...
+
+    def deferring(self) -> Any: ...
+
+    def make_offspring(self) -> None: ...
+
+    def individual(self, ind_id: int) -> Individual: ...
+
+    def is_alive(self, ind_id: int) -> bool: ...
+
+    def cells(self) -> list[Individual]: ...
+
+    def cell_states(self) -> list[str]: ...
+
+    def fitness_grid(self) -> list[list[float | None]]: ...
+
+    def state_dict(self) -> dict[str, Any]: ...
+
+
+class CellPopulation:
+    """Individuals in ``rows x cols`` cells, handed out one at a time: the pending line (first
+    the initial population, then offspring as steps make them; a lost evaluation goes first
+    again), those out for evaluation, the best so far, the checkpoint state. Subclasses say
+    what a result does (`_after_evaluation`) and add their own state (`_extra_state`)."""
+
+    unit: ClassVar[str] = "steps"
+    step_kind: ClassVar[str] = "step"
+
+    def __init__(self, template: GenomeTemplate, mutator: Mutator, rows: int, cols: int, rng: np.random.Generator):
+        self.template, self.mutator, self.rng = template, mutator, rng
+        self.rows, self.cols = rows, cols
+        self._cells = [Individual(i, template.random(rng)) for i in range(rows * cols)]
+        self.next_id = rows * cols
+        self.steps = 0
+        self.evaluations = 0
+        self.best: Individual | None = None
+        self._cell_of = {ind.id: i for i, ind in enumerate(self._cells)}
+        self._pending: deque[int] = deque(ind.id for ind in self._cells)
+        self._in_flight: set[int] = set()
+        self._unmade: list[Any] = []  # the mutator's draws whose children are not made yet
+        self._deferring = 0
+
+    # ---- asking ----------------------------------------------------------------------------
+
+    @property
+    def pending(self) -> int:
+        """Individuals waiting to be handed out."""
+        return len(self._pending)
+
+    @property
+    def in_flight(self) -> int:
+        """Individuals handed out and not yet told."""
+        return len(self._in_flight)
+
+    def ask(self) -> Individual | None:
+        """Returns the next individual to evaluate, or None when all are out or done."""
+        if not self._pending:
+            return None
+        self.make_offspring()
+        ind_id = self._pending.popleft()
+        self._in_flight.add(ind_id)
+        return self.individual(ind_id)
+
+    def requeue(self, ind_id: int) -> None:
+        """Puts a handed-out individual first in line again (its evaluation was lost).
+
+        Raises:
+            KeyError: the individual is not out for evaluation.
+        """
+        if ind_id not in self._in_flight:
+            raise KeyError(f"individual {ind_id} is not out for evaluation")
+        self._in_flight.discard(ind_id)
+        self._pending.appendleft(ind_id)
+
+    def requeue_all(self) -> None:
+        """Every individual out for evaluation goes back to the front of the line."""
+        for ind_id in sorted(self._in_flight, reverse=True):
+            self._pending.appendleft(ind_id)
+        self._in_flight.clear()
+
+    def individual(self, ind_id: int) -> Individual:
+        """The living individual with this id.
+
+        Raises:
+            KeyError: no such individual in the population (never existed, or replaced).
+        """
+        cell = self._cell_of.get(ind_id)
+        if cell is None:
+            raise KeyError(f"individual {ind_id} is not in the population")
+        return self._cells[cell]
+
+    def is_alive(self, ind_id: int) -> bool:
+        return ind_id in self._cell_of
+
+    def cells(self) -> list[Individual]:
+        """The population, row-major."""
+        return self._cells
+
+    # ---- telling ---------------------------------------------------------------------------
+
+    @contextmanager
+    def deferring(self) -> Iterator[None]:
+        """Tells inside make their steps as always (the RNG draws included), but the
+        offspring's genome values are computed when the block ends, all in one pass of the
+        mutator (the children of a report's results: see `Mutator`); until then they are NaN.
+        An offspring is never a parent before it is evaluated, so no step inside needs them;
+        `ask` and `state_dict` make them first."""
+        self._deferring += 1
+        try:
+            yield
+        finally:
+            self._deferring -= 1
+            if not self._deferring:
+                self.make_offspring()
+
+    def make_offspring(self) -> None:
+        """Computes the genome values of offspring whose making was deferred."""
+        if self._unmade:
+            unmade, self._unmade = self._unmade, []
+            self.mutator.make(unmade)
+
+    def tell(self, ind_id: int, fitness: float, details: dict[str, Any] | None = None) -> TellOutcome:
+        """Records an evaluation and makes the steps it allows.
+
+        Raises:
+            KeyError: the individual is not in the population.
+            ValueError: it already has a fitness, or the fitness is not a finite number.
+        """
+        if not isinstance(fitness, (int, float)) or not math.isfinite(fitness):
+            raise ValueError(f"fitness of individual {ind_id} must be a finite number, got {fitness!r}")
+        ind = self._take(ind_id)
+        ind.fitness = float(fitness)
+        ind.details = dict(details or {})
+        outcome = TellOutcome()
+        if self.best is None or ind.fitness > self.best.rank_value:
+            self.best = ind
+            outcome.new_best = True
+        return self._evaluated(ind, outcome)
+
+    def tell_failed(self, ind_id: int, reason: str) -> TellOutcome:
+        """Marks an individual whose evaluation failed for good: it ranks below any fitness."""
+        ind = self._take(ind_id)
+        ind.failed = True
+        ind.details = {"failed": reason}
+        return self._evaluated(ind, TellOutcome())
+
+    def _take(self, ind_id: int) -> Individual:
+        ind = self.individual(ind_id)
+        if ind.evaluated:
+            raise ValueError(f"individual {ind_id} is already evaluated")
+        # A result may arrive for an individual that was requeued meanwhile: accept it once.
+        self._in_flight.discard(ind_id)
+        if ind_id in self._pending:
+            self._pending.remove(ind_id)
+        return ind
+
+    def _evaluated(self, ind: Individual, outcome: TellOutcome) -> TellOutcome:
+        self.evaluations += 1
+        self._after_evaluation(ind, outcome)
+        if not self._deferring:
+            self.make_offspring()
+        return outcome
+
+    def _after_evaluation(self, ind: Individual, outcome: TellOutcome) -> None:
+        """What the result of ``ind`` makes happen: steps appended to ``outcome``."""
+        raise NotImplementedError
+
+    def _place(self, cell: int, child: Individual) -> None:
+        """Puts a new individual in a cell (its occupant leaves the population) and in line."""
+        del self._cell_of[self._cells[cell].id]
+        self._cells[cell] = child
+        self._cell_of[child.id] = cell
+        self._pending.append(child.id)
+
+    def _progress_point(self, outcome: TellOutcome) -> None:
+        """After a step: every population-size steps, a point of the progress curve."""
+        if self.steps % len(self._cells) == 0:
+            outcome.progress.append(self.progress())
+
+    # ---- reporting -------------------------------------------------------------------------
+
+    def progress(self) -> ProgressRow:
+        values = [c.fitness for c in self._cells if c.fitness is not None]
+        return ProgressRow(self.steps, self.evaluations, max(values) if values else None,
+                           float(np.mean(values)) if values else None)
+
+    def fitness_grid(self) -> list[list[float | None]]:
+        """Rows of fitness (None where not evaluated or failed)."""
+        cols, cells = self.cols, self._cells
+        return [[c.fitness for c in cells[r * cols : (r + 1) * cols]] for r in range(self.rows)]
+
+    def cell_states(self) -> list[str]:
+        """Each cell's state, row-major: "pending", "out" (handed out), "done" or "failed"."""
+        pending, out = set(self._pending), self._in_flight
+        return ["failed" if c.failed else "done" if c.fitness is not None else
+                "out" if c.id in out else "pending" if c.id in pending else "done" for c in self._cells]
+
+    # ---- state (checkpoints) -----------------------------------------------------------------
+
+    def state_dict(self) -> dict[str, Any]:
+        """The whole population and RNG as plain JSON-able data, a snapshot that shares nothing
+        with the live population; individuals out for evaluation count as pending (their leases
+        die with the server that gave them)."""
+        self.make_offspring()
+        return {
+            "rows": self.rows,
+            "cols": self.cols,
+            "next_id": self.next_id,
+            self.unit: self.steps,
+            "evaluations": self.evaluations,
+            "rng": self.rng.bit_generator.state,
+            "cells": [individual_state(c) for c in self._cells],
+            "pending": sorted(self._in_flight) + list(self._pending),
+            "best": None if self.best is None else individual_state(self.best),
+            **self._extra_state(),
+        }
+
+    def _extra_state(self) -> dict[str, Any]:
+        return {}
+
+    @classmethod
+    def from_state(cls, template: GenomeTemplate, mutator: Mutator, state: dict[str, Any]):
+        """Rebuilds a strategy from `state_dict` output (with the same layout and mutator)."""
+        self = cls.__new__(cls)
+        self.template, self.mutator = template, mutator
+        self.rng = np.random.default_rng()
+        self.rng.bit_generator.state = state["rng"]
+        self.rows, self.cols = state["rows"], state["cols"]
+        self._cells = [individual_from(template, c) for c in state["cells"]]
+        self.next_id = state["next_id"]
+        self.steps = state[cls.unit]
+        self.evaluations = state["evaluations"]
+        self.best = None if state["best"] is None else individual_from(template, state["best"])
+        self._cell_of = {ind.id: i for i, ind in enumerate(self._cells)}
+        self._pending = deque(state["pending"])
+        self._in_flight = set()
+        self._unmade, self._deferring = [], 0
+        self._restore_extra(state)
+        return self
+
+    def _restore_extra(self, state: dict[str, Any]) -> None:
+        pass
+
+
+def individual_state(ind: Individual) -> dict[str, Any]:
+    return {"id": ind.id, "values": values_text(ind.genome.values), "parents": list(ind.parents),
+            "born": ind.born, "fitness": ind.fitness, "failed": ind.failed, "details": dict(ind.details)}
+
+
+def individual_from(template: GenomeTemplate, s: dict[str, Any]) -> Individual:
+    # values: text (checkpoint version 2) or a list of floats (version 1)
+    return Individual(s["id"], template.make(unpack_values(s["values"])), tuple(s["parents"]),
+                      s["born"], s["fitness"], s["failed"], dict(s["details"]))

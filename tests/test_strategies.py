@@ -1,0 +1,102 @@
+"""Selection strategies behind the `Strategy` seam: random search (the baseline), and a toy
+strategy plugged in through the registry alone (EVOFARM_PLUGINS), each run on a real farm."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from evofarm.common.genome import GenomeTemplate
+from evofarm.common.mutation import ConservativeGaussMutator
+from evofarm.server.selection import STRATEGIES, GridTournament, RandomSearch
+
+from .farm_helpers import EVOFARM, endpoint, experiment_file, free_port
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def template(n=6):
+    return GenomeTemplate(np.full(n, -1.0), np.full(n, 1.0), np.ones(n, bool), "t")
+
+
+def run(*args, env=None, timeout=300):
+    return subprocess.run([EVOFARM, *args], capture_output=True, text=True, timeout=timeout, stdin=subprocess.DEVNULL,
+                          env={**os.environ, **(env or {})})
+
+
+def test_random_search_draws_every_candidate_afresh_and_keeps_the_best():
+    s = RandomSearch(template(), ConservativeGaussMutator(), 3, 4, np.random.default_rng(5))
+    grid = GridTournament(template(), ConservativeGaussMutator(), 3, 4, np.random.default_rng(5))
+    assert [c.genome for c in s.cells()] == [c.genome for c in grid.cells()], "the grid's initial population"
+    seen, best = [], None
+    for k in range(60):
+        ind = s.ask()
+        fitness = -float(np.sum(ind.genome.values ** 2))
+        out = s.tell(ind.id, fitness)
+        (step,) = out.steps
+        (child,) = step.offspring
+        assert child.parent is None and step.kind == "draw" and step.number == k + 1
+        assert s.individual(child.id).parents == () and not s.is_alive(ind.id)
+        seen.append(ind.genome.values)
+        best = fitness if best is None else max(best, fitness)
+        assert s.best.fitness == best and out.new_best == (fitness == best and out.new_best)
+    assert len({v.tobytes() for v in seen}) == 60, "no candidate is a copy of another"
+    assert s.steps == s.evaluations == 60 and s.pending == 12
+    again = RandomSearch.from_state(template(), ConservativeGaussMutator(), json.loads(json.dumps(s.state_dict())))
+    a, b = s.ask(), again.ask()
+    assert a.id == b.id and a.genome == b.genome
+    ra, rb = s.tell(a.id, 1.0), again.tell(b.id, 1.0)
+    assert ra.steps[0].record() == rb.steps[0].record() and s.progress() == again.progress()
+
+
+def test_darwin_e16_random_runs_resumes_and_replays(tmp_path):
+    run_dir = tmp_path / "rs"
+    done = run("run", "darwin-e16-random", "--max-evaluations", "500", "--workers", "2", "--seed", "5",
+               "--run-dir", str(run_dir), "--listen", endpoint(free_port()))
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "500 evaluations reached" in done.stdout
+    assert "checkpoint written at 500 draws" in (run_dir / "events.log").read_text()
+    best = json.loads((run_dir / "best.json").read_text())
+    assert best["parents"] == [] and best["at_tournament"] >= 1
+    replayed = run("replay", str(run_dir), "--json")
+    assert replayed.returncode == 0, replayed.stderr[-2000:]
+    assert json.loads(replayed.stdout)["fitness"] == best["fitness"]
+    resumed = run("run", str(run_dir), "--max-evaluations", "600", "--workers", "2", "--listen", endpoint(free_port()))
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    assert "resumed at 500 draws" in (run_dir / "events.log").read_text()
+    population = run("export", str(run_dir), "--population")
+    assert population.returncode == 0, population.stderr[-2000:]
+    exported = json.loads(population.stdout)
+    assert exported["unit"] == "draws" and len(exported["cells"]) == 56 and exported["evaluations"] >= 600
+    first = run("export", str(run_dir), "--id", "3")  # an initial candidate, long replaced: from the seeded start
+    assert first.returncode == 0 and json.loads(first.stdout)["id"] == 3
+    drawn = run("export", str(run_dir), "--id", "100")  # a drawn one: from the journal's draws
+    assert drawn.returncode == 0 and json.loads(drawn.stdout)["parents"] == []
+
+
+def test_a_strategy_plugged_in_through_the_registry_alone_runs_a_real_farm(tmp_path):
+    assert "toy-best-copies" not in STRATEGIES  # only the farm's processes load it
+    exp = experiment_file(tmp_path, "toy", """
+        preset = "darwin-e16"
+        [evolution]
+        strategy = "toy-best-copies"
+        rows = 3
+        cols = 4
+    """)
+    env = {"EVOFARM_PLUGINS": "tests.plugins.toy_strategy", "PYTHONPATH": str(ROOT)}
+    run_dir = tmp_path / "toy-run"
+    done = run("run", exp, "--max-evaluations", "120", "--workers", "1", "--run-dir", str(run_dir),
+               "--listen", endpoint(free_port()), env=env)
+    assert done.returncode == 0, done.stderr[-2000:]
+    events = (run_dir / "events.log").read_text()
+    assert "120 evaluations reached" in events and "copies" in events
+    replayed = run("replay", str(run_dir), "--json", env=env)
+    assert replayed.returncode == 0, replayed.stderr[-2000:]
+    without = run("run", exp, "--max-evaluations", "10", "--listen", endpoint(free_port()))
+    assert without.returncode == 2 and "evolution.strategy" in without.stderr and "random-search" in without.stderr
+    assert "Traceback" not in without.stderr
