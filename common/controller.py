@@ -1,4 +1,6 @@
-"""Provides the controllers: a CTRNN wired to a robot's sensors and servos, and the walking engine.
+"""Provides the controllers, by the name experiments give them (``controller.kind``): a CTRNN
+wired to a robot's sensors and servos, and the walking engine. `CONTROLLERS` is the registry; a
+new kind is a `ControllerKind` registered there (a plug-in: `plugins`).
 
 The experiment names the input and output neurons (Table 4.2). Each input neuron scales its
 sensor onto [-1, 1] by the sensor's range; each servo output maps ``o`` in [-1, 1] onto the
@@ -10,13 +12,18 @@ servo's range, ``lo + (o + 1) / 2 * (hi - lo)``. The CPG input neuron is fed wit
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from dataclasses import asdict
+from typing import TYPE_CHECKING, Any, Callable, Protocol, Sequence
 
 import numpy as np
 
-from . import walking_engine
-from .experiment import Experiment
+from . import plugins, walking_engine
+from .errors import ConfigError
+from .genome import GenomeTemplate, plain
 from .robot_info import CPG, RobotInfo
+
+if TYPE_CHECKING:
+    from .experiment import Experiment
 
 CPG_RATE = 0.1  # radians per frame
 
@@ -206,11 +213,121 @@ class GaitController:
         return out
 
 
+class Controller(Protocol):
+    """One genome's controller, for one evaluation (made fresh for each)."""
+
+    pose: dict[str, float]  # the servo angles it starts from
+    driven: tuple[str, ...]  # the servos it drives, in the order of `act`'s targets
+    driven_index: np.ndarray  # their indices in the robot's servos
+    last_inputs: np.ndarray  # its inputs and outputs of the last frame, scaled onto [-1, 1],
+    last_outputs: np.ndarray  # in the experiment's controller.inputs and .outputs order (traces)
+
+    def act(self, frame: int, readings: Sequence[float]) -> np.ndarray: ...
+
+
+class ControllerKind(Protocol):
+    """What a ``controller.kind`` brings: its genome layout, its checks, its controllers."""
+
+    sections: tuple[str, ...]  # the experiment's sections it owns (allowed with it only)
+
+    def layout(self, exp: Experiment) -> dict[str, Any]:
+        """The plain data whose hash identifies its genome layout."""
+
+    def template(self, exp: Experiment, layout: str) -> GenomeTemplate:
+        """The genome's loci: ranges and mutable flags."""
+
+    def check(self, exp: Experiment, robot: RobotInfo, source: str) -> None:
+        """Raises `ConfigError` where the experiment does not fit this kind and robot."""
+
+    def maker(self, exp: Experiment, robot: RobotInfo, sensors: Sequence[str]) -> tuple[Any, Callable[[np.ndarray], Controller]]:
+        """The wiring to a robot's readings (named ``sensors``, in order) and ``make(values)``."""
+
+    def summary(self, exp: Experiment) -> str:
+        """One line for `evofarm presets`."""
+
+
+class CTRNNKind:
+    """The seed's controller: a CTRNN over the named sensors and servos (with or without the CPG input)."""
+
+    sections = ()
+
+    def layout(self, exp: Experiment) -> dict[str, Any]:
+        return plain(asdict(exp.controller))
+
+    def template(self, exp: Experiment, layout: str) -> GenomeTemplate:
+        return exp.shape.template(layout)
+
+    def check(self, exp: Experiment, robot: RobotInfo, source: str) -> None:
+        c = exp.controller
+        if c.tau[0] <= 0.0:
+            raise ConfigError("controller.tau", list(c.tau), "time constants above 0", source)
+        if CPG in c.outputs and CPG not in c.inputs:
+            raise ConfigError("controller.outputs", "cpg", "'cpg' only with a 'cpg' input (it sets its phase)", source)
+
+    def maker(self, exp: Experiment, robot: RobotInfo, sensors: Sequence[str]):
+        wiring = Wiring(exp, robot, sensors)
+        return wiring, lambda values: NetworkController(wiring, values)
+
+    def summary(self, exp: Experiment) -> str:
+        c = exp.controller
+        return f"{len(c.inputs)}/{c.hidden}/{len(c.outputs)}  CPG {'yes' if CPG in c.inputs else 'no'}"
+
+
+class WalkingEngineKind:
+    """The ROBOTIS walking engine, its parameters in the experiment's [gait] section."""
+
+    sections = ("gait",)
+
+    def layout(self, exp: Experiment) -> dict[str, Any]:
+        return {"controller": plain(asdict(exp.controller)), "gait": plain(asdict(exp.gait))}
+
+    def template(self, exp: Experiment, layout: str) -> GenomeTemplate:
+        # One locus per gait parameter: an evolved one spans its range, a fixed one is its value.
+        evolved = [n in exp.gait.evolve for n in walking_engine.EVOLVABLE]
+        bounds = np.array([walking_engine.PARAMETERS[n][1] if e else (getattr(exp.gait, n),) * 2
+                           for n, e in zip(walking_engine.EVOLVABLE, evolved)], dtype=np.float64)
+        return GenomeTemplate(bounds[:, 0].copy(), bounds[:, 1].copy(), np.array(evolved, dtype=bool), layout)
+
+    def check(self, exp: Experiment, robot: RobotInfo, source: str) -> None:
+        c = exp.controller
+        for n in c.inputs:
+            if n not in robot.sensors:
+                raise ConfigError("controller.inputs", n, "a sensor (the walking engine's trace shows sensors): "
+                                  + ", ".join(robot.sensors), source)
+        for n in c.outputs:
+            if n not in walking_engine.JOINTS:
+                raise ConfigError("controller.outputs", n, "a servo the walking engine drives: "
+                                  + ", ".join(walking_engine.JOINTS), source)
+
+    def maker(self, exp: Experiment, robot: RobotInfo, sensors: Sequence[str]):
+        wiring = GaitWiring(exp, robot, sensors)
+        return wiring, lambda values: GaitController(wiring, values)
+
+    def summary(self, exp: Experiment) -> str:
+        g = exp.gait
+        evolved = f"evolving {', '.join(g.evolve)}" if g.evolve else "fixed"
+        return (f"walking engine ({len(exp.controller.outputs)} servos, {evolved})  step {g.x_move:g}mm  "
+                f"period {g.period_ms:g}ms")
+
+
+WALKING_ENGINE = "walking-engine"
+CONTROLLERS: dict[str, ControllerKind] = {"ctrnn": CTRNNKind(), WALKING_ENGINE: WalkingEngineKind()}
+
+
+def controller_kind(name: str) -> ControllerKind:
+    """The kind an experiment names (after the plug-ins are loaded).
+
+    Raises:
+        ConfigError: no controller of that kind.
+    """
+    plugins.load()
+    if name not in CONTROLLERS:
+        raise ConfigError("controller.kind", name, "one of " + ", ".join(repr(n) for n in CONTROLLERS))
+    return CONTROLLERS[name]
+
+
 def controller_maker(experiment: Experiment, robot: RobotInfo, sensors: Sequence[str]):
     """The wiring of an experiment's controller kind to a robot's readings, and the function that
     makes a genome's controller from it: ``make(values)``."""
-    if experiment.walking_engine:
-        wiring = GaitWiring(experiment, robot, sensors)
-        return wiring, lambda values: GaitController(wiring, values)
-    wiring = Wiring(experiment, robot, sensors)
-    return wiring, lambda values: NetworkController(wiring, values)
+    return controller_kind(experiment.controller.kind).maker(experiment, robot, sensors)
+

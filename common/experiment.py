@@ -24,7 +24,8 @@ import numpy as np
 
 from .ctrnn import CTRNNShape
 from .errors import ConfigError
-from .genome import GenomeTemplate, layout_id
+from .controller import CONTROLLERS, WALKING_ENGINE, controller_kind
+from .genome import GenomeTemplate, layout_id, plain
 from . import walking_engine as engine
 from .robot_info import CPG, RobotInfo
 
@@ -38,7 +39,6 @@ LEG_SERVOS = ("PelvYR", "PelvYL", "LegUpperR", "LegUpperL", "LegLowerR", "LegLow
 ARM_SERVOS = ("ShoulderR", "ShoulderL")
 IMU = ("accel_x", "accel_y", "accel_z", "gyro_x", "gyro_y", "gyro_z")
 INPUTS = {16: (*ARM_SERVOS, *LEG_SERVOS, *IMU), 14: (*LEG_SERVOS, *IMU), 7: (*IMU, CPG)}
-WALKING_ENGINE = "walking-engine"  # controller.kind of the ROBOTIS gait ([gait] holds its parameters)
 OUTPUTS = {10: (*ARM_SERVOS, *LEG_SERVOS), 8: LEG_SERVOS, 9: (*LEG_SERVOS, CPG)}
 E16_DRIVEN = OUTPUTS[10]
 
@@ -159,8 +159,8 @@ class RobotSection:
 
 @dataclass(frozen=True)
 class ControllerSection:
-    kind: str = spec("ctrnn", choice("ctrnn", WALKING_ENGINE),
-                     "controller type: 'ctrnn', or 'walking-engine' (the ROBOTIS gait, see [gait])")
+    kind: str = spec("ctrnn", text(), "controller type: 'ctrnn', or 'walking-engine' (the ROBOTIS gait, see [gait]), "
+                                      "or a plug-in's (common/controller.py CONTROLLERS)")
     inputs: tuple[str, ...] = spec(INPUTS[16], names(), "input neurons: sensor names (Table 4.2)")
     hidden: int = spec(5, integer(0, 64), "number of hidden neurons")
     outputs: tuple[str, ...] = spec(OUTPUTS[10], names(), "output neurons: servo names or 'cpg'")
@@ -273,6 +273,11 @@ SECTIONS: dict[str, type] = {
 TOP_LEVEL = ("preset", "description", *SECTIONS)
 
 
+def _owned() -> set[str]:
+    """Sections that belong to a controller kind ([gait]): written and allowed with it only."""
+    return {name for kind in CONTROLLERS.values() for name in kind.sections}
+
+
 @dataclass(frozen=True)
 class Experiment:
     """A validated experiment; sections are frozen dataclasses."""
@@ -289,16 +294,18 @@ class Experiment:
     source: str = field(default="", compare=False)
 
     @property
-    def walking_engine(self) -> bool:
-        return self.controller.kind == WALKING_ENGINE
+    def controller_kind(self):
+        """The `controller.ControllerKind` of ``controller.kind``."""
+        return controller_kind(self.controller.kind)
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain data of every section (what the hash covers and the run directory stores); the
-        [gait] section only where the walking engine is the controller."""
+        """Plain data of every section (what the hash covers and the run directory stores); a
+        section a controller kind owns ([gait]) only with that kind."""
         out: dict[str, Any] = {"description": self.description}
+        owned = set(self.controller_kind.sections)
         for name in SECTIONS:
-            if name != "gait" or self.walking_engine:
-                out[name] = _plain(asdict(getattr(self, name)))
+            if name not in _owned() or name in owned:
+                out[name] = plain(asdict(getattr(self, name)))
         return out
 
     @cached_property  # the experiment is frozen; workers ask for it on every task
@@ -308,11 +315,8 @@ class Experiment:
 
     @cached_property
     def layout(self) -> str:
-        """Identity of the genome layout: a hash of the controller section (and of the gait's)."""
-        controller = _plain(asdict(self.controller))
-        if self.walking_engine:
-            return layout_id({"controller": controller, "gait": _plain(asdict(self.gait))})
-        return layout_id(controller)
+        """Identity of the genome layout: a hash of what the controller kind says defines it."""
+        return layout_id(self.controller_kind.layout(self))
 
     @property
     def shape(self) -> CTRNNShape:
@@ -324,32 +328,20 @@ class Experiment:
 
     @cached_property
     def _template(self) -> GenomeTemplate:
-        if not self.walking_engine:
-            return self.shape.template(self.layout)
-        # One locus per gait parameter: an evolved one spans its range, a fixed one is its value.
-        evolved = [n in self.gait.evolve for n in engine.EVOLVABLE]
-        bounds = np.array([engine.PARAMETERS[n][1] if e else (getattr(self.gait, n),) * 2
-                           for n, e in zip(engine.EVOLVABLE, evolved)], dtype=np.float64)
-        return GenomeTemplate(bounds[:, 0].copy(), bounds[:, 1].copy(), np.array(evolved, dtype=bool), self.layout)
+        return self.controller_kind.template(self, self.layout)
 
     def summary(self) -> str:
         """One line in the columns of Table 4.1."""
         c, f = self.controller, self.fitness
-        if self.walking_engine:
-            g = self.gait
-            evolved = f"evolving {', '.join(g.evolve)}" if g.evolve else "fixed"
-            return (f"walking engine ({len(c.outputs)} servos, {evolved})  step {g.x_move:g}mm  "
-                    f"period {g.period_ms:g}ms  arms {self.robot.arms}  {f.version}")
+        if self.controller.kind != "ctrnn":
+            return f"{self.controller_kind.summary(self)}  arms {self.robot.arms}  {f.version}"
         used = " (used)" if any(s in c.outputs for s in ARM_SERVOS) else ""
         h_min = f"{f.h_min * 100:.0f}cm" if f.h_min else "none"
         cod = f"{f.cod_speed:g}m/s" if f.cod_speed else "off"
         slopes = "flat" if f.slopes_deg == (0.0,) else "/".join(f"{s:+g}" for s in f.slopes_deg) + "deg"
         strategy = "" if self.evolution.strategy == "grid-tournament" else f"  {self.evolution.strategy}"
-        return (
-            f"{len(c.inputs)}/{c.hidden}/{len(c.outputs)}  arms {self.robot.arms}{used}  "
-            f"CPG {'yes' if CPG in c.inputs else 'no'}  h_min {h_min}  COD {cod}  slope {slopes}  "
-            f"{f.version}{strategy}"
-        )
+        net, cpg = self.controller_kind.summary(self).split("  ")
+        return f"{net}  arms {self.robot.arms}{used}  {cpg}  h_min {h_min}  COD {cod}  slope {slopes}  {f.version}{strategy}"
 
     def to_toml(self) -> str:
         """The experiment as a TOML file that loads back to an equal experiment."""
@@ -360,10 +352,6 @@ class Experiment:
             lines.append(f"\n[{name}]")
             lines += [f"{k} = {_toml_value(v)}" for k, v in section.items() if v is not None]
         return "\n".join(lines) + "\n"
-
-
-def _plain(data: dict[str, Any]) -> dict[str, Any]:
-    return {k: list(v) if isinstance(v, tuple) else v for k, v in data.items()}
 
 
 def _toml_value(v: Any) -> str:
@@ -505,25 +493,20 @@ def _check_consistency(exp: Experiment, catalog: Mapping[str, RobotInfo], source
     if exp.robot.legs not in robot.leg_poses:
         raise ConfigError("robot.legs", exp.robot.legs, "one of " + ", ".join(map(repr, robot.leg_poses)), source)
     c = exp.controller
-    if exp.walking_engine:
-        for n in c.inputs:
-            if n not in robot.sensors:
-                raise ConfigError("controller.inputs", n, "a sensor (the walking engine's trace shows sensors): "
-                                  + ", ".join(robot.sensors), source)
-        for n in c.outputs:
-            if n not in engine.JOINTS:
-                raise ConfigError("controller.outputs", n, "a servo the walking engine drives: " + ", ".join(engine.JOINTS),
-                                  source)
-    elif exp.gait != GaitSection():
-        raise ConfigError("gait", "[gait]", f"a section only with controller.kind = {WALKING_ENGINE!r}", source)
+    try:
+        kind = exp.controller_kind
+    except ConfigError as err:
+        raise ConfigError(err.field, err.value, err.allowed, source) from None
+    kind.check(exp, robot, source)
+    for name in _owned() - set(kind.sections):
+        if getattr(exp, name) != SECTIONS[name]():
+            owners = [k for k, v in CONTROLLERS.items() if name in v.sections]
+            raise ConfigError(name, f"[{name}]", f"a section only with controller.kind = {' or '.join(map(repr, owners))}",
+                              source)
     for key, given, allowed in (("inputs", c.inputs, robot.input_names), ("outputs", c.outputs, robot.output_names)):
         for n in given:
             if n not in allowed:
                 raise ConfigError(f"controller.{key}", n, f"a {robot.name} name: " + ", ".join(allowed), source)
-    if c.tau[0] <= 0.0:
-        raise ConfigError("controller.tau", list(c.tau), "time constants above 0", source)
-    if CPG in c.outputs and CPG not in c.inputs:
-        raise ConfigError("controller.outputs", "cpg", "'cpg' only with a 'cpg' input (it sets its phase)", source)
     e = exp.evolution
     if e.p_small + e.p_medium > 1.0:
         raise ConfigError("evolution.p_medium", e.p_medium, f"at most {1.0 - e.p_small:g} (p_small + p_medium <= 1)", source)

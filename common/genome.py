@@ -43,6 +43,11 @@ def unpack_values(raw: bytes | str | list[float]) -> np.ndarray:
     return np.asarray(raw, dtype=np.float64)
 
 
+def plain(data: dict[str, Any]) -> dict[str, Any]:
+    """A section's fields as plain data: tuples as lists (as TOML and JSON give them back)."""
+    return {k: list(v) if isinstance(v, tuple) else v for k, v in data.items()}
+
+
 def layout_id(description: dict[str, Any]) -> str:
     """Returns a short, stable hash of a controller description (plain data)."""
     text = json.dumps(description, sort_keys=True, separators=(",", ":"))

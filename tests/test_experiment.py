@@ -196,7 +196,7 @@ def test_darwin_walk_is_the_engine_with_every_gait_parameter_fixed(robots):
     from evofarm.common import walking_engine as we
 
     exp = load_experiment("darwin-walk", robots)
-    assert exp.walking_engine and exp.controller.outputs == we.JOINTS and exp.robot.arms == "bent"
+    assert exp.controller.kind == "walking-engine" and exp.controller.outputs == we.JOINTS and exp.robot.arms == "bent"
     t = exp.template()
     assert len(t) == len(we.EVOLVABLE) and not t.mutable.any()
     defaults = we.GaitParameters()

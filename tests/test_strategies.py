@@ -1,5 +1,6 @@
-"""Selection strategies behind the `Strategy` seam: random search (the baseline), and a toy
-strategy plugged in through the registry alone (EVOFARM_PLUGINS), each run on a real farm."""
+"""Selection strategies behind the `Strategy` seam: random search (the baseline); and a toy
+strategy and a toy controller plugged in through their registries alone (EVOFARM_PLUGINS), on a
+real farm."""
 
 from __future__ import annotations
 
@@ -79,16 +80,20 @@ def test_darwin_e16_random_runs_resumes_and_replays(tmp_path):
     assert drawn.returncode == 0 and json.loads(drawn.stdout)["parents"] == []
 
 
-def test_a_strategy_plugged_in_through_the_registry_alone_runs_a_real_farm(tmp_path):
-    assert "toy-best-copies" not in STRATEGIES  # only the farm's processes load it
+def test_a_strategy_and_a_controller_plugged_in_through_their_registries_alone_run_a_real_farm(tmp_path):
+    from evofarm.common.controller import CONTROLLERS
+
+    assert "toy-best-copies" not in STRATEGIES and "toy-sines" not in CONTROLLERS  # only the farm's processes load them
     exp = experiment_file(tmp_path, "toy", """
         preset = "darwin-e16"
+        [controller]
+        kind = "toy-sines"
         [evolution]
         strategy = "toy-best-copies"
         rows = 3
         cols = 4
     """)
-    env = {"EVOFARM_PLUGINS": "tests.plugins.toy_strategy", "PYTHONPATH": str(ROOT)}
+    env = {"EVOFARM_PLUGINS": "tests.plugins.toy_strategy,tests.plugins.toy_controller", "PYTHONPATH": str(ROOT)}
     run_dir = tmp_path / "toy-run"
     done = run("run", exp, "--max-evaluations", "120", "--workers", "1", "--run-dir", str(run_dir),
                "--listen", endpoint(free_port()), env=env)
@@ -97,6 +102,8 @@ def test_a_strategy_plugged_in_through_the_registry_alone_runs_a_real_farm(tmp_p
     assert "120 evaluations reached" in events and "copies" in events
     replayed = run("replay", str(run_dir), "--json", env=env)
     assert replayed.returncode == 0, replayed.stderr[-2000:]
+    best = json.loads((run_dir / "best.json").read_text())
+    assert json.loads(replayed.stdout)["fitness"] == best["fitness"] and len(best["genome"]["values"]) == 20
     without = run("run", exp, "--max-evaluations", "10", "--listen", endpoint(free_port()))
-    assert without.returncode == 2 and "evolution.strategy" in without.stderr and "random-search" in without.stderr
+    assert without.returncode == 2 and "controller.kind" in without.stderr and "walking-engine" in without.stderr
     assert "Traceback" not in without.stderr

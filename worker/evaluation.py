@@ -187,16 +187,18 @@ class Evaluator:
                 if end is not None:
                     reason, n = end, i
                     break
-        result, obs, positions = self.score(path, readings, reason)
+        result, obs, positions = self.score(path, readings, reason, ctrl.driven_index)
         tr = None
         if extra is not None:
             n_servo = len(world.servos)
             tr = self._trace(positions, obs[:, :n_servo], np.hstack([obs[:, n_servo:], extra[: n + 1]]))
         return result, tr
 
-    def score(self, path: list, readings: list, reason: str) -> tuple[fit.FitnessResult, np.ndarray, np.ndarray]:
+    def score(self, path: list, readings: list, reason: str,
+              driven: np.ndarray) -> tuple[fit.FitnessResult, np.ndarray, np.ndarray]:
         """The fitness of frames as `RobotWorld.sense` read them (positions and readings, frame 0
-        first), with their observation rows and positions as arrays.
+        first), with their observation rows and positions as arrays; ``driven``: the indices of
+        the servos the controller drove (alpha integrates their movement).
 
         Raises:
             SimulationError: a servo angle went non-finite.
@@ -205,7 +207,7 @@ class Evaluator:
         obs = world.observations(readings)  # per frame: every servo angle, accelerometer, gyroscope
         angles, positions = obs[:, : len(world.servos)], as_array(path, 3)
         result = fit.score(exp.fitness.version, positions, np.degrees(angles[:, world.knees]),
-                           angles[:, self.wiring.driven_index], reason, exp.simulation.frame_s)
+                           angles[:, driven], reason, exp.simulation.frame_s)
         if not math.isfinite(result.fitness):
             raise SimulationError("non-finite fitness (a servo angle went non-finite)")
         return result, obs, positions

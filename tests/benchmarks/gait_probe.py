@@ -60,7 +60,7 @@ def run_gait(ev: Evaluator, pose, hz, amp, lead) -> dict:
         if o[2] < exp.fitness.h_min:
             break
     n, why = ended or (s.frames, fit.TIME_LIMIT)
-    result, _, _ = ev.score(path[: n + 1], readings[: n + 1], why)  # as the experiment would have ended it
+    result, _, _ = ev.score(path[: n + 1], readings[: n + 1], why, ev.wiring.driven_index)  # as the experiment would have ended it
     first, last = path[0], path[-1]
     return {"stood": last[2] >= exp.fitness.h_min and len(path) == s.frames + 1,
             "distance_m": round(math.dist(last[:2], first[:2]), 3), "forward_m": round(last[0] - first[0], 3),
