@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from types import MappingProxyType
-from typing import Mapping
+from typing import Mapping, Protocol
 
 # Controller input/output name of the CPG: an input neuron fed with sin(frame * 0.1 + o_sinus)
 # and an output neuron giving o_sinus (seed 002, section 3.6.2).
@@ -63,3 +63,18 @@ class RobotInfo:
         if name == CPG:
             return (-1.0, 1.0)
         return self.sensors[name]
+
+
+class RobotModel(Protocol):
+    """A robot as the simulation, the fitness and the gait analysis read it. Implementations
+    live in ``robots/`` and are registered in ``robots.ROBOTS`` by their ``info.name``."""
+
+    info: RobotInfo
+    knees: tuple[str, ...]  # servos whose movement the seed's fitness rewards (F1-F5's alpha and beta)
+    legs: tuple[str, ...]  # servos the gait analysis reads (those the controller drives)
+    feet: tuple[str, ...]  # links whose soles are levelled on the ground when the robot is placed
+    max_torque: Mapping[str, float]  # N m, per servo
+    accelerometer: tuple[float, float, float]  # the IMU's accelerometer in the base link's frame, m
+
+    def urdf(self, fixed: Mapping[str, float]) -> str:
+        """The model as URDF text; the servos in ``fixed`` are rigid at that angle."""

@@ -1,14 +1,33 @@
-"""Provides the robot models and the catalog experiments name them from."""
+"""Provides the robot models, by the name experiments give them (``robot.name``): `ROBOTS` is
+the registry (a new robot is a module here, or a plug-in: `evofarm.common.plugins`, that adds
+a `RobotModel` to it)."""
 
 from __future__ import annotations
 
 from typing import Mapping
 
-from evofarm.common.robot_info import RobotInfo
+from evofarm.common import plugins
+from evofarm.common.errors import ConfigError
+from evofarm.common.robot_info import RobotInfo, RobotModel
+
+from . import darwin_op
+
+ROBOTS: dict[str, RobotModel] = {darwin_op.NAME: darwin_op.MODEL}
+
+
+def robot(name: str) -> RobotModel:
+    """The model of the robot an experiment names.
+
+    Raises:
+        ConfigError: no robot of that name.
+    """
+    plugins.load()
+    if name not in ROBOTS:
+        raise ConfigError("robot.name", name, "one of " + ", ".join(map(repr, ROBOTS)))
+    return ROBOTS[name]
 
 
 def catalog() -> Mapping[str, RobotInfo]:
-    """Robot name -> `RobotInfo` of every robot evofarm ships."""
-    from . import darwin_op
-
-    return {darwin_op.NAME: darwin_op.info()}
+    """Robot name -> `RobotInfo` of every robot there is (the experiment validator's view)."""
+    plugins.load()
+    return {name: model.info for name, model in ROBOTS.items()}

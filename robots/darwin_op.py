@@ -9,9 +9,9 @@ from __future__ import annotations
 
 import json
 import math
-from functools import lru_cache
+from functools import cached_property, lru_cache
 from importlib import resources
-from typing import Any
+from typing import Any, Mapping
 
 from evofarm.common.robot_info import RobotInfo
 
@@ -71,3 +71,36 @@ def info() -> RobotInfo:
         arm_poses=_arm_poses(fig),
         base_pose=walk,
     )
+
+
+class DarwinOP:
+    """The DARwIn-OP as the simulation reads it (`evofarm.common.robot_info.RobotModel`)."""
+
+    knees = KNEES
+    feet = FEET
+
+    @property
+    def info(self) -> RobotInfo:
+        return info()
+
+    @cached_property
+    def legs(self) -> tuple[str, ...]:
+        return tuple(n for n in info().servos if n.startswith(("Leg", "Ankle", "PelvY")))
+
+    @cached_property
+    def max_torque(self) -> Mapping[str, float]:
+        return {name: joint["max_torque"] for name, joint in figures()["joints"].items()}
+
+    @cached_property
+    def accelerometer(self) -> tuple[float, float, float]:
+        return tuple(figures()["sensors"]["accelerometer"]["xyz"])
+
+    def urdf(self, fixed: Mapping[str, float]) -> str:
+        if not fixed:
+            return urdf_path().read_text()  # the committed file, generated from the same figures
+        from .urdf_gen import generate
+
+        return generate(fixed=dict(fixed))
+
+
+MODEL = DarwinOP()

@@ -1,6 +1,6 @@
 """Selection strategies behind the `Strategy` seam: random search (the baseline); and a toy
-strategy and a toy controller plugged in through their registries alone (EVOFARM_PLUGINS), on a
-real farm."""
+robot, a toy controller and a toy strategy plugged in through their registries alone
+(EVOFARM_PLUGINS), on a real farm."""
 
 from __future__ import annotations
 
@@ -80,30 +80,40 @@ def test_darwin_e16_random_runs_resumes_and_replays(tmp_path):
     assert drawn.returncode == 0 and json.loads(drawn.stdout)["parents"] == []
 
 
-def test_a_strategy_and_a_controller_plugged_in_through_their_registries_alone_run_a_real_farm(tmp_path):
+def test_a_robot_a_controller_and_a_strategy_plugged_in_through_their_registries_alone_run_a_real_farm(tmp_path):
     from evofarm.common.controller import CONTROLLERS
+    from evofarm.robots import ROBOTS
 
-    assert "toy-best-copies" not in STRATEGIES and "toy-sines" not in CONTROLLERS  # only the farm's processes load them
+    assert not {"toy-best-copies", "toy-sines", "toy-quad"} & {*STRATEGIES, *CONTROLLERS, *ROBOTS}  # farm processes only
     exp = experiment_file(tmp_path, "toy", """
-        preset = "darwin-e16"
+        [robot]
+        name = "toy-quad"
+        legs = "stand"
+        arms = "none"
         [controller]
         kind = "toy-sines"
+        inputs = ["gyro_y"]
+        outputs = ["HipFL", "HipFR", "HipBL", "HipBR"]
+        [fitness]
+        version = "F2"
+        h_min = 0.0
         [evolution]
         strategy = "toy-best-copies"
         rows = 3
         cols = 4
     """)
-    env = {"EVOFARM_PLUGINS": "tests.plugins.toy_strategy,tests.plugins.toy_controller", "PYTHONPATH": str(ROOT)}
+    env = {"EVOFARM_PLUGINS": "tests.plugins.toy_robot,tests.plugins.toy_controller,tests.plugins.toy_strategy",
+           "PYTHONPATH": str(ROOT)}
     run_dir = tmp_path / "toy-run"
     done = run("run", exp, "--max-evaluations", "120", "--workers", "1", "--run-dir", str(run_dir),
                "--listen", endpoint(free_port()), env=env)
     assert done.returncode == 0, done.stderr[-2000:]
     events = (run_dir / "events.log").read_text()
-    assert "120 evaluations reached" in events and "copies" in events
+    assert "120 evaluations reached" in events and "copies" in events and "failed" not in events
     replayed = run("replay", str(run_dir), "--json", env=env)
     assert replayed.returncode == 0, replayed.stderr[-2000:]
     best = json.loads((run_dir / "best.json").read_text())
-    assert json.loads(replayed.stdout)["fitness"] == best["fitness"] and len(best["genome"]["values"]) == 20
+    assert json.loads(replayed.stdout)["fitness"] == best["fitness"] and len(best["genome"]["values"]) == 8
     without = run("run", exp, "--max-evaluations", "10", "--listen", endpoint(free_port()))
-    assert without.returncode == 2 and "controller.kind" in without.stderr and "walking-engine" in without.stderr
+    assert without.returncode == 2 and "robot.name" in without.stderr and "darwin-op" in without.stderr
     assert "Traceback" not in without.stderr

@@ -20,7 +20,7 @@ from evofarm.common import fitness as fit
 from evofarm.common.controller import controller_maker
 from evofarm.common.experiment import Experiment
 from evofarm.common.robot_info import RobotInfo
-from evofarm.robots import darwin_op
+from evofarm import robots
 
 from .simulation import IMU, RobotWorld, SimulationError, as_array
 
@@ -80,11 +80,10 @@ class Evaluator:
 
     def __init__(self, experiment: Experiment, robot: RobotInfo | None = None, world: RobotWorld | None = None,
                  gui: bool = False):
-        if experiment.robot.name != darwin_op.NAME:
-            raise ValueError(f"no simulation for robot {experiment.robot.name!r}")
         self.experiment = experiment
-        self.robot = robot or darwin_op.info()
-        self._world_args = (experiment.simulation, gui, self.rigid_servos(experiment, self.robot))
+        self.model = robots.robot(experiment.robot.name)
+        self.robot = robot or self.model.info
+        self._world_args = (experiment.simulation, self.model, gui, self.rigid_servos(experiment, self.robot))
         self.world = world or RobotWorld(*self._world_args)
         # The controller's wiring to the world's readings (a rebuilt world reads the same).
         self.wiring, self.make_controller = controller_maker(experiment, self.robot, self.world.sensed)
@@ -94,7 +93,7 @@ class Evaluator:
     @staticmethod
     def rigid_servos(experiment: Experiment, robot: RobotInfo) -> dict[str, float] | None:
         """With ``simulation.hold = "fixed"``, the servos the controller does not drive are rigid at
-        their initial angle (half the joints simulate in half the time, but a DARwIn-OP with rigid
+        their initial angle (half the joints simulate in half the time, but a humanoid with rigid
         hip and ankle rolls cannot walk: the fidelity gate's tests)."""
         if experiment.simulation.hold != "fixed":
             return None

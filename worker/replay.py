@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 from evofarm.common.experiment import Experiment
+from evofarm import robots
 from evofarm.common.gait import Gait, analyse
 
 from .evaluation import Evaluation, Evaluator
@@ -18,7 +19,7 @@ def replay(exp: Experiment, record: dict[str, Any], evaluator: Evaluator | None 
 
 
 def gait_of(exp: Experiment, evaluation: Evaluation) -> Gait:
-    """The gait analysis of an evaluation's first trace, over the network-driven leg servos."""
+    """The gait analysis of an evaluation's first trace, over the leg servos the controller drives."""
     tr = evaluation.traces[0]
-    legs = [n for n in exp.controller.outputs if n.startswith(("Leg", "Ankle", "PelvY"))]
+    legs = [n for n in exp.controller.outputs if n in robots.robot(exp.robot.name).legs]
     return analyse(tr.column("time"), tr.rows[:, 2:4], {n: tr.column(n) for n in legs})

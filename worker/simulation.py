@@ -5,7 +5,7 @@ standing in an experiment's initial pose, saved once per pose and restored for e
 evaluation. Sub-steps are separate ``stepSimulation`` calls (so motor force caps mean what they
 say, see pybullet-notes.md).
 
-Servos are the seed's simulator's (Webots' DARwIn-OP motors): a P controller whose target
+Servos are the seed's simulator's (Webots' motors): a P controller whose target
 velocity is ``servo_gain`` times the error, within the speed limit, changing by at most
 ``servo_acceleration`` per second, driven with at most the MX-28's torque, on joints with
 ``joint_damping``. The velocity law runs every sub-step, as Webots runs it every basic step.
@@ -45,7 +45,7 @@ def _import_pybullet_quietly():
 p = _import_pybullet_quietly()
 
 from evofarm.common.experiment import SimulationSection
-from evofarm.robots import darwin_op
+from evofarm.common.robot_info import RobotModel
 
 GRAVITY = 9.81
 SETTLE_S = 2.0  # simulated seconds a placed robot stands before its state is saved
@@ -57,15 +57,18 @@ class SimulationError(RuntimeError):
 
 
 class RobotWorld:
-    """A PyBullet client with a plane and the DARwIn-OP.
+    """A PyBullet client with a plane and a robot.
 
     Args:
         settings: the experiment's simulation section (step, sub-steps, solver, friction).
+        model: the robot.
         gui: open the PyBullet window instead of running headless.
+        fixed: servos rigid at these angles (``simulation.hold = "fixed"``).
     """
 
-    def __init__(self, settings: SimulationSection, gui: bool = False, fixed: dict[str, float] | None = None):
-        self.settings = settings
+    def __init__(self, settings: SimulationSection, model: RobotModel, gui: bool = False,
+                 fixed: dict[str, float] | None = None):
+        self.settings, self.model = settings, model
         self.cid = p.connect(p.GUI if gui else p.DIRECT)
         if self.cid < 0:
             raise SimulationError("PyBullet could not start a physics client")
@@ -81,7 +84,7 @@ class RobotWorld:
         self.plane = p.createMultiBody(0, plane_shape, physicsClientId=self.cid)
         p.changeDynamics(self.plane, -1, lateralFriction=settings.friction, physicsClientId=self.cid)
         self.robot = self._load(fixed or {})
-        info = darwin_op.info()
+        info = model.info
         n_links = p.getNumJoints(self.robot, physicsClientId=self.cid)
         self.link_of = {p.getJointInfo(self.robot, j, physicsClientId=self.cid)[1].decode(): j for j in range(n_links)}
         self.servos = info.servos  # readings always cover every servo, in model order
@@ -97,9 +100,8 @@ class RobotWorld:
         # An observation row: every servo angle (rad, model order; rigid ones at their angle), then the IMU.
         self._rest_row = np.array([self.fixed.get(n, 0.0) for n in self.servos] + [0.0] * len(IMU))
         self._sensed = np.concatenate([self.movable, np.arange(n_servo, n_servo + len(IMU))]).astype(np.intp)
-        self.knees = np.array([self._index[n] for n in darwin_op.KNEES], dtype=np.intp)
-        fig = darwin_op.figures()
-        self.max_torque = [fig["joints"][self.servos[i]]["max_torque"] for i in self.movable]
+        self.knees = np.array([self._index[n] for n in model.knees], dtype=np.intp)
+        self.max_torque = [model.max_torque[self.servos[i]] for i in self.movable]
         # POSITION_CONTROL asks for joint speed = positionGain * error / step (pybullet-notes.md).
         self.gains = [settings.servo_gain * self.dt] * len(self.joints)
         self._ramped = settings.servo_acceleration > 0.0  # the velocity law in Python, every sub-step
@@ -124,7 +126,7 @@ class RobotWorld:
         inv_pos, inv_orn = p.invertTransform(ip, io)
         self._inertial_rot = None if np.allclose(io, (0, 0, 0, 1)) else tuple(p.getMatrixFromQuaternion(inv_orn))
         self._inertial_pos = tuple(ip)
-        acc = fig["sensors"]["accelerometer"]["xyz"]
+        acc = model.accelerometer
         self._acc_from_com = tuple(a - b for a, b in zip(acc, ip))  # accelerometer - COM, link frame
         self._states: dict[tuple[tuple[str, float], ...], int] = {}
         self._gravity = (0.0, 0.0, -GRAVITY)
@@ -132,17 +134,12 @@ class RobotWorld:
         self._per_frame = 1.0 / settings.frame_s
 
     def _load(self, fixed: dict[str, float]) -> int:
-        """Loads the committed URDF, or one generated with rigid joints for the servos in ``fixed``."""
-        flags = p.URDF_USE_INERTIA_FROM_FILE
-        if not fixed:
-            return p.loadURDF(str(darwin_op.urdf_path()), flags=flags, physicsClientId=self.cid)
-        from evofarm.robots.urdf_gen import generate
-
+        """Loads the robot's URDF (with rigid joints for the servos in ``fixed``)."""
         fd, path = tempfile.mkstemp(suffix=".urdf", prefix="evofarm-")
         try:
             with os.fdopen(fd, "w") as f:
-                f.write(generate(fixed=fixed))
-            return p.loadURDF(path, flags=flags, physicsClientId=self.cid)
+                f.write(self.model.urdf(fixed))
+            return p.loadURDF(path, flags=p.URDF_USE_INERTIA_FROM_FILE, physicsClientId=self.cid)
         finally:
             os.remove(path)
 
@@ -199,7 +196,7 @@ class RobotWorld:
             p.getEulerFromQuaternion(
                 p.getLinkState(r, self.link_of[f], computeForwardKinematics=True, physicsClientId=cid)[5]
             )[1]
-            for f in darwin_op.FEET
+            for f in self.model.feet
         ])
         level = p.getQuaternionFromEuler([0.0, -pitch, 0.0])
         p.resetBasePositionAndOrientation(r, [0, 0, 1.0], level, physicsClientId=cid)
