@@ -29,7 +29,9 @@ def test_a_hostile_flood_crashes_nothing_changes_nothing_and_costs_little(tmp_pa
     assert out["dashboard_running"] and out["dashboard_invalid_feed"] > 0, out
     assert out["results_from_rogues"] == 0 and not out["forged_best"] and out["marked_failed"] == 0, out
     assert out["leaked_pongs"] == 0, "a worker answered a ping that did not carry its lease's token"
-    assert out["counters"]["unconfirmed_losses"] >= 20, "the sitters' leases timed out without counting as attempts"
+    c = out["counters"]
+    assert c.get("unconfirmed_losses", 0) >= 1 and c["lost_leases"] == c["unconfirmed_losses"], \
+        "the sitters' leases (as many as there was work for) timed out without counting as attempts"
     assert out["log_bytes_per_message"] < 50, out
     assert out["server_rss_kb_after"] - out["server_rss_kb_before"] < 30_000, out
     assert out["rate_kept"] >= 0.6, out  # 5 s windows of ~15 evaluations; the full campaign's figure is in the README
