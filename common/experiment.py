@@ -25,11 +25,11 @@ import numpy as np
 from .ctrnn import CTRNNShape
 from .errors import ConfigError
 from .controller import CONTROLLERS, WALKING_ENGINE, controller_kind
+from .fitness import fitness_function
 from .genome import GenomeTemplate, layout_id, plain
 from . import walking_engine as engine
 from .robot_info import CPG, RobotInfo
 
-FITNESS_VERSIONS = ("F1", "F2", "F3", "F4", "F5")
 # h_min and circle-of-death speed per fitness version (seed 002, 3.2.3 and 5.2.2).
 DEFAULT_H_MIN = {"F1": 0.17, "F2": 0.17, "F3": 0.17, "F4": 0.27, "F5": 0.27}
 DEFAULT_COD_SPEED = {"F1": 0.0, "F2": 0.0, "F3": 0.05, "F4": 0.05, "F5": 0.05}
@@ -190,7 +190,7 @@ GaitSection = _gait_section()
 
 @dataclass(frozen=True)
 class FitnessSection:
-    version: str = spec("F4", choice(*FITNESS_VERSIONS), "fitness function (SPEC 4)")
+    version: str = spec("F4", text(), "fitness function: F1-F5 (SPEC 4), or a plug-in's (common/fitness.py FITNESSES)")
     h_min: float | None = spec(None, optional(number(0.0, 1.0)),
                                "end when the torso origin is below this (m); default by version; 0 = never")
     cod_speed: float | None = spec(None, optional(number(0.0, 1.0)),
@@ -495,6 +495,7 @@ def _check_consistency(exp: Experiment, catalog: Mapping[str, RobotInfo], source
     c = exp.controller
     try:
         kind = exp.controller_kind
+        fitness_function(exp.fitness.version)
     except ConfigError as err:
         raise ConfigError(err.field, err.value, err.allowed, source) from None
     kind.check(exp, robot, source)

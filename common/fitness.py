@@ -12,14 +12,22 @@
 Termination: (1) the robot's position falls below h_min, (2) from ``cod_start_s`` on the robot is
 inside the circle-of-death around its start (radius ``cod_speed * t``), (3) the frame limit.
 (1) and (2) set the penalty P = 1. Everything here is pure numpy over recorded arrays.
+
+`FITNESSES` is the registry of ``fitness.version``: a fitness is computed from an evaluation's
+`Record` and returns its components, among them ``fitness``, what a single-objective strategy
+maximises (a fitness with several objectives names them in ``objectives``).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
+from typing import Protocol
 
 import numpy as np
+
+from . import plugins
+from .errors import ConfigError
 
 WEIGHTS = {
     "F1": (2.0, 2.0, 3.0, 15.0, 1.4),
@@ -77,6 +85,78 @@ class FitnessResult:
 
     def to_dict(self) -> dict[str, float | int | str]:
         return asdict(self)
+
+    def text(self) -> str:
+        """The components in one line (replays print it)."""
+        return (f"alpha {self.alpha:.4g}  beta {self.beta:g}  delta {self.delta:.4g} m  Delta {self.Delta:.4g} m  "
+                f"tau {self.tau:.4g}  N {self.N}  P {self.P}")
+
+
+@dataclass(frozen=True)
+class Record:
+    """What an evaluation recorded, for a fitness to score (frame 0, the start, first).
+
+    Attributes:
+        positions: (N + 1, 3) the robot's position (its base link frame's origin), m.
+        angles: (N + 1, servos) every servo's angle, rad, in the robot's order.
+        knees: indices of the servos the robot calls knees.
+        driven: indices of the servos the controller drove.
+        reason: why it ended (`TIME_LIMIT`, `FELL`, `COD`).
+        frame_s: the frame period.
+    """
+
+    positions: np.ndarray
+    angles: np.ndarray
+    knees: np.ndarray
+    driven: np.ndarray
+    reason: str
+    frame_s: float
+
+
+class Result(Protocol):
+    """A fitness's result: ``fitness`` (maximised), ``reason``, ``N`` and every component."""
+
+    fitness: float
+    reason: str
+    N: int
+
+    def to_dict(self) -> dict[str, float | int | str]: ...
+
+    def text(self) -> str: ...
+
+
+class Fitness(Protocol):
+    objectives: tuple[str, ...]  # the components a multi-objective strategy reads ("fitness" first)
+
+    def __call__(self, record: Record) -> Result: ...
+
+
+class SeedFitness:
+    """F1-F5 of seed 002 (`score`)."""
+
+    objectives = ("fitness",)
+
+    def __init__(self, version: str):
+        self.version = version
+
+    def __call__(self, record: Record) -> FitnessResult:
+        return score(self.version, record.positions, np.degrees(record.angles[:, record.knees]),
+                     record.angles[:, record.driven], record.reason, record.frame_s)
+
+
+FITNESSES: dict[str, Fitness] = {version: SeedFitness(version) for version in WEIGHTS}
+
+
+def fitness_function(version: str) -> Fitness:
+    """The fitness an experiment names (after the plug-ins are loaded).
+
+    Raises:
+        ConfigError: no fitness of that name.
+    """
+    plugins.load()
+    if version not in FITNESSES:
+        raise ConfigError("fitness.version", version, "one of " + ", ".join(map(repr, FITNESSES)))
+    return FITNESSES[version]
 
 
 def integrated_distance(xy: np.ndarray) -> float:

@@ -79,10 +79,8 @@ def cmd_replay(args: argparse.Namespace, out: TextIO) -> int:
     if args.json:
         out.write(json.dumps(summary) + "\n")
     else:
-        c = result.components[0]
         out.write(f"individual {record['id']}: fitness {result.fitness:.6g} (stored {record.get('fitness')})\n"
-                  f"  alpha {c.alpha:.4g}  beta {c.beta:g}  delta {c.delta:.4g} m  Delta {c.Delta:.4g} m  "
-                  f"tau {c.tau:.4g}  N {c.N}  P {c.P}\n"
+                  f"  {result.components[0].text()}\n"
                   f"  ended by: {result.reason}; {gait.distance_m:.3f} m from the start after {gait.duration_s:.2f} s; "
                   f"{'oscillating' if gait.oscillating else 'not oscillating'}"
                   f"{f' (period {gait.period_s:.2f} s)' if gait.period_s else ''}\n")

@@ -1,5 +1,5 @@
 """Selection strategies behind the `Strategy` seam: random search (the baseline); and a toy
-robot, a toy controller and a toy strategy plugged in through their registries alone
+robot, controller, fitness and strategy plugged in through their registries alone
 (EVOFARM_PLUGINS), on a real farm."""
 
 from __future__ import annotations
@@ -80,11 +80,14 @@ def test_darwin_e16_random_runs_resumes_and_replays(tmp_path):
     assert drawn.returncode == 0 and json.loads(drawn.stdout)["parents"] == []
 
 
-def test_a_robot_a_controller_and_a_strategy_plugged_in_through_their_registries_alone_run_a_real_farm(tmp_path):
+def test_a_robot_a_controller_a_fitness_and_a_strategy_plugged_in_through_their_registries_alone_run_a_real_farm(
+        tmp_path):
     from evofarm.common.controller import CONTROLLERS
+    from evofarm.common.fitness import FITNESSES
     from evofarm.robots import ROBOTS
 
-    assert not {"toy-best-copies", "toy-sines", "toy-quad"} & {*STRATEGIES, *CONTROLLERS, *ROBOTS}  # farm processes only
+    toys = {"toy-best-copies", "toy-sines", "toy-quad", "toy-forward"}
+    assert not toys & {*STRATEGIES, *CONTROLLERS, *ROBOTS, *FITNESSES}  # only the farm's processes load them
     exp = experiment_file(tmp_path, "toy", """
         [robot]
         name = "toy-quad"
@@ -95,15 +98,16 @@ def test_a_robot_a_controller_and_a_strategy_plugged_in_through_their_registries
         inputs = ["gyro_y"]
         outputs = ["HipFL", "HipFR", "HipBL", "HipBR"]
         [fitness]
-        version = "F2"
+        version = "toy-forward"
         h_min = 0.0
+        cod_speed = 0.0
         [evolution]
         strategy = "toy-best-copies"
         rows = 3
         cols = 4
     """)
-    env = {"EVOFARM_PLUGINS": "tests.plugins.toy_robot,tests.plugins.toy_controller,tests.plugins.toy_strategy",
-           "PYTHONPATH": str(ROOT)}
+    env = {"EVOFARM_PLUGINS": "tests.plugins.toy_robot,tests.plugins.toy_controller,tests.plugins.toy_fitness,"
+                              "tests.plugins.toy_strategy", "PYTHONPATH": str(ROOT)}
     run_dir = tmp_path / "toy-run"
     done = run("run", exp, "--max-evaluations", "120", "--workers", "1", "--run-dir", str(run_dir),
                "--listen", endpoint(free_port()), env=env)
@@ -114,6 +118,9 @@ def test_a_robot_a_controller_and_a_strategy_plugged_in_through_their_registries
     assert replayed.returncode == 0, replayed.stderr[-2000:]
     best = json.loads((run_dir / "best.json").read_text())
     assert json.loads(replayed.stdout)["fitness"] == best["fitness"] and len(best["genome"]["values"]) == 8
+    assert set(best["details"]) >= {"forward", "height"}, "every component travels with the result"
+    shown = run("replay", str(run_dir), env=env)
+    assert shown.returncode == 0 and "forward" in shown.stdout and "height" in shown.stdout, shown.stderr[-2000:]
     without = run("run", exp, "--max-evaluations", "10", "--listen", endpoint(free_port()))
     assert without.returncode == 2 and "robot.name" in without.stderr and "darwin-op" in without.stderr
     assert "Traceback" not in without.stderr

@@ -50,7 +50,7 @@ class Evaluation:
     """The result of evaluating one genome: fitness, components per slope, optional traces."""
 
     fitness: float
-    components: list[fit.FitnessResult]
+    components: list[fit.Result]
     slopes_deg: tuple[float, ...]
     traces: list[Trace] = field(default_factory=list)
 
@@ -89,6 +89,7 @@ class Evaluator:
         self.wiring, self.make_controller = controller_maker(experiment, self.robot, self.world.sensed)
         f, s = experiment.fitness, experiment.simulation
         self.termination = fit.Termination(f.h_min, f.cod_speed, f.cod_start_s, s.frame_s, s.frames)
+        self.fitness = fit.fitness_function(f.version)
 
     @staticmethod
     def rigid_servos(experiment: Experiment, robot: RobotInfo) -> dict[str, float] | None:
@@ -205,8 +206,7 @@ class Evaluator:
         world, exp = self.world, self.experiment
         obs = world.observations(readings)  # per frame: every servo angle, accelerometer, gyroscope
         angles, positions = obs[:, : len(world.servos)], as_array(path, 3)
-        result = fit.score(exp.fitness.version, positions, np.degrees(angles[:, world.knees]),
-                           angles[:, driven], reason, exp.simulation.frame_s)
+        result = self.fitness(fit.Record(positions, angles, world.knees, driven, reason, exp.simulation.frame_s))
         if not math.isfinite(result.fitness):
             raise SimulationError("non-finite fitness (a servo angle went non-finite)")
         return result, obs, positions
