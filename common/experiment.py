@@ -271,6 +271,7 @@ SECTIONS: dict[str, type] = {
     "farm": FarmSection,
 }
 TOP_LEVEL = ("preset", "description", *SECTIONS)
+NOT_IDENTITY = ("farm",)  # sections the experiment's hash leaves out
 
 
 def _owned() -> set[str]:
@@ -310,7 +311,10 @@ class Experiment:
 
     @cached_property  # the experiment is frozen; workers ask for it on every task
     def hash(self) -> str:
-        text = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
+        """The experiment's identity: every section but [farm], whose network timings say how
+        the farm runs, not what it evaluates (a changed timeout is the same experiment)."""
+        identity = {k: v for k, v in self.to_dict().items() if k not in NOT_IDENTITY}
+        text = json.dumps(identity, sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
     @cached_property

@@ -15,6 +15,7 @@ from typing import Any
 
 from evofarm.common.errors import EvofarmError
 
+from . import records
 from .selection import ProgressRow, Strategy
 
 
@@ -32,26 +33,28 @@ class Replayed:
     unjournaled: list = field(default_factory=list)  # steps made again that the journal lacks
 
 
-def replay(strategy: Strategy, records: list[dict[str, Any]], start: int = 0) -> Replayed:
-    """Applies journal records ``records[start:]`` to ``strategy``; returns what was replayed.
+def replay(strategy: Strategy, journal: list[dict[str, Any]], start: int = 0) -> Replayed:
+    """Applies journal records ``journal[start:]`` to ``strategy``; returns what was replayed.
 
     Raises:
         RecoveryError: a record does not fit the population it is applied to.
     """
     out = Replayed()
     expected = deque()
-    for n, rec in enumerate(records):
-        kind = rec.get("k")
-        if kind == "run":
-            out.epoch = max(out.epoch, int(rec.get("epoch", 0)))
+    for n, rec in enumerate(journal):
+        kind = records.kind(rec)
+        if kind == records.RunStart.KIND:
+            out.epoch = max(out.epoch, records.RunStart.read(rec).epoch)
         if n < start:
             continue
-        out.elapsed_s = max(out.elapsed_s, float(rec.get("t", 0.0)))
+        out.elapsed_s = max(out.elapsed_s, records.elapsed(rec))
         try:
-            if kind == "result":
-                told = strategy.tell(int(rec["i"]), float(rec["f"]), rec.get("d") or {})
-            elif kind == "failed":
-                told = strategy.tell_failed(int(rec["i"]), str(rec.get("r", "failed")))
+            if kind == records.Result.KIND:
+                r = records.Result.read(rec)
+                told = strategy.tell(r.individual, r.fitness, r.details)
+            elif kind == records.Failed.KIND:
+                f = records.Failed.read(rec)
+                told = strategy.tell_failed(f.individual, f.reason)
             elif kind == strategy.step_kind:
                 _check_step(expected, rec, n)
                 out.steps += 1

@@ -9,6 +9,7 @@ from typing import Any
 from evofarm.common.errors import ConfigError
 from evofarm.common.genome import unpack_values
 
+from . import records
 from .run_store import individual_record
 from .runner import Rebuilt, fresh_strategy
 
@@ -23,11 +24,12 @@ def find_individual(run: Rebuilt, ind_id: int) -> dict[str, Any]:
     strategy = run.strategy
     if strategy.is_alive(ind_id):
         return individual_record(strategy.individual(ind_id))
-    results = {r["i"]: r for r in run.journal_records if r.get("k") in ("result", "failed")}
-    told = results.get(ind_id, {})
-    meta = {"fitness": told.get("f"), "failed": told.get("k") == "failed", "details": told.get("d", {})}
+    told = {r.individual: r for r in map(records.read, run.journal_records)
+            if isinstance(r, (records.Result, records.Failed))}.get(ind_id)
+    meta = {"fitness": getattr(told, "fitness", None), "failed": isinstance(told, records.Failed),
+            "details": told.details if isinstance(told, records.Result) else {}}
     for rec in run.journal_records:
-        if rec.get("k") == strategy.step_kind:
+        if records.kind(rec) == strategy.step_kind:
             for oid, _cell, parent, values in rec["offspring"]:
                 if oid == ind_id:
                     return {"id": ind_id, "parents": [] if parent < 0 else [parent], "born": rec["n"], **meta,

@@ -15,6 +15,7 @@ from evofarm.common.errors import ConfigError
 from evofarm.common.experiment import Experiment
 from evofarm.common.mutation import ConservativeGaussMutator
 
+from . import records
 from .run_store import RunStore, individual_record
 from .scheduler import Scheduler
 from .selection import STRATEGIES
@@ -72,7 +73,7 @@ def new_run(exp: Experiment, run_dir: Path | None = None, farm: str | None = Non
     from .journal import Journal
 
     journal = Journal(store.journal_path)
-    journal.append({"k": "run", "epoch": 0, "t": 0.0, "seed": seed, "evaluation": versions.EVALUATION, "farm": farm})
+    journal.append(records.RunStart(0, 0.0, versions.EVALUATION, farm, seed).record())
     journal.sync()
     return Run(exp, farm, store, _scheduler(exp, fresh_strategy(exp), now), journal,
                [f"new run of {exp.source or 'an experiment'} with seed {seed}"])
@@ -146,7 +147,7 @@ def load_run_experiment(store: RunStore) -> Experiment:
     return experiment_from_dict(raw, catalog(), str(store.experiment_file))
 
 
-def rebuild(store: RunStore, exp: Experiment, records: list, notes: list) -> Rebuilt:
+def rebuild(store: RunStore, exp: Experiment, journal_records: list, notes: list) -> Rebuilt:
     """The population as the journal says: the newest good checkpoint plus the journal after it
     (or the seeded initial population plus the whole journal). Writes nothing."""
     from .recovery import replay
@@ -156,7 +157,7 @@ def rebuild(store: RunStore, exp: Experiment, records: list, notes: list) -> Reb
         if state is None:
             notes.append(f"checkpoint {name} is unreadable ({problem}); using an older one")
             continue
-        if state["journal_records"] > len(records):
+        if state["journal_records"] > len(journal_records):
             notes.append(f"checkpoint {name} is newer than the journal; using an older one")
             continue
         strategy = strategy_class(exp.evolution.strategy).from_state(exp.template(), mutator_of(exp), state["strategy"])
@@ -164,8 +165,8 @@ def rebuild(store: RunStore, exp: Experiment, records: list, notes: list) -> Reb
         break
     if strategy is None:
         strategy = fresh_strategy(exp)
-    done = replay(strategy, records, start)
-    return Rebuilt(exp, strategy, done, checkpoint_state, records, notes)
+    done = replay(strategy, journal_records, start)
+    return Rebuilt(exp, strategy, done, checkpoint_state, journal_records, notes)
 
 
 def read_run(run_dir: Path) -> Rebuilt:
@@ -179,10 +180,10 @@ def read_run(run_dir: Path) -> Rebuilt:
     return rebuild(store, exp, found.records, notes)
 
 
-def other_versions_note(records: list) -> str | None:
+def other_versions_note(journal_records: list) -> str | None:
     """What to tell when a run's sessions (its journal's run records) evaluated with another
     version than this evofarm's, or recorded none."""
-    seen = {r.get("evaluation") for r in records if r.get("k") == "run"} - {versions.EVALUATION}
+    seen = {run.evaluation for run in records.runs(journal_records)} - {versions.EVALUATION}
     if not seen:
         return None
     known = sorted(v for v in seen if v is not None)
@@ -228,7 +229,7 @@ def resume_run(run_dir: Path, farm: str | None = None, max_evaluations: int | No
     journal = Journal(store.journal_path)
     # The run keeps its farm name (its fleet and dashboards know it by it) unless --farm renames it;
     # runs that recorded none were named after their directory.
-    named = [r["farm"] for r in journal.records_on_open if r.get("k") == "run" and isinstance(r.get("farm"), str)]
+    named = [run.farm for run in records.runs(journal.records_on_open) if run.farm is not None]
     farm = check_farm_name(farm or (named[-1] if named else Path(run_dir).resolve().name))
     state = rebuild(store, exp, journal.records_on_open, [journal.repaired] if journal.repaired else [])
     strategy, done, checkpoint_state = state.strategy, state.replayed, state.checkpoint
@@ -237,7 +238,7 @@ def resume_run(run_dir: Path, farm: str | None = None, max_evaluations: int | No
     strategy.requeue_all()
     epoch = done.epoch + 1
     elapsed = max(done.elapsed_s, (checkpoint_state or {}).get("elapsed_s", 0.0))
-    journal.append({"k": "run", "epoch": epoch, "t": elapsed, "evaluation": versions.EVALUATION, "farm": farm})
+    journal.append(records.RunStart(epoch, elapsed, versions.EVALUATION, farm).record())
     journal.sync()
     scheduler = _scheduler(exp, strategy, now, elapsed_before=elapsed, epoch=epoch)
     scheduler.check_stop(scheduler.started)  # a run resumed past its stop condition ends at once

@@ -26,11 +26,12 @@ import os
 import secrets
 import time
 from collections import Counter, deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 from evofarm.common.wire import STATUS_WORKERS, pong_proof
 
+from . import records
 from .selection import ProgressRow, Step, Strategy, TellOutcome
 from .stop import StopCondition
 
@@ -341,8 +342,8 @@ class Scheduler:
         info.eval_s_total += float(msg.get("eval_s", 0.0))
         best_before = self.best_fitness
         tell = self.strategy.tell(lease.individual, float(msg["fitness"]), msg.get("components"))
-        self._journal({"k": "result", "i": lease.individual, "f": float(msg["fitness"]),
-                       "d": msg.get("components") or {}, "w": worker}, tell, now)
+        self._journal(records.Result(lease.individual, float(msg["fitness"]), msg.get("components") or {}, worker),
+                      tell, now)
         if self._attempts[lease.individual]:
             self.event(now, f"individual {lease.individual} evaluated by {worker} after "
                             f"{self._attempts[lease.individual]} lost or failed attempt(s)")
@@ -360,7 +361,7 @@ class Scheduler:
         self._tried_on.setdefault(ind, set()).add(lease.worker)
         if self._attempts[ind] >= self.max_attempts:
             tell = self.strategy.tell_failed(ind, reason)
-            self._journal({"k": "failed", "i": ind, "r": reason}, tell, now)
+            self._journal(records.Failed(ind, reason), tell, now)
             self._clear_attempts(ind)
             self.counters["marked_failed"] += 1
             self.event(now, f"individual {ind} marked failed after {self.max_attempts} attempts ({reason})")
@@ -370,14 +371,13 @@ class Scheduler:
         self.counters["retries"] += 1
         return ReportOutcome("retry")
 
-    def _journal(self, record: dict[str, Any], tell: TellOutcome, now: float) -> None:
+    def _journal(self, record: records.Result | records.Failed, tell: TellOutcome, now: float) -> None:
         """Queues what one tell did: the result, then each step with its offspring (and
         keeps the progress rows and the latest step's cells for the dashboard)."""
         self.history.extend(tell.progress)
         if tell.steps:
             self.last_window = tell.steps[-1].cells
-        record["t"] = round(self.elapsed(now), 3)
-        self.journal_out.append(record)
+        self.journal_out.append(replace(record, elapsed_s=round(self.elapsed(now), 3)).record())
         self.journal_out.extend(tell.steps)
 
     def take_journal(self) -> list[dict[str, Any]]:

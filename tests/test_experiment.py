@@ -4,6 +4,7 @@ import os
 import subprocess
 import sys
 import textwrap
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -261,3 +262,11 @@ def test_a_run_written_before_the_servo_settings_replays_with_the_servo_of_then(
     (tmp_path / "experiment.toml").write_text(text)  # today's file: today's servo, nothing to say
     assert load_run_experiment(RunStore(tmp_path)).simulation.servo_gain == 10.0
     assert settings_note(load_run_experiment(RunStore(tmp_path))) is None
+
+
+def test_network_timings_are_not_part_of_the_experiments_identity(robots):
+    exp = load_experiment("darwin-e16", robots)
+    slower = replace(exp, farm=replace(exp.farm, pong_timeout_s=60.0, ping_interval_s=5.0))
+    assert slower.hash == exp.hash and slower.layout == exp.layout
+    other = replace(exp, fitness=replace(exp.fitness, h_min=0.2))
+    assert other.hash != exp.hash
