@@ -11,7 +11,7 @@ import sys
 import threading
 import time
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any, Callable, TextIO
 
 from evofarm.common.errors import ConfigError
 from evofarm.exit_codes import ExitStatus
@@ -116,26 +116,28 @@ class Progress:
         self.first: tuple[int, float] | None = None  # (evaluations, time) of the first line
         self.rate = 0.0
 
-    def tick(self, sched, force: bool = False) -> None:
-        """A line now and then; ``force``: the last line, whose rate is this session's mean (the
-        time since the line before may hold no result: it read "eval/s 0.0" at every Ctrl-C).
-        The first line has no rate yet (it read a resumed run's evaluations over ~0 s)."""
+    def tick(self, status: Callable[[], dict[str, Any]], force: bool = False) -> None:
+        """A line now and then, from the farm's status (asked for only then); ``force``: the last
+        line, whose rate is this session's mean (the time since the line before may hold no
+        result: it read "eval/s 0.0" at every Ctrl-C). The first line has no rate yet (it read
+        a resumed run's evaluations over ~0 s)."""
         now = time.monotonic()
         if not force and now - self.last < (1.0 if self.tty else 10.0):
             return
-        s = sched.strategy
+        s = status()
+        evaluations = s["evaluations"]
         if self.first is None:  # no interval yet (a resumed run starts with its evaluations done)
-            self.first, self.rate = (s.evaluations, now), 0.0
+            self.first, self.rate = (evaluations, now), 0.0
         elif force and now > self.first[1]:
-            self.rate = (s.evaluations - self.first[0]) / (now - self.first[1])
+            self.rate = (evaluations - self.first[0]) / (now - self.first[1])
         elif now > self.last_t:
-            self.rate = (s.evaluations - self.last_evals) / (now - self.last_t)
-        self.last, self.last_evals, self.last_t = now, s.evaluations, now
-        live = sum(1 for w in sched.workers.values() if w.state in ("idle", "evaluating"))
-        best = sched.best_fitness
-        line = (f"{s.unit} {s.steps}  evaluations {s.evaluations}  best "
+            self.rate = (evaluations - self.last_evals) / (now - self.last_t)
+        self.last, self.last_evals, self.last_t = now, evaluations, now
+        live = sum(1 for w in s["workers"] if w["state"] in ("idle", "evaluating"))
+        best = (s["best"] or {}).get("fitness")
+        line = (f"{s['unit']} {s['tournaments']}  evaluations {evaluations}  best "
                 f"{'-' if best is None else f'{best:.3f}'}  eval/s {self.rate:.1f}  workers {live}  "
-                f"pending {s.pending}  in flight {len(sched.leases)}")
+                f"pending {s['pending']}  in flight {s['in_flight']}")
         if self.tty:
             self.out.write("\r" + line + "\x1b[K")
         else:
@@ -188,7 +190,7 @@ def _serve(args: argparse.Namespace, out: TextIO, mode: str, listen, connect, sp
     def tick() -> None:
         nonlocal last_check
         if app is None:
-            progress.tick(run.scheduler)
+            progress.tick(lambda: service.status(time.monotonic()))
         if spawner is not None and time.monotonic() - last_check > 0.5:
             last_check = time.monotonic()
             spawner.check()
@@ -229,7 +231,7 @@ def _serve(args: argparse.Namespace, out: TextIO, mode: str, listen, connect, sp
         if thread is not None and thread.is_alive():  # the dashboard failed: one thread serves from here
             service.stop_requested.set()
             thread.join()
-        progress.tick(run.scheduler, force=True)
+        progress.tick(lambda: service.status(time.monotonic()), force=True)
         progress.done()
         if spawner is not None:  # local workers hand their tasks back while the server still answers
             spawner.terminate()

@@ -392,7 +392,8 @@ class FarmService:
             raise ValidationError(f"no experiment {msg['hash']!r} here (this farm runs {self.experiment.hash})")
         self._reply(query, "experiment", hash=self.experiment.hash, toml=self.experiment_toml)
 
-    def _status(self, now: float, events_after: int = 0, workers_from: int = 0) -> dict[str, Any]:
+    def status(self, now: float, events_after: int = 0, workers_from: int = 0) -> dict[str, Any]:
+        """The farm's status object (the `status` reply, the state feed, the progress line)."""
         status = self.scheduler.status(now, self.farm, self.experiment.source, events_after, workers_from)
         status["server_session"] = self.session_id  # events are numbered per server session
         status["journal_error"] = self.journal.error  # while set: no work handed out, nothing acknowledged
@@ -400,7 +401,7 @@ class FarmService:
 
     def _on_status(self, query: zenoh.Query, now: float) -> None:
         msg = wire.decode(self._payload(query), "get_status")
-        self._reply(query, "status", status=self._status(now, msg.get("events_after", 0), msg.get("workers_from", 0)))
+        self._reply(query, "status", status=self.status(now, msg.get("events_after", 0), msg.get("workers_from", 0)))
 
     def _on_control(self, query: zenoh.Query, now: float) -> None:
         msg = wire.decode(self._payload(query), "control")
@@ -493,7 +494,7 @@ class FarmService:
             return
         after = max(0, self.scheduler.event_count - self.settings.feed_events)
         try:
-            feed.put(wire.encode("status", status=self._status(now, after)))
+            feed.put(wire.encode("status", status=self.status(now, after)))
             self.scheduler.counters["feed_messages"] += 1
         except Exception as err:  # the session is closing
             log.debug("state feed put failed: %s", err)

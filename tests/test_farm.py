@@ -61,12 +61,16 @@ def test_progress_lines_give_rates_of_this_session():
     out = io.StringIO()
     progress = Progress(out)
     progress.tty = True
-    progress.tick(sched)
+
+    def status():
+        return sched.status(time.monotonic(), "f", "darwin-e16")
+
+    progress.tick(status)
     for _ in range(20):
         sched.strategy.tell(sched.strategy.ask().id, 1.0)
     time.sleep(1.05)
-    progress.tick(sched)  # a line, as every second
-    progress.tick(sched, force=True)  # the last one, at once
+    progress.tick(status)  # a line, as every second
+    progress.tick(status, force=True)  # the last one, at once
     rates = [float(m) for m in re.findall(r"eval/s (\S+)", out.getvalue())]
     assert len(rates) == 3 and rates[0] == 0.0
     assert 0 < rates[1] <= 20 / 1.05 + 0.1 and 0 < rates[2] <= 20 / 1.05 + 0.1, rates  # 20 results in >= 1.05 s
