@@ -320,10 +320,7 @@ def controller_kind(name: str) -> ControllerKind:
     Raises:
         ConfigError: no controller of that kind.
     """
-    plugins.load()
-    if name not in CONTROLLERS:
-        raise ConfigError("controller.kind", name, "one of " + ", ".join(repr(n) for n in CONTROLLERS))
-    return CONTROLLERS[name]
+    return plugins.lookup(CONTROLLERS, "controller.kind", name)
 
 
 def controller_maker(experiment: Experiment, robot: RobotInfo, sensors: Sequence[str]):

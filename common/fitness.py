@@ -27,7 +27,6 @@ from typing import Protocol
 import numpy as np
 
 from . import plugins
-from .errors import ConfigError
 
 WEIGHTS = {
     "F1": (2.0, 2.0, 3.0, 15.0, 1.4),
@@ -153,10 +152,7 @@ def fitness_function(version: str) -> Fitness:
     Raises:
         ConfigError: no fitness of that name.
     """
-    plugins.load()
-    if version not in FITNESSES:
-        raise ConfigError("fitness.version", version, "one of " + ", ".join(map(repr, FITNESSES)))
-    return FITNESSES[version]
+    return plugins.lookup(FITNESSES, "fitness.version", version)
 
 
 def integrated_distance(xy: np.ndarray) -> float:

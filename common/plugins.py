@@ -14,7 +14,11 @@ import importlib
 import os
 from importlib import metadata
 
+from typing import Mapping, TypeVar
+
 from .errors import ConfigError
+
+T = TypeVar("T")
 
 ENV = "EVOFARM_PLUGINS"
 GROUP = "evofarm.plugins"
@@ -38,3 +42,15 @@ def load() -> None:
             raise ConfigError(ENV, name, f"an importable module ({err})") from None
     for entry in metadata.entry_points(group=GROUP):
         entry.load()
+
+
+def lookup(registry: Mapping[str, T], field: str, name: str) -> T:
+    """What a registry holds under the name an experiment's ``field`` gives (plug-ins loaded first).
+
+    Raises:
+        ConfigError: no such name there.
+    """
+    load()
+    if name not in registry:
+        raise ConfigError(field, name, "one of " + ", ".join(repr(n) for n in registry))
+    return registry[name]

@@ -7,7 +7,6 @@ from __future__ import annotations
 from typing import Mapping
 
 from evofarm.common import plugins
-from evofarm.common.errors import ConfigError
 from evofarm.common.robot_info import RobotInfo, RobotModel
 
 from . import darwin_op
@@ -21,10 +20,7 @@ def robot(name: str) -> RobotModel:
     Raises:
         ConfigError: no robot of that name.
     """
-    plugins.load()
-    if name not in ROBOTS:
-        raise ConfigError("robot.name", name, "one of " + ", ".join(map(repr, ROBOTS)))
-    return ROBOTS[name]
+    return plugins.lookup(ROBOTS, "robot.name", name)
 
 
 def catalog() -> Mapping[str, RobotInfo]:

@@ -98,10 +98,7 @@ def strategy_class(name: str) -> type:
     Raises:
         ConfigError: no strategy of that name.
     """
-    plugins.load()
-    if name not in STRATEGIES:
-        raise ConfigError("evolution.strategy", name, "one of " + ", ".join(repr(n) for n in STRATEGIES))
-    return STRATEGIES[name]
+    return plugins.lookup(STRATEGIES, "evolution.strategy", name)
 
 
 def fresh_strategy(exp: Experiment):
