@@ -9,7 +9,8 @@ import time
 from typing import Any, Callable
 
 from .journal import JournalError
-from .run_store import encode_checkpoint, individual_record
+from .population import individual_record
+from .run_store import encode_checkpoint
 from .scheduler import ReportOutcome
 from .service_log import log
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from evofarm.common.genome import Genome
+from evofarm.common.genome import Genome, GenomeTemplate, unpack_values, values_text
 
 
 @dataclass
@@ -44,6 +44,30 @@ class Individual:
         """What tournaments compare: a failed individual is lower than any fitness."""
         return float("-inf") if self.failed or self.fitness is None else self.fitness
 
+
+
+def individual_record(ind: Individual, steps: int | None = None, evaluations: int | None = None,
+                      compact: bool = False) -> dict[str, Any]:
+    """An individual as plain JSON-able data: what best.json, bests.jsonl, exports and
+    checkpoints hold. ``compact``: the genome's values as `values_text` (checkpoints) instead of
+    a list of floats; ``steps``/``evaluations``: when it was the best (``at_tournament``,
+    ``at_evaluation``)."""
+    genome = ind.genome.to_plain() if not compact else {"layout": ind.genome.layout, "values": values_text(ind.genome.values)}
+    out: dict[str, Any] = {"id": ind.id, "fitness": ind.fitness, "failed": ind.failed, "parents": list(ind.parents),
+                           "born": ind.born, "details": dict(ind.details), "genome": genome}
+    if steps is not None:
+        out["at_tournament"] = steps
+    if evaluations is not None:
+        out["at_evaluation"] = evaluations
+    return out
+
+
+def individual_from_record(template: GenomeTemplate, rec: dict[str, Any]) -> Individual:
+    """The individual of an `individual_record` (or of a checkpoint of version 1 or 2, whose
+    cells hold their values at the top, as text or a list of floats)."""
+    values = rec["genome"]["values"] if "genome" in rec else rec["values"]
+    return Individual(rec["id"], template.make(unpack_values(values)), tuple(rec["parents"]), rec["born"],
+                      rec["fitness"], rec["failed"], dict(rec["details"]))
 
 class Grid:
     """Cells in row-major order with toroidal 2x2 windows."""

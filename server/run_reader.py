@@ -10,7 +10,7 @@ from evofarm.common.errors import ConfigError
 from evofarm.common.genome import unpack_values
 
 from . import records
-from .run_store import individual_record
+from .population import Individual, individual_record
 from .runner import Rebuilt, fresh_strategy
 
 
@@ -26,18 +26,22 @@ def find_individual(run: Rebuilt, ind_id: int) -> dict[str, Any]:
         return individual_record(strategy.individual(ind_id))
     told = {r.individual: r for r in map(records.read, run.journal_records)
             if isinstance(r, (records.Result, records.Failed))}.get(ind_id)
-    meta = {"fitness": getattr(told, "fitness", None), "failed": isinstance(told, records.Failed),
-            "details": told.details if isinstance(told, records.Result) else {}}
+
+    def evaluated(genome, parents: tuple[int, ...], born: int) -> dict[str, Any]:
+        return individual_record(Individual(
+            ind_id, genome, parents, born, getattr(told, "fitness", None), isinstance(told, records.Failed),
+            told.details if isinstance(told, records.Result) else {}))
+
+    template = run.experiment.template()
     for rec in run.journal_records:
         if records.kind(rec) == strategy.step_kind:
             for oid, _cell, parent, values in rec["offspring"]:
                 if oid == ind_id:
-                    return {"id": ind_id, "parents": [] if parent < 0 else [parent], "born": rec["n"], **meta,
-                            "genome": {"layout": run.experiment.layout, "values": unpack_values(values).tolist()}}
+                    return evaluated(template.make(unpack_values(values)), () if parent < 0 else (parent,), rec["n"])
     initial = fresh_strategy(run.experiment)
     if initial.is_alive(ind_id):
-        rec = individual_record(initial.individual(ind_id))
-        return {**rec, **meta}
+        first = initial.individual(ind_id)
+        return evaluated(first.genome, first.parents, first.born)
     raise ConfigError("--id", ind_id, f"an individual of this run (ids 0 to {strategy.next_id - 1})")
 
 

@@ -20,14 +20,13 @@ from typing import Any
 from evofarm.common.errors import ConfigError
 from evofarm.common.experiment import Experiment
 
-from .population import Individual
 from .selection import ProgressRow
 
 STATS_COLUMNS = ["tournaments", "evaluations", "max_fitness", "mean_fitness", "wall_time_s"]
 CHECKPOINT = "checkpoint.json.gz"
 PREVIOUS_CHECKPOINT = "checkpoint.prev.json.gz"
-CHECKPOINT_VERSION = 2  # 2: genome values as `values_text`; 1 (lists of floats) is still read
-READABLE_CHECKPOINTS = (1, 2)
+CHECKPOINT_VERSION = 3  # 3: cells as `individual_record`s; 2 (values as text at the top) and 1 (lists) are read
+READABLE_CHECKPOINTS = (1, 2, 3)
 CONTROL_TOKEN = "control.token"
 
 
@@ -184,20 +183,3 @@ def encode_checkpoint(state: dict) -> bytes:
     in pieces kept the server's thread waiting for the GIL longer, measured.)"""
     return json.dumps({"version": CHECKPOINT_VERSION, **state}).encode()
 
-
-def individual_record(ind: Individual, tournaments: int | None = None, evaluations: int | None = None) -> dict[str, Any]:
-    """An individual as plain JSON-able data."""
-    out: dict[str, Any] = {
-        "id": ind.id,
-        "fitness": ind.fitness,
-        "failed": ind.failed,
-        "parents": list(ind.parents),
-        "born": ind.born,
-        "details": ind.details,
-        "genome": ind.genome.to_plain(),
-    }
-    if tournaments is not None:
-        out["at_tournament"] = tournaments
-    if evaluations is not None:
-        out["at_evaluation"] = evaluations
-    return out

@@ -16,7 +16,8 @@ from evofarm.common.experiment import Experiment
 from evofarm.common.mutation import ConservativeGaussMutator
 
 from . import records
-from .run_store import RunStore, individual_record
+from .population import individual_record
+from .run_store import RunStore
 from .scheduler import Scheduler
 from .selection import STRATEGIES
 from .stop import StopCondition

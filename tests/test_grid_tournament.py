@@ -199,9 +199,10 @@ def test_state_round_trip_continues_identically():
     assert a.best.id == b.best.id
 
 
-def test_checkpoints_written_before_values_were_text_still_load(tmp_path):
-    """A version-1 checkpoint (values as lists of floats) gives the same population as the
-    version-2 one written now (values as base64 text of float64), bit for bit."""
+def test_checkpoints_of_every_earlier_version_still_load(tmp_path):
+    """Version 1 (cells with their values at the top as lists of floats) and version 2 (the
+    same as base64 text of float64) give the same population as version 3 written now (cells
+    as individual records), bit for bit; a version from the future is refused."""
     import base64
     import gzip
     import json
@@ -212,20 +213,23 @@ def test_checkpoints_written_before_values_were_text_still_load(tmp_path):
     for _ in range(2):
         evaluate_all_pending(a)
     state = a.state_dict()
-    assert isinstance(state["cells"][0]["values"], str) and CHECKPOINT_VERSION == 2
-    old = json.loads(json.dumps(state))
-    for ind in old["cells"] + [old["best"]]:
+    assert isinstance(state["cells"][0]["genome"]["values"], str) and CHECKPOINT_VERSION == 3
+    v2 = json.loads(json.dumps(state))
+    for ind in v2["cells"] + [v2["best"]]:
+        ind["values"] = ind.pop("genome")["values"]
+    v1 = json.loads(json.dumps(v2))
+    for ind in v1["cells"] + [v1["best"]]:
         ind["values"] = [float(v) for v in np.frombuffer(base64.b64decode(ind["values"]), "<f8")]
-    (tmp_path / CHECKPOINT).write_bytes(gzip.compress(json.dumps({"version": 1, "strategy": old}).encode()))
-    name, loaded, problem = RunStore(tmp_path).checkpoints()[0]
-    assert problem is None, problem
-    b = GridTournament.from_state(a.template, a.mutator, loaded["strategy"])
-    c = GridTournament.from_state(a.template, a.mutator, json.loads(json.dumps(state)))
-    for x, y, z in zip(a.grid.cells, b.grid.cells, c.grid.cells):
-        assert x.genome.values.tobytes() == y.genome.values.tobytes() == z.genome.values.tobytes()
-    assert a.best.genome.values.tobytes() == b.best.genome.values.tobytes()
-    (tmp_path / CHECKPOINT).write_bytes(gzip.compress(json.dumps({"version": 3, "strategy": old}).encode()))
-    assert "version 3" in RunStore(tmp_path).checkpoints()[0][2]
+    for version, old in ((1, v1), (2, v2), (3, json.loads(json.dumps(state)))):
+        (tmp_path / CHECKPOINT).write_bytes(gzip.compress(json.dumps({"version": version, "strategy": old}).encode()))
+        name, loaded, problem = RunStore(tmp_path).checkpoints()[0]
+        assert problem is None, problem
+        b = GridTournament.from_state(a.template, a.mutator, loaded["strategy"])
+        for x, y in zip(a.grid.cells, b.grid.cells):
+            assert x.genome.values.tobytes() == y.genome.values.tobytes() and x.id == y.id and x.fitness == y.fitness
+        assert a.best.genome.values.tobytes() == b.best.genome.values.tobytes()
+    (tmp_path / CHECKPOINT).write_bytes(gzip.compress(json.dumps({"version": 4, "strategy": v2}).encode()))
+    assert "version 4" in RunStore(tmp_path).checkpoints()[0][2]
 
 
 def test_a_state_snapshot_does_not_change_as_the_run_goes_on():

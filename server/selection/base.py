@@ -18,9 +18,9 @@ from typing import Any, ClassVar, Iterator, Protocol, Sequence
 
 import numpy as np
 
-from evofarm.common.genome import Genome, GenomeTemplate, pack_values, unpack_values, values_text
+from evofarm.common.genome import Genome, GenomeTemplate, pack_values, unpack_values
 
-from ..population import Individual
+from ..population import Individual, individual_from_record, individual_record
 
 
 class Mutator(Protocol):
@@ -322,9 +322,9 @@ class CellPopulation:
             self.unit: self.steps,
             "evaluations": self.evaluations,
             "rng": self.rng.bit_generator.state,
-            "cells": [individual_state(c) for c in self._cells],
+            "cells": [individual_record(c, compact=True) for c in self._cells],
             "pending": sorted(self._in_flight) + list(self._pending),
-            "best": None if self.best is None else individual_state(self.best),
+            "best": None if self.best is None else individual_record(self.best, compact=True),
             **self._extra_state(),
         }
 
@@ -339,11 +339,11 @@ class CellPopulation:
         self.rng = np.random.default_rng()
         self.rng.bit_generator.state = state["rng"]
         self.rows, self.cols = state["rows"], state["cols"]
-        self._cells = [individual_from(template, c) for c in state["cells"]]
+        self._cells = [individual_from_record(template, c) for c in state["cells"]]
         self.next_id = state["next_id"]
         self.steps = state[cls.unit]
         self.evaluations = state["evaluations"]
-        self.best = None if state["best"] is None else individual_from(template, state["best"])
+        self.best = None if state["best"] is None else individual_from_record(template, state["best"])
         self._cell_of = {ind.id: i for i, ind in enumerate(self._cells)}
         self._pending = deque(state["pending"])
         self._in_flight = set()
@@ -354,13 +354,3 @@ class CellPopulation:
     def _restore_extra(self, state: dict[str, Any]) -> None:
         pass
 
-
-def individual_state(ind: Individual) -> dict[str, Any]:
-    return {"id": ind.id, "values": values_text(ind.genome.values), "parents": list(ind.parents),
-            "born": ind.born, "fitness": ind.fitness, "failed": ind.failed, "details": dict(ind.details)}
-
-
-def individual_from(template: GenomeTemplate, s: dict[str, Any]) -> Individual:
-    # values: text (checkpoint version 2) or a list of floats (version 1)
-    return Individual(s["id"], template.make(unpack_values(s["values"])), tuple(s["parents"]),
-                      s["born"], s["fitness"], s["failed"], dict(s["details"]))
