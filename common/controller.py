@@ -89,7 +89,7 @@ class Wiring:
         folded = np.zeros((len(v), self.n_readings))
         np.add.at(folded.T, self.columns, (v[:, self.sensor_slots[self.used]] * self.in_scale[self.used]).T)
         cpg = v[:, [self.cpg_in]] if self.cpg_in is not None else np.zeros((len(v), 0))
-        return np.hstack([folded, cpg]), v[:, self.sensor_slots] @ self.offset
+        return np.hstack([folded, cpg]), (v[:, self.sensor_slots] * self.offset).sum(axis=1)  # no BLAS: see CTRNN
 
 
 class NetworkController:

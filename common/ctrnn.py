@@ -12,6 +12,7 @@ output equals its servo's initial position (SPEC 3, the tanh form of the seed's 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Callable
 
@@ -100,7 +101,8 @@ class CTRNNShape:
 
 def output_bias(p_init: np.ndarray) -> np.ndarray:
     """Bias that makes ``tanh(0 + theta)`` map to ``p_init`` (relative position in [0, 1])."""
-    return np.arctanh(np.clip(2.0 * np.asarray(p_init, dtype=np.float64) - 1.0, -_OUTPUT_CLIP, _OUTPUT_CLIP))
+    target = np.clip(2.0 * np.asarray(p_init, dtype=np.float64) - 1.0, -_OUTPUT_CLIP, _OUTPUT_CLIP)
+    return np.array([math.atanh(t) for t in target.tolist()])  # libm, as for tanh (see CTRNN)
 
 
 class CTRNN:
@@ -114,13 +116,20 @@ class CTRNN:
         n_out: the number of output neurons (the last ``n_out`` of the state).
         constant: a constant input term per neuron (see `set_input_weights`).
 
-    Per frame numpy's call overhead is the cost (a product of this size is ~1 us), so a step is
-    three calls. The network keeps ``u = y + theta`` (what tanh reads) in one vector
+    The numbers do not depend on the CPU. numpy picks its tanh (and exp, arctanh) kernels and
+    OpenBLAS its dot kernels by the vector units it finds (AVX2, AVX-512), and their last digits
+    differ; a falling robot makes a last digit another gait, so workers on two CPUs would give
+    one genome two fitnesses. So tanh is libm's, one element at a time (libm also serves the
+    physics), and each weighted sum is elementwise products then numpy's fixed-order sum:
+    correctly rounded operations whose order no kernel choice changes.
+
+    Per frame numpy's call overhead is the cost (the products are ~1 us), so a step is few calls.
+    The network keeps ``u = y + theta`` (what tanh reads) in one vector
     ``z = [tanh(u); inputs; 1; u]``, so that the Euler step of ``y``,
     ``dy = (dt/tau) (W tanh(y + theta) + V I + c - y)``, is ``du = [rW | rV | r(theta + c) | -rI] z``,
     each row scaled by its neuron's rate r (c is an optional constant input term). An overflowed
     state becomes NaN (inf - inf), which the evaluation sees; a network whose weights are all
-    zero keeps u = theta (to the last bit or so: r theta - r theta in the product).
+    zero keeps u = theta (to the last bit or so: r theta - r theta in the sum).
     """
 
     def __init__(self, tau: np.ndarray, theta: np.ndarray, w: np.ndarray, v: np.ndarray, n_out: int,
@@ -141,7 +150,7 @@ class CTRNN:
         r = self.rate[:, None]
         c = self.theta + (0.0 if constant is None else np.asarray(constant, dtype=np.float64))
         self._m = np.hstack([r * self.w, r * self.v, (self.rate * c)[:, None], -np.diag(self.rate)])
-        self._product = self._m.dot  # the bound method skips np.dot's dispatch (~0.4 us a call)
+        self._terms = np.empty_like(self._m)  # the products m_ij z_j, summed along each row
         u = self._u.copy()
         self._z = np.zeros(n + k + 1 + n)
         self._firing = self._z[:n]  # tanh(u) of the current state; its tail is the outputs
@@ -152,7 +161,11 @@ class CTRNN:
         self._du = np.empty(n)
         self._out = self._firing[n - self.n_out :]
         self._u[:] = u
-        np.tanh(self._u, out=self._firing)
+        self._fire()
+
+    def _fire(self) -> None:
+        """tanh(u) into the vector's head, by libm (see the class)."""
+        self._firing[:] = list(map(math.tanh, self._u.tolist()))
 
     @property
     def y(self) -> np.ndarray:
@@ -162,7 +175,7 @@ class CTRNN:
     def set_state(self, y) -> None:
         """Sets the neurons' state ``y`` (hidden then output order)."""
         np.add(y, self.theta, out=self._u)
-        np.tanh(self._u, out=self._firing)
+        self._fire()
 
     def reset(self) -> None:
         self.set_state(0.0)
@@ -172,22 +185,26 @@ class CTRNN:
         return self._out.copy()
 
     def readout(self, outputs: np.ndarray, scale: np.ndarray, offset: np.ndarray) -> Callable[[], np.ndarray]:
-        """A function giving ``offset + scale * o[outputs]`` for the current state's outputs o, as
-        one product per call (the vector's constant 1 carries the offset); it returns a buffer
-        the next call overwrites."""
-        n, outputs = len(self.theta), np.asarray(outputs, dtype=np.intp)
-        a = np.zeros((len(outputs), len(self._z)))
-        a[np.arange(len(outputs)), n - self.n_out + outputs] = scale
-        a[:, self._one] = offset
-        product, z, out = a.dot, self._z, np.empty(len(outputs))
-        return lambda: product(z, out)
+        """A function giving ``offset + scale * o[outputs]`` for the current state's outputs o; it
+        returns a buffer the next call overwrites."""
+        at = len(self.theta) - self.n_out + np.asarray(outputs, dtype=np.intp)
+        scale, offset = np.asarray(scale, dtype=np.float64), np.asarray(offset, dtype=np.float64)
+        firing, out = self._firing, np.empty(len(at))
+
+        def targets() -> np.ndarray:
+            np.take(firing, at, out=out)
+            np.multiply(out, scale, out=out)
+            return np.add(out, offset, out=out)
+
+        return targets
 
     def step(self, inputs: np.ndarray | None = None) -> np.ndarray:
         """Advances one Euler step with the given (already scaled) inputs, or with `inputs` as
         filled in place when None; returns the outputs (a view the next step overwrites)."""
         if inputs is not None:
             self.inputs[:] = inputs
-        u = self._u
-        u += self._product(self._z, self._du)
-        np.tanh(u, self._firing)  # the next step's recurrent input, and (its tail) the outputs
+        np.multiply(self._m, self._z, out=self._terms)
+        np.add.reduce(self._terms, 1, None, self._du)
+        self._u += self._du
+        self._fire()  # the next step's recurrent input, and (its tail) the outputs
         return self._out

@@ -9,10 +9,12 @@ physics settings, sensing, the network's arithmetic. 1 was the code before versi
 runs made then recorded none, and are named as such. 2: the first recorded. 3: the network's
 Euler step and servo targets as products over one vector (last-digit rounding differs). 4: the
 servo as Webots' (P = 10, 12.26 rad/s, 55 rad/s^2, joint damping), servo holders and 50 solver
-iterations, the settings that let the DARwIn-OP's own gait walk (the fidelity gate).
+iterations, the settings that let the DARwIn-OP's own gait walk (the fidelity gate). 5: the
+network's arithmetic independent of the CPU's vector units (libm's tanh, fixed-order sums, no
+BLAS): one fitness for a genome on every x86-64 worker.
 """
 
-EVALUATION = 4
+EVALUATION = 5
 
 
 def refusal(theirs: int) -> str:

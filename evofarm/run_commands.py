@@ -76,7 +76,9 @@ def cmd_replay(args: argparse.Namespace, out: TextIO) -> int:
     summary: dict[str, Any] = {"id": record["id"], **result.to_dict(), "stored_fitness": record.get("fitness"),
                                "distance_m": round(gait.distance_m, 4), "oscillating": gait.oscillating,
                                "locomotion": gait.locomotion, "period_s": gait.period_s}
+    notes = [n for n in (other_versions_note(run.journal_records), settings_note(exp)) if n]
     if args.json:
+        summary["notes"] = notes
         out.write(json.dumps(summary) + "\n")
     else:
         out.write(f"individual {record['id']}: fitness {result.fitness:.6g} (stored {record.get('fitness')})\n"
@@ -88,9 +90,8 @@ def cmd_replay(args: argparse.Namespace, out: TextIO) -> int:
         if stored is not None and stored != result.fitness:
             out.write("  the stored fitness differs: this individual was evaluated by another version of\n"
                       "  evofarm's simulation or controller (replays are bit-identical with the same code)\n")
-        for note in (other_versions_note(run.journal_records), settings_note(exp)):
-            if note:
-                out.write(f"  {note}\n")
+        for note in notes:
+            out.write(f"  {note}\n")
         for path, what in ((args.trace, "trace"), (args.gif, "GIF")):
             if path:
                 out.write(f"  {what} written to {path}\n")

@@ -188,17 +188,32 @@ def test_a_run_killed_and_resumed_keeps_its_farm_name_unless_renamed(tmp_path, p
     assert "farm other:" in again.text()  # the name it was last given
 
 
-def test_a_run_directory_written_by_an_earlier_version_replays_and_resumes(tmp_path):
-    """`tests/data/run-v4`: 60 evaluations of darwin-e16 (seed 11) written by the code of
-    evaluation version 4, before the plug-in seams; it must replay its best with the stored
-    fitness, bit for bit, and resume, whatever the code around it becomes."""
-    run_dir = copy_run(Path(__file__).parent / "data" / "run-v4", tmp_path / "old")
+def test_a_run_directory_written_by_earlier_code_replays_bit_for_bit_and_resumes(tmp_path):
+    """`tests/data/run-v5`: 60 evaluations of darwin-e16 (seed 11) written by the code of
+    evaluation version 5; it must replay its best with the stored fitness, bit for bit, and
+    resume, whatever the code around it becomes (and on whatever x86-64 CPU: the fixture was
+    written on another machine than most that run this)."""
+    run_dir = copy_run(Path(__file__).parent / "data" / "run-v5", tmp_path / "old")
     best = json.loads((run_dir / "best.json").read_text())
     replayed = run(["replay", str(run_dir), "--json"])
     assert replayed.returncode == 0, replayed.stderr[-2000:]
     summary = json.loads(replayed.stdout)
     assert summary["fitness"] == summary["stored_fitness"] == best["fitness"]
+    assert summary["notes"] == []
     before = len(journal_results(run_dir))
     resumed = resume_to(run_dir, before + 20)
     assert resumed.returncode == 0, resumed.stderr[-2000:]
     assert len(journal_results(run_dir)) >= before + 20
+
+
+def test_a_run_of_another_evaluation_version_says_so_on_replay_and_resumes(tmp_path):
+    """`tests/data/run-v4` was evaluated by version 4 (the network's numbers then depended on
+    the CPU): its replay names the version, and the run still goes on."""
+    run_dir = copy_run(Path(__file__).parent / "data" / "run-v4", tmp_path / "old")
+    replayed = run(["replay", str(run_dir), "--json"])
+    assert replayed.returncode == 0, replayed.stderr[-2000:]
+    assert "this run was evaluated with evaluation version 4; this evofarm's is 5" in json.loads(replayed.stdout)["notes"]
+    before = len(journal_results(run_dir))
+    resumed = resume_to(run_dir, before + 10)
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    assert len(journal_results(run_dir)) >= before + 10

@@ -2,6 +2,7 @@
 determinism, slopes, traces and recovery from a simulation that blows up."""
 
 import math
+import os
 import subprocess
 import sys
 from dataclasses import replace
@@ -133,6 +134,36 @@ def test_same_genome_gives_bit_identical_fitness_in_a_fresh_process(robots, eval
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     assert float(done.stdout.strip().splitlines()[-1]) == here
+
+
+def test_fitness_and_traces_do_not_depend_on_the_cpus_vector_units():
+    """numpy picks tanh and exp kernels, and OpenBLAS its dot kernels, by the vector units it
+    finds (AVX2, AVX-512): the same genome gave other fitnesses on other CPUs. A process that
+    may use none of them (numpy's baseline, OpenBLAS' generic x86-64 kernels) must give the same
+    bits as one that uses all this machine has, for the CTRNN with and without the CPG input."""
+    from numpy._core._multiarray_umath import __cpu_dispatch__
+
+    code = (
+        "import hashlib, numpy as np\n"
+        "from evofarm.robots import catalog\n"
+        "from evofarm.common.experiment import load_experiment\n"
+        "from evofarm.worker.evaluation import Evaluator\n"
+        "for name in ('darwin-e16', 'darwin-e10'):\n"
+        "    exp = load_experiment(name, catalog()); ev = Evaluator(exp)\n"
+        "    for seed in (1, 2, 3, 4):\n"
+        "        r = ev.evaluate(exp.template().random(np.random.default_rng(seed)).values, trace=True)\n"
+        "        print(name, seed, r.fitness.hex(), hashlib.sha1(r.traces[0].rows.tobytes()).hexdigest())\n"
+    )
+
+    def evaluate(**env):
+        done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300,
+                              env={**os.environ, **env})
+        assert done.returncode == 0, done.stderr[-2000:]
+        return done.stdout.splitlines()
+
+    everything = evaluate()
+    assert len(everything) == 8
+    assert evaluate(NPY_DISABLE_CPU_FEATURES=" ".join(__cpu_dispatch__), OPENBLAS_CORETYPE="Prescott") == everything
 
 
 def test_a_blown_up_simulation_raises_and_leaves_a_clean_world(robots, evaluators):

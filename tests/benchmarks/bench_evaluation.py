@@ -48,6 +48,7 @@ def parts(ev, values, repeats: int) -> None:
     pose, check = ev.wiring.pose, ev.termination.check
     r, cid, joints = world.robot, world.cid, world.joints
     hold = [pose[world.servos[i]] for i in world.movable]
+    slots = np.searchsorted(world.movable, ev.wiring.driven_index)  # the network's servos among them
 
     def loop(level: int) -> float:
         ctrl = NetworkController(ev.wiring, values)
@@ -55,8 +56,11 @@ def parts(ev, values, repeats: int) -> None:
         o, reading = world.sense(first=True)
         path, readings, physics = [], [], 0.0
         t0 = clock()
+        targets = np.array(hold)
         for i in range(1, ev.experiment.simulation.frames + 1):
-            world.drive(ctrl.act(i - 1, reading).tolist() if level >= 3 else hold)
+            if level >= 3:
+                targets[slots] = ctrl.act(i - 1, reading)
+            world.drive(targets.tolist())
             t1 = clock()
             world.step_frame()
             physics += clock() - t1
