@@ -310,9 +310,9 @@ STATUS: dict[str, Any] = {
     "workers_from": "int", "workers_total": "int",  # the workers are a page: these, of that many
     "best": ("?", {"id": "int", "fitness": _OPT_NUM}),
     "grid": ("list", ("list", _OPT_NUM)),
-    "rows": "int", "cols": "int",
+    "rows": "int", "cols": "int",  # the grid's shape; a "list" layout shows the cells as a list
     "cells": ("list", {"id": "int", "state": "str", "fitness": _OPT_NUM, "parents": ("list", "int"), "born": "int",
-                       "details": ("?", "map")}),
+                       "details": ("?", "map"), "view?": "map"}),  # view: the strategy's own columns
     "last_window": ("?", ("list", "int")),
     "history": ("list", ("tuple", (_OPT_NUM,) * 4)),
     "events": ("list", ("tuple", ("int", "num", "str"))),
@@ -320,8 +320,9 @@ STATUS: dict[str, Any] = {
     "counters": "map",
 }
 # The server adds these to the feed and the reply: its session (events are numbered per
-# session), and why its journal cannot be written (None while it can).
-STATUS_OPTIONAL = {"server_session": "str", "journal_error": ("?", "str")}
+# session), why its journal cannot be written (None while it can), and how the strategy's
+# population is shown ("grid" or "list"; absent from servers before it: a grid).
+STATUS_OPTIONAL = {"server_session": "str", "journal_error": ("?", "str"), "layout": "str"}
 
 
 def check_status(status: Any) -> None:

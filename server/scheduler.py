@@ -493,8 +493,12 @@ class Scheduler:
         for ind, state in zip(s.cells(), states):
             if state == "out":
                 state = "evaluating" if ind.id in leased else "pending"
-            cells.append({"id": ind.id, "state": state, "fitness": ind.fitness, "parents": list(ind.parents),
-                          "born": ind.born, "details": ind.details})
+            cell = {"id": ind.id, "state": state, "fitness": ind.fitness, "parents": list(ind.parents),
+                    "born": ind.born, "details": ind.details}
+            view = s.view_fields(ind)
+            if view:
+                cell["view"] = view
+            cells.append(cell)
         stride = max(1, -(-len(self.history) // HISTORY_POINTS))
         history = self.history[::-1][::stride][::-1]  # thinned, always ending at the latest row
         st = self.stop
@@ -527,6 +531,7 @@ class Scheduler:
             "grid": s.fitness_grid(),
             "rows": s.rows,
             "cols": s.cols,
+            "layout": s.layout,
             "cells": cells,
             "last_window": None if self.last_window is None else list(self.last_window),
             "history": [[r.steps, r.evaluations, r.max_fitness, r.mean_fitness] for r in history],

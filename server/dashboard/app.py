@@ -1,6 +1,6 @@
 """Provides the evofarm dashboard (SPEC 7): a Textual app watching one farm.
 
-It shows the population grid, the workers, the fitness curves, the counts and the event log of
+It shows the population grid (or, for a strategy without one, the population list), the workers, the fitness curves, the counts and the event log of
 the farm it follows, from the server's state feed (see `link`). Keys pause and resume dispatch,
 drain and undrain the machine of the selected worker, write a checkpoint and stop the run (after
 a confirmation); ``[`` and ``]`` page through a fleet larger than a status carries
@@ -26,7 +26,7 @@ from textual.widgets import Button, Footer, Header, Label, OptionList, RichLog
 
 from evofarm.common import wire
 
-from .widgets import CellDetails, FitnessCurves, PopulationGrid, Summary, WorkersTable
+from .widgets import CellDetails, FitnessCurves, PopulationGrid, PopulationList, Summary, WorkersTable
 
 STALE_S = 3.0  # no feed message for this long (6 periods) means the server is unreachable
 RATE_WINDOW_S = 10.0  # evaluations per second are averaged over this window
@@ -140,6 +140,7 @@ class DashboardApp(App):
             with Vertical(id="left"):
                 yield Summary(id="summary")
                 yield PopulationGrid(id="grid")
+                yield PopulationList(id="population")
                 yield CellDetails(id="details")
             with Vertical(id="right"):
                 yield FitnessCurves(id="curves")
@@ -301,9 +302,9 @@ class DashboardApp(App):
         rate = (e_b - e_a) / (t_b - t_a) if t_b > t_a else 0.0
         self.rates.append(rate)
         summary.update_state(status, rate)
-        grid = self.query_one("#grid", PopulationGrid)
-        grid.update_state(status)
-        self.query_one("#details", CellDetails).show(grid.selected, status)
+        view = self._population_view(status)
+        view.update_state(status)
+        self.query_one("#details", CellDetails).show(view.selected, status)
         self.query_one("#curves", FitnessCurves).update_state(status, list(self.rates))
         self._show_workers()
         self._show_events(status)
@@ -324,7 +325,19 @@ class DashboardApp(App):
                 self.shown_events.append(text)
                 self.last_event = number
 
+    def _population_view(self, status: dict[str, Any]) -> PopulationGrid | PopulationList:
+        """The grid, or the list for a strategy without one (its `layout`); the other is hidden."""
+        grid, listed = self.query_one("#grid", PopulationGrid), self.query_one("#population", PopulationList)
+        as_list = status.get("layout") == "list"
+        if grid.display == as_list:
+            grid.display, listed.display = not as_list, as_list
+            (listed if as_list else grid).focus()
+        return listed if as_list else grid
+
     def on_population_grid_selected(self, message: PopulationGrid.Selected) -> None:
+        self.query_one("#details", CellDetails).show(message.index, self.status)
+
+    def on_population_list_selected(self, message: PopulationList.Selected) -> None:
         self.query_one("#details", CellDetails).show(message.index, self.status)
 
     # ---- controls ----------------------------------------------------------------------------

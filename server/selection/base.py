@@ -99,6 +99,7 @@ class Strategy(Protocol):
     best: Individual | None
     rows: int  # the shape the dashboard shows `cells` in
     cols: int
+    layout: ClassVar[str]  # "grid": the cells in rows x cols; "list": a population list (no neighbourhood)
 
     @property
     def pending(self) -> int: ...
@@ -127,6 +128,8 @@ class Strategy(Protocol):
 
     def fitness_grid(self) -> list[list[float | None]]: ...
 
+    def view_fields(self, ind: Individual) -> dict[str, Any]: ...
+
     def state_dict(self) -> dict[str, Any]: ...
 
 
@@ -138,6 +141,7 @@ class CellPopulation:
 
     unit: ClassVar[str] = "steps"
     step_kind: ClassVar[str] = "step"
+    layout: ClassVar[str] = "grid"
 
     def __init__(self, template: GenomeTemplate, mutator: Mutator, rows: int, cols: int, rng: np.random.Generator):
         self.template, self.mutator, self.rng = template, mutator, rng
@@ -301,6 +305,11 @@ class CellPopulation:
         """Rows of fitness (None where not evaluated or failed)."""
         cols, cells = self.cols, self._cells
         return [[c.fitness for c in cells[r * cols : (r + 1) * cols]] for r in range(self.rows)]
+
+    def view_fields(self, ind: Individual) -> dict[str, Any]:
+        """The strategy's own columns of an individual in the dashboard's list (age and Pareto
+        rank, an objective): none here; the details show fitness, parents and age anyway."""
+        return {}
 
     def cell_states(self) -> list[str]:
         """Each cell's state, row-major: "pending", "out" (handed out), "done" or "failed"."""

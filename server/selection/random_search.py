@@ -20,6 +20,7 @@ from .base import CellPopulation, Offspring, ProgressRow, Step, TellOutcome
 class RandomSearch(CellPopulation):
     unit = "draws"
     step_kind = "draw"
+    layout = "list"  # the cells are the candidates of the moment: no neighbours
 
     def __init__(self, *args: Any, **kwargs: Any):
         super().__init__(*args, **kwargs)

@@ -13,10 +13,10 @@ from evofarm.server.selection import GridTournament
 from evofarm.server.stop import StopCondition
 
 
-def farm_state(workers: int = 6, results: int = 400, hosts: int = 3, seed: int = 1) -> dict:
+def farm_state(workers: int = 6, results: int = 400, hosts: int = 3, seed: int = 1, strategy=GridTournament) -> dict:
     """The status dict of a run after ``results`` results from ``workers`` workers; times fixed."""
     t = GenomeTemplate(np.full(6, -1.0), np.full(6, 1.0), np.ones(6, bool), "t")
-    s = Scheduler(GridTournament(t, ConservativeGaussMutator(), 7, 8, np.random.default_rng(seed)),
+    s = Scheduler(strategy(t, ConservativeGaussMutator(), 7, 8, np.random.default_rng(seed)),
                   StopCondition(tournaments=3000), started=0.0)
     now = 0.0
     names = [(f"lab{w % hosts:02d}-{w:03d}", f"lab{w % hosts:02d}") for w in range(workers)]

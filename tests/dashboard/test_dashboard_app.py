@@ -9,7 +9,8 @@ import time
 import pytest
 
 from evofarm.server.dashboard.app import DashboardApp
-from evofarm.server.dashboard.widgets import CellDetails, PopulationGrid, Summary, WorkersTable
+from evofarm.server.dashboard.widgets import CellDetails, PopulationGrid, PopulationList, Summary, WorkersTable
+from evofarm.server.selection import GridTournament
 
 from .farm_state import farm_state
 
@@ -54,6 +55,44 @@ def test_the_app_shows_the_grid_workers_counts_and_the_selected_cell():
             app.apply_status(smaller, now=11.0)
             await pilot.pause()
             assert app.query_one(WorkersTable).row_count == 4
+
+    asyncio.run(scenario())
+
+
+class RankedSearch(GridTournament):
+    """A strategy shown as a list, with a column of its own (as a Pareto strategy has its ranks)."""
+
+    layout = "list"
+
+    def view_fields(self, ind):
+        return {"rank": ind.id % 3}
+
+
+def test_a_strategy_without_a_grid_is_shown_as_a_list_best_first_with_its_own_columns():
+    status = farm_state(strategy=RankedSearch)
+    assert status["layout"] == "list"
+    ranked = sorted((c for c in status["cells"] if c["fitness"] is not None), key=lambda c: -c["fitness"])
+
+    async def scenario():
+        app = DashboardApp()
+        async with app.run_test(size=(160, 50)) as pilot:
+            app.apply_status(status, now=10.0)
+            await pilot.pause()
+            listed = app.query_one(PopulationList)
+            assert listed.display and not app.query_one(PopulationGrid).display
+            assert listed.row_count == 56
+            assert [str(c.label) for c in listed.ordered_columns][-1] == "rank"
+            assert listed.get_row_at(0)[0] == str(ranked[0]["id"]), "the fittest first"
+            assert listed.get_row_at(0)[4] == str(ranked[0]["id"] % 3)
+            await pilot.press("down")
+            details = str(app.query_one(CellDetails).render())
+            assert f"individual {ranked[1]['id']}" in details and "rank" in details and "cell (" not in details
+            app.apply_status(farm_state(strategy=RankedSearch, results=420), now=11.0)
+            await pilot.pause()
+            assert listed.selected == status["cells"].index(ranked[1]), "the selection stays on its individual"
+            app.apply_status(farm_state(), now=12.0)  # a grid strategy's farm: the grid again
+            await pilot.pause()
+            assert app.query_one(PopulationGrid).display and not listed.display
 
     asyncio.run(scenario())
 

@@ -3,7 +3,8 @@
 from ._curves import FitnessCurves
 from ._details import CellDetails
 from ._grid import PopulationGrid
+from ._population_list import PopulationList
 from ._summary import Summary
 from ._workers import WorkersTable
 
-__all__ = ["CellDetails", "FitnessCurves", "PopulationGrid", "Summary", "WorkersTable"]
+__all__ = ["CellDetails", "FitnessCurves", "PopulationGrid", "PopulationList", "Summary", "WorkersTable"]
