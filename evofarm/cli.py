@@ -54,11 +54,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("name", nargs="?", help="a preset or TOML file to print fully resolved")
     p.set_defaults(func=cmd_presets)
 
-    from . import dashboard_commands, farm_commands, run_commands
+    from . import dashboard_commands, farm_commands, run_commands, study_commands
 
     farm_commands.add_parsers(sub)
     run_commands.add_parsers(sub)
     dashboard_commands.add_parsers(sub)
+    study_commands.add_parsers(sub)
     return parser
 
 

@@ -1,0 +1,47 @@
+"""Provides behaviours: named predicates on a replayed individual (its result and gait), and
+when a run first shows one, from its history of new bests.
+
+Seed 002's "walks" is the default: an oscillating gait with locomotion, no fall, and at least
+1 m from the start within the evaluation (20 s)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from evofarm.common import fitness as fit
+from evofarm.common.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class Behaviour:
+    """What a replayed individual must show; each condition is checked only when set."""
+
+    name: str
+    oscillating: bool = False
+    locomotion: bool = False
+    no_fall: bool = False
+    min_distance_m: float = 0.0
+
+    @classmethod
+    def from_table(cls, name: str, table: Any, source: str = "") -> Behaviour:
+        if not isinstance(table, dict):
+            raise ConfigError(f"behaviours.{name}", table, "a table of conditions", source)
+        flags = {"oscillating", "locomotion", "no_fall"}
+        for key, value in table.items():
+            if key in flags and not isinstance(value, bool):
+                raise ConfigError(f"behaviours.{name}.{key}", value, "true or false", source)
+            if key == "min_distance_m" and (isinstance(value, bool) or not isinstance(value, (int, float)) or value < 0):
+                raise ConfigError(f"behaviours.{name}.{key}", value, "metres >= 0", source)
+            if key not in flags | {"min_distance_m"}:
+                raise ConfigError(f"behaviours.{name}.{key}", value, "oscillating, locomotion, no_fall or min_distance_m",
+                                  source)
+        return cls(name, **{k: (float(v) if k == "min_distance_m" else v) for k, v in table.items()})
+
+    def shown_by(self, reason: str, gait: Any) -> bool:
+        """Whether an evaluation ended for ``reason`` with this gait analysis shows it."""
+        return ((not self.oscillating or gait.oscillating) and (not self.locomotion or gait.locomotion)
+                and (not self.no_fall or fit.FELL not in reason) and gait.distance_m >= self.min_distance_m)
+
+
+WALKS = Behaviour("walks", oscillating=True, locomotion=True, no_fall=True, min_distance_m=1.0)

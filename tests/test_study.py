@@ -1,0 +1,175 @@
+"""Studies: the statistics against scipy's, the study file's checks, behaviours on replayed
+individuals, and `evofarm study` end to end with real farms (router, servers, workers), run
+again, and killed with -9 and started again."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.stats import binomtest, fisher_exact, mannwhitneyu
+
+from evofarm.common.experiment import load_experiment
+from evofarm.robots import catalog
+from evofarm.study.behaviours import WALKS, Behaviour
+from evofarm.study.stats import holm, pairwise, per_experiment, summary_markdown, wilson
+from evofarm.worker.replay import gait_of, replay
+
+from .farm_helpers import endpoint, free_port
+
+ROOT = Path(__file__).resolve().parent.parent
+EVOFARM = str(Path(sys.executable).with_name("evofarm"))
+
+
+def rows_of(table: dict[str, list[tuple[float, bool]]]) -> list[dict]:
+    return [{"experiment": e, "best_fitness": f, "distance_m": f / 10, "walks": w}
+            for e, runs in table.items() for f, w in runs]
+
+
+TABLE = {  # a hand-made table: three experiments' best fitness and whether each run walked
+    "H3": [(12.0, False), (14.5, False), (13.1, False), (15.2, False), (11.9, False), (13.3, False)],
+    "H5": [(18.2, True), (16.0, False), (21.4, True), (15.5, False), (17.7, False), (19.9, True)],
+    "H10": [(16.1, False), (14.0, False), (22.3, True), (13.8, False), (18.4, False)],
+}
+
+
+def test_the_statistics_are_scipys_on_a_hand_made_table():
+    rows = rows_of(TABLE)
+    names = list(TABLE)
+    summary = {e["experiment"]: e for e in per_experiment(rows, names, ["walks"])}
+    assert summary["H5"]["runs"] == 6 and summary["H5"]["walks"] == 3
+    assert summary["H5"]["fitness_median"] == pytest.approx(np.median([r[0] for r in TABLE["H5"]]))
+    ci = binomtest(3, 6).proportion_ci(method="wilson")
+    assert summary["H5"]["walks_ci"] == pytest.approx((ci.low, ci.high))
+    assert wilson(5, 20) == pytest.approx((0.1119, 0.4687), abs=1e-4)  # the Wilson interval by hand
+    pairs = {(p["a"], p["b"]): p for p in pairwise(rows, names, ["walks"])}
+    assert set(pairs) == {("H3", "H5"), ("H3", "H10"), ("H5", "H10")}
+    raw = {}
+    for (a, b), p in pairs.items():
+        u = mannwhitneyu([r[0] for r in TABLE[a]], [r[0] for r in TABLE[b]], alternative="two-sided")
+        assert (p["U"], p["p"]) == (u.statistic, u.pvalue)
+        ka, kb = (sum(w for _, w in TABLE[x]) for x in (a, b))
+        odds, fp = fisher_exact([[ka, len(TABLE[a]) - ka], [kb, len(TABLE[b]) - kb]])
+        assert p["walks_p"] == fp and (p["walks_odds"] == odds or (np.isnan(odds) and np.isnan(p["walks_odds"])))
+        raw[(a, b)] = u.pvalue
+    ordered = sorted(raw, key=raw.get)  # Holm: the k-th smallest p times (m - k + 1), kept monotone
+    expected, running = {}, 0.0
+    for k, key in enumerate(ordered):
+        running = max(running, (3 - k) * raw[key])
+        expected[key] = min(1.0, running)
+    assert {k: p["p_holm"] for k, p in pairs.items()} == pytest.approx(expected)
+    assert holm([0.01, 0.04, 0.03]) == pytest.approx([0.03, 0.06, 0.06])
+    text = summary_markdown("t", rows, names, ["walks"], 17, groups=(("H5+", ("H5", "H10")),))
+    assert "| H5 | 6 | 3/6 [" in text and "17 of 17 runs finished" in text and "| H5+ | 11 | 4/11 [" in text
+
+
+@pytest.mark.sim
+def test_a_walking_best_counts_as_walking_and_a_lunge_does_not():
+    """The DARwIn-OP's own gait (the fidelity gate's walker) walks; run-v5's best, which lunges
+    0.3 m and falls, does not, though it meets a condition-free behaviour."""
+    walk = load_experiment("darwin-walk", catalog())
+    record = {"genome": walk.template().random(np.random.default_rng(0)).to_wire()}
+    result = replay(walk, record)
+    assert WALKS.shown_by(result.reason, gait_of(walk, result))
+    lunge_dir = ROOT / "tests" / "data" / "run-v5"
+    e16 = load_experiment(str(lunge_dir / "experiment.toml"), catalog())
+    lunge = replay(e16, json.loads((lunge_dir / "best.json").read_text()))
+    gait = gait_of(e16, lunge)
+    assert not WALKS.shown_by(lunge.reason, gait) and gait.distance_m > 0.1
+    assert Behaviour("anything").shown_by(lunge.reason, gait)
+
+
+def study(args, timeout=600, **kw):
+    return subprocess.run([EVOFARM, "study", *args], capture_output=True, text=True, timeout=timeout,
+                          stdin=subprocess.DEVNULL, **kw)
+
+
+@pytest.mark.parametrize("body, field", [
+    ("replicates = 0\n[stop]\nevaluations = 5\n[[experiments]]\npreset = 'darwin-e16'\n", "replicates"),
+    ("[stop]\n[[experiments]]\npreset = 'darwin-e16'\n", "stop"),
+    ("[stop]\nevaluations = 5\n[[experiments]]\npreset = 'nosuch'\n", "nosuch"),
+    ("[stop]\nevaluations = 5\n[[experiments]]\npreset = 'darwin-e16'\n[behaviours.w]\nfalls = true\n", "behaviours.w.falls"),
+    ("[stop]\nevaluations = 5\n[[experiments]]\npreset = 'darwin-e16'\n[groups]\ng = ['e99']\n", "groups.g"),
+])
+def test_a_mistake_in_a_study_file_is_named_and_nothing_starts(tmp_path, body, field):
+    f = tmp_path / "s.toml"
+    f.write_text(body)
+    done = study([str(f), "--dir", str(tmp_path / "d")], timeout=60)
+    assert done.returncode == 2, done.stderr
+    assert field in done.stderr and "Traceback" not in done.stderr
+    assert not (tmp_path / "d").exists()
+
+
+def read_rows(directory: Path) -> list[dict]:
+    return list(csv.DictReader(open(directory / "runs.csv")))
+
+
+@pytest.mark.sim
+def test_the_smoke_study_writes_its_tables_and_figures_and_a_second_start_does_nothing(tmp_path):
+    d = tmp_path / "smoke"
+    done = study(["studies/smoke.toml", "--workers", "2", "--dir", str(d), "--listen", endpoint(free_port())], cwd=ROOT)
+    assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
+    rows = read_rows(d)
+    assert sorted((r["experiment"], r["seed"]) for r in rows) == [("e14", "1"), ("e14", "2"), ("e16", "1"), ("e16", "2")]
+    assert all(int(r["evaluations"]) >= 80 and float(r["best_fitness"]) == float(r["stored_fitness"]) for r in rows)
+    assert {"walks", "walks_first_tournament", "stands", "distance_m", "alpha", "reason"} <= set(rows[0])
+    summary = (d / "summary.md").read_text()
+    assert "4 of 4 runs finished" in summary and "Mann-Whitney" in summary and "| e16 | 2 |" in summary
+    for png in ("best_fitness.png", "behaviours.png", "fitness_curves.png"):
+        assert (d / png).read_bytes()[:4] == b"\x89PNG"
+    assert done.stdout.count("finished: best") == 4 and "[####################] 4/4 runs done" in done.stdout
+    before = {p.name: p.stat().st_mtime_ns for p in d.iterdir() if p.is_file()}
+    again = study(["studies/smoke.toml", "--workers", "2", "--dir", str(d), "--listen", endpoint(free_port())], cwd=ROOT)
+    assert again.returncode == 0 and "all 4 runs ended" in again.stdout
+    assert {p.name: p.stat().st_mtime_ns for p in d.iterdir() if p.is_file()} == before
+
+
+def processes_mentioning(text: str) -> list[int]:
+    found = []
+    for pid in os.listdir("/proc"):
+        try:
+            if pid.isdigit() and text in Path(f"/proc/{pid}/cmdline").read_bytes().decode(errors="replace"):
+                found.append(int(pid))
+        except OSError:
+            pass
+    return found
+
+
+@pytest.mark.sim
+def test_a_study_killed_with_9_leaves_no_farm_behind_and_resumes_keeping_its_finished_runs(tmp_path):
+    f = tmp_path / "k.toml"
+    f.write_text("name = 'k'\nreplicates = 3\nconcurrent = 1\n[stop]\nevaluations = 240\n"
+                 "[[experiments]]\nname = 'e13'\npreset = 'darwin-e13'\n")
+    d = tmp_path / "k"
+    args = [EVOFARM, "study", str(f), "--workers", "2", "--dir", str(d), "--listen", endpoint(free_port())]
+    first = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, text=True)
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline:  # the first run finished and the second has results
+        state = json.loads((d / "study.json").read_text())["runs"] if (d / "study.json").is_file() else {}
+        journal = d / "runs" / "k-e13-s2" / "journal.bin"
+        if state.get("k-e13-s1", {}).get("state") == "finished" and journal.is_file() and journal.stat().st_size > 5000:
+            break
+        time.sleep(0.2)
+    else:
+        pytest.fail("the study never got to its second run")
+    kept = json.loads((d / "study.json").read_text())["runs"]["k-e13-s1"]["row"]
+    first.send_signal(signal.SIGKILL)
+    first.wait()
+    time.sleep(2)
+    assert processes_mentioning(str(d)) == [], "the router, workers and server die with the study"
+    second = study([str(f), "--workers", "2", "--dir", str(d), "--listen", endpoint(free_port())])
+    assert second.returncode == 0, second.stdout[-2000:] + second.stderr[-2000:]
+    assert "run k-e13-s2 resumed" in second.stdout and "k-e13-s1 started" not in second.stdout
+    rows = {r["farm"]: r for r in read_rows(d)}
+    assert sorted(rows) == ["k-e13-s1", "k-e13-s2", "k-e13-s3"]
+    assert rows["k-e13-s1"]["best_fitness"] == str(kept["best_fitness"]), "a finished run is not redone"
+    assert "resumed" in (d / "runs" / "k-e13-s2" / "events.log").read_text()
+    assert all(int(r["evaluations"]) >= 240 for r in rows.values())
