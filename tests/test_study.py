@@ -143,19 +143,28 @@ def processes_mentioning(text: str) -> list[int]:
     return found
 
 
+def without_wall_time(rows: list[dict]) -> list[dict]:
+    return [{k: v for k, v in r.items() if k != "wall_time_s"} for r in rows]
+
+
 @pytest.mark.sim
-def test_a_study_killed_with_9_leaves_no_farm_behind_and_resumes_keeping_its_finished_runs(tmp_path):
+def test_a_study_killed_with_9_leaves_no_farm_behind_and_resumes_to_an_unbroken_studys_table(tmp_path):
+    """With one worker, results come back in the order they are handed out, so a study is
+    reproducible: killed with -9 and started again, it keeps its finished runs, resumes the
+    unfinished one, and ends with the table of a study that was never stopped."""
     f = tmp_path / "k.toml"
     f.write_text("name = 'k'\nreplicates = 3\nconcurrent = 1\n[stop]\nevaluations = 240\n"
                  "[[experiments]]\nname = 'e13'\npreset = 'darwin-e13'\n")
+    unbroken = study([str(f), "--workers", "1", "--dir", str(tmp_path / "u"), "--listen", endpoint(free_port())])
+    assert unbroken.returncode == 0, unbroken.stdout[-2000:] + unbroken.stderr[-2000:]
     d = tmp_path / "k"
-    args = [EVOFARM, "study", str(f), "--workers", "2", "--dir", str(d), "--listen", endpoint(free_port())]
+    args = [EVOFARM, "study", str(f), "--workers", "1", "--dir", str(d), "--listen", endpoint(free_port())]
     first = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, text=True)
     deadline = time.monotonic() + 300
     while time.monotonic() < deadline:  # the first run finished and the second has results
         state = json.loads((d / "study.json").read_text())["runs"] if (d / "study.json").is_file() else {}
         journal = d / "runs" / "k-e13-s2" / "journal.bin"
-        if state.get("k-e13-s1", {}).get("state") == "finished" and journal.is_file() and journal.stat().st_size > 5000:
+        if state.get("k-e13-s1", {}).get("state") == "finished" and journal.is_file() and journal.stat().st_size > 20000:
             break
         time.sleep(0.2)
     else:
@@ -165,11 +174,11 @@ def test_a_study_killed_with_9_leaves_no_farm_behind_and_resumes_keeping_its_fin
     first.wait()
     time.sleep(2)
     assert processes_mentioning(str(d)) == [], "the router, workers and server die with the study"
-    second = study([str(f), "--workers", "2", "--dir", str(d), "--listen", endpoint(free_port())])
+    second = study([str(f), "--workers", "1", "--dir", str(d), "--listen", endpoint(free_port())])
     assert second.returncode == 0, second.stdout[-2000:] + second.stderr[-2000:]
     assert "run k-e13-s2 resumed" in second.stdout and "k-e13-s1 started" not in second.stdout
     rows = {r["farm"]: r for r in read_rows(d)}
     assert sorted(rows) == ["k-e13-s1", "k-e13-s2", "k-e13-s3"]
     assert rows["k-e13-s1"]["best_fitness"] == str(kept["best_fitness"]), "a finished run is not redone"
     assert "resumed" in (d / "runs" / "k-e13-s2" / "events.log").read_text()
-    assert all(int(r["evaluations"]) >= 240 for r in rows.values())
+    assert without_wall_time(read_rows(d)) == without_wall_time(read_rows(tmp_path / "u"))
