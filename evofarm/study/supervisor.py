@@ -71,6 +71,7 @@ class StudyRun:
         self.stop_signal: int | None = None
         self.started = time.monotonic()
         self.evaluations_at_start: int | None = None
+        self.ended_at_start = 0
 
     # ---- state ---------------------------------------------------------------------------
 
@@ -188,10 +189,12 @@ class StudyRun:
             self.evaluations_at_start = evaluations
         elapsed = time.monotonic() - self.started
         rate = (evaluations - self.evaluations_at_start) / elapsed if elapsed > 0 else 0.0
-        left = ""
+        left, ended_here = "", done - self.ended_at_start
         if self.study.evaluations and rate > 0:
             remaining = self.study.evaluations * total - evaluations
             left = f", ~{max(0.0, remaining / rate) / 60:.0f} min left at {rate:.1f} evaluations/s"
+        elif ended_here > 0:  # a stop in tournaments: the runs' own pace
+            left = f", ~{elapsed / ended_here * (total - done) / 60:.0f} min left at {rate:.1f} evaluations/s"
         width = 20
         bar = "#" * round(width * done / total) + "-" * (width - round(width * done / total))
         self._say(f"study {self.study.name} [{bar}] {done}/{total} runs done, {len(self.procs)} running, "
@@ -230,6 +233,7 @@ class StudyRun:
             self._say(f"study {self.study.name}: all {len(self.state)} runs ended "
                       f"({self._count('failed')} failed); results in {self.dir}")
             return ExitStatus.SUCCESS if not self._count("failed") else ExitStatus.ERROR
+        self.ended_at_start = self._count("finished", "failed")
         self._say(f"study {self.study.name}: {len(self.state)} runs ({self._count('finished')} finished, "
                   f"{len(waiting)} to go), {self.concurrent} at once, in {self.dir}")
 

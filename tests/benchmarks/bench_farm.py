@@ -484,11 +484,14 @@ def cmd_synthetic(args) -> None:
 # ---- capacity ----------------------------------------------------------------------------------------
 
 
-def _capacity_process(port: int, farm: str, n: int, seconds: float, eval_ms: float, out) -> None:
+def simulated_workers(port: int, farms: str | list[str], n: int, seconds: float, eval_ms: float, out,
+                      durations: list[float] | None = None, seed: int | None = None) -> None:
     """n simulated workers sharing one session, driven by one thread (threads blocking in
-    their own queries cost this 2-core machine more than the server they load): each one asks,
-    evaluates (returns at once, or waits 0.5-1.5x ``eval_ms`` without using the CPU) and
-    reports, its report asking for the next task."""
+    their own queries cost this 2-core machine more than the server they load): each one asks
+    its farm (worker i serves ``farms[i % len(farms)]``), evaluates (returns at once, waits
+    0.5-1.5x ``eval_ms``, or waits a time drawn from ``durations``, in seconds, without using
+    the CPU) and reports, its report asking for the next task. Puts (results, dispatch
+    latencies, seconds spent evaluating, in-flight seconds, most in flight at once) on ``out``."""
     import heapq
     import queue
     import random
@@ -498,15 +501,18 @@ def _capacity_process(port: int, farm: str, n: int, seconds: float, eval_ms: flo
     from evofarm.common import wire
     from evofarm.server.service import take
 
+    farms = [farms] if isinstance(farms, str) else farms
     session = _probe(port)
     events: queue.SimpleQueue = queue.SimpleQueue()  # (worker, query number, reply bytes or None: it ended)
     gen = [0] * n  # each worker's current query: events of its older ones are stale
     sent = [0.0] * n  # when its last report went
     latencies: list[float] = []
-    count, stop_at = 0, time.perf_counter() + seconds
+    count, busy, stop_at = 0, 0.0, time.perf_counter() + seconds
     ids = [f"cap-{os.getpid()}-{i}" for i in range(n)]
+    farm_of = [farms[i % len(farms)] for i in range(n)]
     asks = [wire.encode("get_task", worker=w, host="bench", wait_s=1.0) for w in ids]
-    tokens = [session.liveliness().declare_token(f"evofarm/{farm}/alive/{w}") for w in ids]  # registered, as workers are
+    tokens = [session.liveliness().declare_token(f"evofarm/{farm_of[i]}/alive/{w}")  # registered, as workers are
+              for i, w in enumerate(ids)]
 
     def query(i: int, key: str, payload: bytes) -> None:
         gen[i] += 1
@@ -519,13 +525,17 @@ def _capacity_process(port: int, farm: str, n: int, seconds: float, eval_ms: flo
         nonlocal count
         sent[i] = time.perf_counter()
         count += 1
-        query(i, f"evofarm/{farm}/result", wire.encode("report", worker=ids[i], host="bench", next=1, results=[
+        query(i, f"evofarm/{farm_of[i]}/result", wire.encode("report", worker=ids[i], host="bench", next=1, results=[
             {"task_id": task["task_id"], "lease": task["lease"], "outcome": "result", "fitness": 1.0}]))
 
-    rng, evaluating = random.Random(os.getpid()), []  # (when done, worker, task): a heap
+    rng, evaluating = random.Random(os.getpid() if seed is None else seed), []  # (when done, worker, task): a heap
+    in_flight_s, most, last = 0.0, 0, time.perf_counter()
     for i in range(n):
-        query(i, f"evofarm/{farm}/task", asks[i])
+        query(i, f"evofarm/{farm_of[i]}/task", asks[i])
     while time.perf_counter() < stop_at:
+        t = time.perf_counter()
+        in_flight_s += len(evaluating) * (t - last)
+        last, most = t, max(most, len(evaluating))
         while evaluating and evaluating[0][0] <= time.perf_counter():
             _, i, task = heapq.heappop(evaluating)
             report(i, task)
@@ -537,7 +547,7 @@ def _capacity_process(port: int, farm: str, n: int, seconds: float, eval_ms: flo
         if g != gen[i] or data == b"":
             continue
         if data is None:  # the query ended without a task (a "none", or a report answered by its ack only)
-            query(i, f"evofarm/{farm}/task", asks[i])
+            query(i, f"evofarm/{farm_of[i]}/task", asks[i])
             continue
         msg = wire.decode(data)
         if msg["type"] != "tasks":
@@ -546,12 +556,14 @@ def _capacity_process(port: int, farm: str, n: int, seconds: float, eval_ms: flo
         if sent[i]:  # dispatch latency: its report sent -> its next task received (however it came)
             latencies.append(now - sent[i])
         gen[i] += 1  # what else this query brings (its ack, its end) is stale: the worker has its task
-        if eval_ms > 0:
-            heapq.heappush(evaluating, (now + rng.uniform(0.5, 1.5) * eval_ms / 1000, i, msg["tasks"][0]))
+        if durations or eval_ms > 0:
+            d = rng.choice(durations) if durations else rng.uniform(0.5, 1.5) * eval_ms / 1000
+            busy += min(d, max(0.0, stop_at - now))
+            heapq.heappush(evaluating, (now + d, i, msg["tasks"][0]))
         else:
             report(i, msg["tasks"][0])
     session.close()
-    out.put((count, latencies))
+    out.put((count, latencies, busy, in_flight_s, most))
 
 
 def cmd_capacity(args) -> None:
@@ -565,7 +577,7 @@ def cmd_capacity(args) -> None:
     ctx = mp.get_context("spawn")
     out = ctx.Queue()
     per = args.workers // args.processes
-    procs = [ctx.Process(target=_capacity_process, args=(port, "cap", per, args.seconds, args.eval_ms, out))
+    procs = [ctx.Process(target=simulated_workers, args=(port, "cap", per, args.seconds, args.eval_ms, out))
              for _ in range(args.processes)]
     try:
         for p in procs:
