@@ -209,7 +209,7 @@ class FitnessSection:
 
 @dataclass(frozen=True)
 class EvolutionSection:
-    strategy: str = spec("grid-tournament", text(), "selection strategy: grid-tournament, random-search (the server's registry)")
+    strategy: str = spec("grid-tournament", text(), "selection strategy: grid-tournament, random-search, afpo (the server's registry)")
     rows: int = spec(7, integer(2, 1000), "population grid rows")
     cols: int = spec(8, integer(2, 1000), "population grid columns")
     seed: int | None = spec(None, optional(integer(0, 2**63 - 1)), "RNG seed; drawn and stored if unset")
@@ -220,6 +220,8 @@ class EvolutionSection:
     medium: float = spec(0.04, number(0.0, 1.0), "medium uniform step, fraction of the range")
     sigma: float = spec(0.10, number(0.0, 10.0), "Gaussian sigma, fraction of the range")
     max_attempts: int = spec(3, integer(1, 100), "evaluation attempts before an individual is marked failed")
+    objectives: tuple[str, ...] = spec((), names(empty=True),
+                                       "result components a Pareto strategy maximises (afpo: none = age and fitness)")
 
 
 @dataclass(frozen=True)

@@ -104,7 +104,9 @@ def strategy_class(name: str) -> type:
 
 def fresh_strategy(exp: Experiment):
     e = exp.evolution
-    return strategy_class(e.strategy)(exp.template(), mutator_of(exp), e.rows, e.cols, np.random.default_rng(e.seed))
+    cls = strategy_class(e.strategy)
+    options = {name: getattr(e, name) for name in getattr(cls, "options", ())}
+    return cls(exp.template(), mutator_of(exp), e.rows, e.cols, np.random.default_rng(e.seed), **options)
 
 
 def check_new_run_dir(run_dir: Path | None) -> None:

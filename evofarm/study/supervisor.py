@@ -144,7 +144,13 @@ class StudyRun:
             entry["state"] = "waiting"
             return
         if code == 0:
-            row = run_row(self.dir / "runs" / farm, plan.experiment.name, plan.seed, self.study.behaviours)
+            try:
+                row = run_row(self.dir / "runs" / farm, plan.experiment.name, plan.seed, self.study.behaviours)
+            except EvofarmError as err:  # a run directory this evofarm cannot read: the run, not the study, fails
+                entry["state"] = "failed"
+                self._say(f"run {farm} ended but cannot be analysed: {err}")
+                self._save()
+                return
             entry.update(state="finished", row=row)
             shown = ", ".join(f"{b.name} {'yes' if row[b.name] else 'no'}" for b in self.study.behaviours)
             self._say(f"run {farm} finished: best {row['best_fitness']:.4g} after {row['evaluations']} evaluations, "

@@ -142,6 +142,7 @@ class CellPopulation:
     unit: ClassVar[str] = "steps"
     step_kind: ClassVar[str] = "step"
     layout: ClassVar[str] = "grid"
+    options: ClassVar[tuple[str, ...]] = ()  # [evolution] settings the constructor takes as keywords
 
     def __init__(self, template: GenomeTemplate, mutator: Mutator, rows: int, cols: int, rng: np.random.Generator):
         self.template, self.mutator, self.rng = template, mutator, rng
