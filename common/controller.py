@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any, Callable, Protocol, Sequence
 
 import numpy as np
 
-from . import plugins, walking_engine
+from . import metronome, plugins, walking_engine
 from .errors import ConfigError
 from .genome import GenomeTemplate, plain
 from .robot_info import CPG, RobotInfo
@@ -311,7 +311,8 @@ class WalkingEngineKind:
 
 
 WALKING_ENGINE = "walking-engine"
-CONTROLLERS: dict[str, ControllerKind] = {"ctrnn": CTRNNKind(), WALKING_ENGINE: WalkingEngineKind()}
+CONTROLLERS: dict[str, ControllerKind] = {"ctrnn": CTRNNKind(), WALKING_ENGINE: WalkingEngineKind(),
+                                          metronome.KIND: metronome.MetronomeKind()}
 
 
 def controller_kind(name: str) -> ControllerKind:

@@ -248,6 +248,13 @@ SERVO_BEFORE_SETTINGS = {"servo_gain": 62.5, "servo_max_velocity": 5.76, "servo_
 
 
 @dataclass(frozen=True)
+class MetronomeSection:
+    schedule: str = spec("training", choice("training", "slow", "silence"),
+                         "the stimulus (seed 003): training (2, 1.33, 1.66 Hz), slow (1, 1.25, 2.5 Hz), "
+                         "silence (1.33 Hz, silence, 2 Hz); 20 pulses each")
+
+
+@dataclass(frozen=True)
 class StopSection:
     tournaments: int | None = spec(None, optional(integer(1)), "stop after this many tournaments")
     evaluations: int | None = spec(None, optional(integer(1)), "stop after this many evaluations")
@@ -266,6 +273,7 @@ SECTIONS: dict[str, type] = {
     "robot": RobotSection,
     "controller": ControllerSection,
     "gait": GaitSection,
+    "metronome": MetronomeSection,
     "fitness": FitnessSection,
     "evolution": EvolutionSection,
     "simulation": SimulationSection,
@@ -294,6 +302,7 @@ class Experiment:
     stop: StopSection
     farm: FarmSection = FarmSection()
     gait: Any = GaitSection()
+    metronome: MetronomeSection = MetronomeSection()
     source: str = field(default="", compare=False)
 
     @property

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -102,6 +102,8 @@ class Record:
         driven: indices of the servos the controller drove.
         reason: why it ended (`TIME_LIMIT`, `FELL`, `COD`).
         frame_s: the frame period.
+        touch: (N + 1, legs) the robot's touch sensors (1: on the ground), or None without them.
+        schedule: the stimulus the controller was given (a `rhythm.Schedule`), or None.
     """
 
     positions: np.ndarray
@@ -110,6 +112,8 @@ class Record:
     driven: np.ndarray
     reason: str
     frame_s: float
+    touch: np.ndarray | None = None
+    schedule: Any = None
 
 
 class Result(Protocol):
@@ -143,7 +147,49 @@ class SeedFitness:
                      record.angles[:, record.driven], record.reason, record.frame_s)
 
 
+@dataclass(frozen=True)
+class RhythmResult:
+    """Seed 003's fitness of one evaluation: F and its terms, each leg's footstrikes."""
+
+    fitness: float
+    f_r: float
+    f_e: float
+    f_m: float
+    footstrikes: tuple[int, ...]
+    N: int
+    reason: str
+
+    def to_dict(self) -> dict[str, float | int | str]:
+        return {"fitness": self.fitness, "f_r": self.f_r, "f_e": self.f_e, "f_m": self.f_m,
+                **{f"steps_{k}": n for k, n in enumerate(self.footstrikes)}, "N": self.N, "reason": self.reason}
+
+    def text(self) -> str:
+        return (f"F {self.fitness:.4g}  f_r {self.f_r:.4g}  f_e {self.f_e:.4g}  f_m {self.f_m:.4g}  "
+                f"footstrikes {', '.join(map(str, self.footstrikes))}  N {self.N}")
+
+
+class RhythmFitness:
+    """Seed 003's F = f_r f_e f_m (Eq. 2), or f_r f_e without movement (Eq. 3; `common.rhythm`),
+    over the controller's schedule; the tracked leg is the robot's first touch sensor."""
+
+    objectives = ("fitness", "f_r", "f_e", "f_m")
+
+    def __init__(self, movement: bool):
+        self.movement = movement
+
+    def __call__(self, record: Record) -> RhythmResult:
+        from . import rhythm
+
+        if record.touch is None or record.schedule is None:
+            raise ValueError("the rhythm fitness needs a robot with touch sensors and a metronome controller")
+        t = rhythm.terms(record.schedule, record.touch, np.asarray(record.positions)[:, :2])
+        total = t.f_r * t.f_e * (t.f_m if self.movement else 1.0)
+        return RhythmResult(total, t.f_r, t.f_e, t.f_m, t.footstrikes, len(record.positions) - 1, record.reason)
+
+
 FITNESSES: dict[str, Fitness] = {version: SeedFitness(version) for version in WEIGHTS}
+FITNESSES["rhythm"] = RhythmFitness(movement=True)
+FITNESSES["rhythm-no-move"] = RhythmFitness(movement=False)
 
 
 def fitness_function(version: str) -> Fitness:

@@ -78,3 +78,7 @@ class RobotModel(Protocol):
 
     def urdf(self, fixed: Mapping[str, float]) -> str:
         """The model as URDF text; the servos in ``fixed`` are rigid at that angle."""
+
+    # Optional: touch sensors, (sensor name, link name) pairs: 1 while the link touches the
+    # ground, else 0 (read after the IMU; their names are also in ``info.sensors``).
+    # touch: tuple[tuple[str, str], ...]

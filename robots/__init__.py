@@ -9,9 +9,9 @@ from typing import Mapping
 from evofarm.common import plugins
 from evofarm.common.robot_info import RobotInfo, RobotModel
 
-from . import darwin_op
+from . import darwin_op, quadrupeds
 
-ROBOTS: dict[str, RobotModel] = {darwin_op.NAME: darwin_op.MODEL}
+ROBOTS: dict[str, RobotModel] = {darwin_op.NAME: darwin_op.MODEL, **{m.name: m for m in quadrupeds.MODELS}}
 
 
 def robot(name: str) -> RobotModel:

@@ -90,6 +90,7 @@ class Evaluator:
         f, s = experiment.fitness, experiment.simulation
         self.termination = fit.Termination(f.h_min, f.cod_speed, f.cod_start_s, s.frame_s, s.frames)
         self.fitness = fit.fitness_function(f.version)
+        self.schedule = getattr(self.wiring, "schedule", None)  # a timed stimulus the fitness reads
 
     @staticmethod
     def rigid_servos(experiment: Experiment, robot: RobotInfo) -> dict[str, float] | None:
@@ -204,9 +205,11 @@ class Evaluator:
             SimulationError: a servo angle went non-finite.
         """
         world, exp = self.world, self.experiment
-        obs = world.observations(readings)  # per frame: every servo angle, accelerometer, gyroscope
+        obs = world.observations(readings)  # per frame: every servo angle, accelerometer, gyroscope, touch
         angles, positions = obs[:, : len(world.servos)], as_array(path, 3)
-        result = self.fitness(fit.Record(positions, angles, world.knees, driven, reason, exp.simulation.frame_s))
+        touch = obs[:, len(world.servos) + len(IMU):] if world.touch_names else None
+        result = self.fitness(fit.Record(positions, angles, world.knees, driven, reason, exp.simulation.frame_s,
+                                         touch, self.schedule))
         if not math.isfinite(result.fitness):
             raise SimulationError("non-finite fitness (a servo angle went non-finite)")
         return result, obs, positions
@@ -215,7 +218,7 @@ class Evaluator:
         exp, frame_s = self.experiment, self.experiment.simulation.frame_s
         frames = np.arange(len(positions), dtype=np.float64)
         columns = ["frame", "time", "x", "y", "z", *self.world.servos]
-        columns += list(IMU)
+        columns += [*IMU, *self.world.touch_names]
         columns += [f"in_{n}" for n in exp.controller.inputs] + [f"out_{n}" for n in exp.controller.outputs]
         rows = np.column_stack([frames, frames * frame_s, positions, np.degrees(angles), extra])
         return Trace(columns, rows)

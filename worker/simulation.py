@@ -96,10 +96,15 @@ class RobotWorld:
         n_servo = len(self.servos)
         # What `sense` reads, in order: the joints' angles (rad), then the accelerometer (m/s^2)
         # and the gyroscope (rad/s), torso frame.
-        self.sensed = (*(self.servos[i] for i in self.movable), *IMU)
-        # An observation row: every servo angle (rad, model order; rigid ones at their angle), then the IMU.
-        self._rest_row = np.array([self.fixed.get(n, 0.0) for n in self.servos] + [0.0] * len(IMU))
-        self._sensed = np.concatenate([self.movable, np.arange(n_servo, n_servo + len(IMU))]).astype(np.intp)
+        touch = tuple(getattr(model, "touch", ()))
+        self.touch_names = tuple(name for name, _ in touch)
+        link_index = {p.getJointInfo(self.robot, j, physicsClientId=self.cid)[12].decode(): j for j in range(n_links)}
+        self._touch_links = [link_index[link] for _, link in touch]
+        self.sensed = (*(self.servos[i] for i in self.movable), *IMU, *self.touch_names)
+        # An observation row: every servo angle (rad, model order; rigid ones at their angle), the IMU, the touch sensors.
+        extra = len(IMU) + len(touch)
+        self._rest_row = np.array([self.fixed.get(n, 0.0) for n in self.servos] + [0.0] * extra)
+        self._sensed = np.concatenate([self.movable, np.arange(n_servo, n_servo + extra)]).astype(np.intp)
         self.knees = np.array([self._index[n] for n in model.knees], dtype=np.intp)
         self.max_torque = [model.max_torque[self.servos[i]] for i in self.movable]
         # POSITION_CONTROL asks for joint speed = positionGain * error / step (pybullet-notes.md).
@@ -288,6 +293,9 @@ class RobotWorld:
         self._v_prev = v
         values += (r00 * ax + r10 * ay + r20 * az, r01 * ax + r11 * ay + r21 * az, r02 * ax + r12 * ay + r22 * az,
                    r00 * wx + r10 * wy + r20 * wz, r01 * wx + r11 * wy + r21 * wz, r02 * wx + r12 * wy + r22 * wz)
+        if self._touch_links:  # one query for all of the robot's contacts with the ground
+            down = {c[3] for c in p.getContactPoints(r, self.plane, physicsClientId=cid)}
+            values += [1.0 if link in down else 0.0 for link in self._touch_links]
         return origin, values
 
 
