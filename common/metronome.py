@@ -74,7 +74,7 @@ class MetronomeRNN:
         self.w_beat = v[at : at + h]
         self.wiring, self.pose, self.driven, self.driven_index = w, w.pose, w.driven, w.driven_index
         self.h = [0.0] * h
-        self.last_inputs = np.zeros(n_t + 1)
+        self.last_inputs = np.zeros(n_t)
         self.last_outputs = np.zeros(m)
         self._targets = np.empty(m)
 
@@ -97,7 +97,7 @@ class MetronomeRNN:
             for wi, x in zip(row, h):
                 s += wi * x
             out.append(math.tanh(s))
-        self.last_inputs = np.array([*touch, beat])
+        self.last_inputs = np.array(touch)  # the trace's in_ columns: the touch inputs (the beat is the schedule's)
         self.last_outputs = np.array(out)
         self._targets[:] = [mid + o * half for mid, o, half in zip(w.mid, out, w.half)]
         return self._targets

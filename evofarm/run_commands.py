@@ -22,6 +22,9 @@ def add_parsers(sub) -> None:
     p.add_argument("--trace", type=Path, metavar="FILE.csv", help="write the per-frame trace as CSV")
     p.add_argument("--gif", type=Path, metavar="FILE", help="render the walk headless as an animated GIF")
     p.add_argument("--gui", action="store_true", help="watch it in the PyBullet window (needs a display)")
+    p.add_argument("--footprints", type=Path, metavar="DIR",
+                   help="a metronome experiment's footprint graphs (PNG) on the training and test schedules "
+                        "(with --gif: beside the GIF too)")
     p.set_defaults(func=cmd_replay)
 
     p = sub.add_parser("export", help="write individuals of a run as JSON")
@@ -72,6 +75,13 @@ def cmd_replay(args: argparse.Namespace, out: TextIO) -> int:
         ev.close()
     if args.trace:
         result.traces[0].write_csv(str(args.trace))
+    footprints = []
+    if (args.footprints or args.gif) and exp.controller.kind == "metronome-rnn":
+        from evofarm.worker.footprints import write_footprints
+
+        where = args.footprints or args.gif.parent
+        footprints = write_footprints(exp, values, where, f"{args.gif.stem}-footprints" if args.gif and not args.footprints
+                                      else "footprints")
     gait = gait_of(exp, result)
     summary: dict[str, Any] = {"id": record["id"], **result.to_dict(), "stored_fitness": record.get("fitness"),
                                "distance_m": round(gait.distance_m, 4), "oscillating": gait.oscillating,
@@ -92,7 +102,7 @@ def cmd_replay(args: argparse.Namespace, out: TextIO) -> int:
                       "  evofarm's simulation or controller (replays are bit-identical with the same code)\n")
         for note in notes:
             out.write(f"  {note}\n")
-        for path, what in ((args.trace, "trace"), (args.gif, "GIF")):
+        for path, what in ((args.trace, "trace"), (args.gif, "GIF"), *((f, "footprint graph") for f in footprints)):
             if path:
                 out.write(f"  {what} written to {path}\n")
     return ExitStatus.SUCCESS

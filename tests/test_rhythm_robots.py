@@ -70,3 +70,31 @@ def test_an_evaluation_reports_f_and_its_terms_the_same_in_a_fresh_process():
     no_move = load_experiment("rhythm-1dof-no-move", catalog())
     c2 = Evaluator(no_move).evaluate(v).components[0].to_dict()
     assert c2["fitness"] == pytest.approx(c["f_r"] * c["f_e"]) and c2["f_m"] == c["f_m"]
+
+
+def test_a_farm_evolves_rhythm_radial_1dof_for_3_generations_and_replays_its_footprints(tmp_path):
+    """The preset with a population of 9 (the suite's time): 19 + 2 x 10 evaluations."""
+    import json
+    from pathlib import Path
+
+    from .farm_helpers import endpoint, free_port
+
+    evofarm = str(Path(sys.executable).with_name("evofarm"))
+    run_dir = tmp_path / "r"
+    small = tmp_path / "small.toml"
+    small.write_text('preset = "rhythm-radial-1dof"\n[evolution]\nrows = 3\ncols = 3\n')
+    done = subprocess.run([evofarm, "run", str(small), "--max-tournaments", "3", "--workers", "2", "--seed", "2",
+                           "--run-dir", str(run_dir), "--no-dashboard", "--listen", endpoint(free_port())],
+                          capture_output=True, text=True, timeout=400, stdin=subprocess.DEVNULL)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "3 generations reached" in done.stdout
+    population = json.loads(subprocess.run([evofarm, "export", str(run_dir), "--population"], capture_output=True,
+                                           text=True).stdout)
+    assert population["evaluations"] == 19 + 2 * 10 and len(population["cells"]) == 19
+    replayed = subprocess.run([evofarm, "replay", str(run_dir), "--json", "--footprints", str(tmp_path / "fp")],
+                              capture_output=True, text=True, timeout=120)
+    assert replayed.returncode == 0, replayed.stderr[-2000:]
+    summary = json.loads(replayed.stdout)
+    assert summary["fitness"] == summary["stored_fitness"] and {"f_r", "f_e", "f_m"} <= set(summary)
+    for name in ("training", "slow", "silence"):
+        assert (tmp_path / "fp" / f"footprints-{name}.png").read_bytes()[:4] == b"\x89PNG"
