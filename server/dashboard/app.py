@@ -26,7 +26,7 @@ from textual.widgets import Button, Footer, Header, Label, OptionList, RichLog
 
 from evofarm.common import wire
 
-from .widgets import CellDetails, FitnessCurves, PopulationGrid, PopulationList, Summary, WorkersTable
+from .widgets import CellDetails, FitnessCurves, FrontPlot, PopulationGrid, PopulationList, Summary, WorkersTable
 
 STALE_S = 3.0  # no feed message for this long (6 periods) means the server is unreachable
 RATE_WINDOW_S = 10.0  # evaluations per second are averaged over this window
@@ -141,6 +141,7 @@ class DashboardApp(App):
                 yield Summary(id="summary")
                 yield PopulationGrid(id="grid")
                 yield PopulationList(id="population")
+                yield FrontPlot(id="front")
                 yield CellDetails(id="details")
             with Vertical(id="right"):
                 yield FitnessCurves(id="curves")
@@ -304,6 +305,7 @@ class DashboardApp(App):
         summary.update_state(status, rate)
         view = self._population_view(status)
         view.update_state(status)
+        self.query_one("#front", FrontPlot).update_state(status)
         self.query_one("#details", CellDetails).show(view.selected, status)
         self.query_one("#curves", FitnessCurves).update_state(status, list(self.rates))
         self._show_workers()

@@ -9,7 +9,7 @@ import time
 import pytest
 
 from evofarm.server.dashboard.app import DashboardApp
-from evofarm.server.dashboard.widgets import CellDetails, PopulationGrid, PopulationList, Summary, WorkersTable
+from evofarm.server.dashboard.widgets import CellDetails, FrontPlot, PopulationGrid, PopulationList, Summary, WorkersTable
 from evofarm.server.selection import GridTournament
 
 from .farm_state import farm_state
@@ -65,7 +65,7 @@ class RankedSearch(GridTournament):
     layout = "list"
 
     def view_fields(self, ind):
-        return {"rank": ind.id % 3}
+        return {"rank": ind.id % 3 + 1, "age": ind.id % 7}
 
 
 def test_a_strategy_without_a_grid_is_shown_as_a_list_best_first_with_its_own_columns():
@@ -83,7 +83,9 @@ def test_a_strategy_without_a_grid_is_shown_as_a_list_best_first_with_its_own_co
             assert listed.row_count == 56
             assert [str(c.label) for c in listed.ordered_columns][-1] == "rank"
             assert listed.get_row_at(0)[0] == str(ranked[0]["id"]), "the fittest first"
-            assert listed.get_row_at(0)[4] == str(ranked[0]["id"] % 3)
+            assert listed.get_row_at(0)[3:] == [str(ranked[0]["id"] % 7), str(ranked[0]["id"] % 3 + 1)]
+            front = str(app.query_one(FrontPlot).render())
+            assert app.query_one(FrontPlot).display and "●" in front and "·" in front and "age (tournaments)" in front
             await pilot.press("down")
             details = str(app.query_one(CellDetails).render())
             assert f"individual {ranked[1]['id']}" in details and "rank" in details and "cell (" not in details
@@ -93,6 +95,7 @@ def test_a_strategy_without_a_grid_is_shown_as_a_list_best_first_with_its_own_co
             app.apply_status(farm_state(), now=12.0)  # a grid strategy's farm: the grid again
             await pilot.pause()
             assert app.query_one(PopulationGrid).display and not listed.display
+            assert not app.query_one(FrontPlot).display, "no ages: no plot"
 
     asyncio.run(scenario())
 

@@ -2,9 +2,10 @@
 
 from ._curves import FitnessCurves
 from ._details import CellDetails
+from ._front import FrontPlot
 from ._grid import PopulationGrid
 from ._population_list import PopulationList
 from ._summary import Summary
 from ._workers import WorkersTable
 
-__all__ = ["CellDetails", "FitnessCurves", "PopulationGrid", "PopulationList", "Summary", "WorkersTable"]
+__all__ = ["CellDetails", "FitnessCurves", "FrontPlot", "PopulationGrid", "PopulationList", "Summary", "WorkersTable"]

@@ -41,7 +41,7 @@ class PopulationList(DataTable):
 
     def update_state(self, status: dict[str, Any]) -> None:
         cells = status["cells"]
-        extra = tuple(sorted({k for c in cells for k in (c.get("view") or {})}))
+        extra = tuple(sorted({k for c in cells for k in (c.get("view") or {})} - set(BASE)))  # a view's age replaces ours
         columns = BASE + extra
         keep = self.selected
         self.clear(columns=columns != self._columns)
@@ -56,7 +56,7 @@ class PopulationList(DataTable):
             c = cells[i]
             view = c.get("view") or {}
             self.add_row(str(c["id"]), Text(c["state"], style=STATE_STYLE.get(c["state"], "")),
-                         shown(c["fitness"]), str(steps - c["born"]), *(shown(view.get(k)) for k in extra),
+                         shown(c["fitness"]), str(view.get("age", steps - c["born"])), *(shown(view.get(k)) for k in extra),
                          key=str(i))
         if keep >= 0:
             self.move_cursor(row=self.get_row_index(str(keep)), animate=False)
