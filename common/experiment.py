@@ -209,7 +209,7 @@ class FitnessSection:
 
 @dataclass(frozen=True)
 class EvolutionSection:
-    strategy: str = spec("grid-tournament", text(), "selection strategy: grid-tournament, random-search, afpo (the server's registry)")
+    strategy: str = spec("grid-tournament", text(), "selection strategy: grid-tournament, random-search, afpo, es (the server's registry)")
     rows: int = spec(7, integer(2, 1000), "population grid rows")
     cols: int = spec(8, integer(2, 1000), "population grid columns")
     seed: int | None = spec(None, optional(integer(0, 2**63 - 1)), "RNG seed; drawn and stored if unset")
@@ -222,6 +222,13 @@ class EvolutionSection:
     max_attempts: int = spec(3, integer(1, 100), "evaluation attempts before an individual is marked failed")
     objectives: tuple[str, ...] = spec((), names(empty=True),
                                        "result components a Pareto strategy maximises (afpo: none = age and fitness)")
+    offspring: int = spec(100, integer(1, 100_000), "es: lambda, offspring per generation (the parents: rows x cols)")
+    mix: int = spec(2, integer(1, 1000), "es: rho, parents recombined into each offspring")
+    selection: str = spec("plus", choice("plus", "comma"), "es: the next parents from parents and offspring, or offspring only")
+    tau: float = spec(1.0, number(0.0, 10.0), "es: step sizes change by exp(tau N(0, 1)) per generation")
+    initial_sigma: float = spec(1.0, number(0.0, 1e6, lo_open=True), "es: every parameter's first step size")
+    init: str = spec("random", choice("random", "start"),
+                     "es: first parents uniform in the ranges, or all at the controller's start genome")
 
 
 @dataclass(frozen=True)

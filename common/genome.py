@@ -115,6 +115,7 @@ class GenomeTemplate:
     hi: np.ndarray
     mutable: np.ndarray
     layout: str
+    start: np.ndarray | None = None  # a controller's own genome (a hand-set gait), if it has one
 
     def __len__(self) -> int:
         return len(self.lo)

@@ -2,10 +2,12 @@
 
 from .afpo import AgeFitnessPareto
 from .base import CellPopulation, ProgressRow, Step, Strategy, TellOutcome
+from .es import EvolutionStrategy
 from .grid_tournament import GridTournament
 from .random_search import RandomSearch
 
-STRATEGIES: dict[str, type] = {"grid-tournament": GridTournament, "random-search": RandomSearch, "afpo": AgeFitnessPareto}
+STRATEGIES: dict[str, type] = {"grid-tournament": GridTournament, "random-search": RandomSearch, "afpo": AgeFitnessPareto,
+                               "es": EvolutionStrategy}
 
-__all__ = ["AgeFitnessPareto", "CellPopulation", "GridTournament", "ProgressRow", "RandomSearch", "STRATEGIES", "Step", "Strategy",
+__all__ = ["AgeFitnessPareto", "CellPopulation", "EvolutionStrategy", "GridTournament", "ProgressRow", "RandomSearch", "STRATEGIES", "Step", "Strategy",
            "TellOutcome"]
