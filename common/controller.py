@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any, Callable, Protocol, Sequence
 
 import numpy as np
 
-from . import metronome, plugins, walking_engine
+from . import hopf_controller, metronome, plugins, walking_engine
 from .errors import ConfigError
 from .genome import GenomeTemplate, plain
 from .robot_info import CPG, RobotInfo
@@ -259,6 +259,8 @@ class CTRNNKind:
 
     def check(self, exp: Experiment, robot: RobotInfo, source: str) -> None:
         c = exp.controller
+        if not c.inputs:
+            raise ConfigError("controller.inputs", [], "a non-empty list of names", source)
         if c.tau[0] <= 0.0:
             raise ConfigError("controller.tau", list(c.tau), "time constants above 0", source)
         if CPG in c.outputs and CPG not in c.inputs:
@@ -312,7 +314,7 @@ class WalkingEngineKind:
 
 WALKING_ENGINE = "walking-engine"
 CONTROLLERS: dict[str, ControllerKind] = {"ctrnn": CTRNNKind(), WALKING_ENGINE: WalkingEngineKind(),
-                                          metronome.KIND: metronome.MetronomeKind()}
+                                          metronome.KIND: metronome.MetronomeKind(), hopf_controller.KIND: hopf_controller.HopfKind()}
 
 
 def controller_kind(name: str) -> ControllerKind:

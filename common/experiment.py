@@ -27,7 +27,7 @@ from .errors import ConfigError
 from .controller import CONTROLLERS, WALKING_ENGINE, controller_kind
 from .fitness import fitness_function
 from .genome import GenomeTemplate, layout_id, plain
-from . import walking_engine as engine
+from . import hopf, walking_engine as engine
 from .robot_info import CPG, RobotInfo
 
 # h_min and circle-of-death speed per fitness version (seed 002, 3.2.3 and 5.2.2).
@@ -161,7 +161,7 @@ class RobotSection:
 class ControllerSection:
     kind: str = spec("ctrnn", text(), "controller type: 'ctrnn', or 'walking-engine' (the ROBOTIS gait, see [gait]), "
                                       "or a plug-in's (common/controller.py CONTROLLERS)")
-    inputs: tuple[str, ...] = spec(INPUTS[16], names(), "input neurons: sensor names (Table 4.2)")
+    inputs: tuple[str, ...] = spec(INPUTS[16], names(empty=True), "input neurons: sensor names (Table 4.2; none for an open-loop kind)")
     hidden: int = spec(5, integer(0, 64), "number of hidden neurons")
     outputs: tuple[str, ...] = spec(OUTPUTS[10], names(), "output neurons: servo names or 'cpg'")
     tau: tuple[float, float] = spec((1.0, 100.0), interval(), "time-constant range (Table 3.1)")
@@ -254,6 +254,28 @@ SERVO_BEFORE_SETTINGS = {"servo_gain": 62.5, "servo_max_velocity": 5.76, "servo_
                          "joint_damping": 0.0}
 
 
+def _hopf_section() -> type:
+    """Seed 001's CPG (`hopf`): its gait, the six parameters (Table 1's by default) and which of
+    them a genome evolves, and how its outputs become hip angles."""
+    defaults = hopf.HopfParameters()
+    items: list[tuple[str, type, Any]] = [
+        ("gait", str, spec("trot", choice(*hopf.GAITS), "the coupling matrix: trot, pace, bound or walk")),
+        ("evolve", tuple, spec(hopf.NAMES, names(hopf.NAMES, empty=True),
+                               "parameters a genome evolves, each within its range; the others stay as set"))]
+    for name, (doc, (lo, hi)) in hopf.PARAMETERS.items():
+        items.append((name, float, spec(getattr(defaults, name), number(lo, hi), f"{doc}, {lo:g} to {hi:g}")))
+    items += [
+        ("speed", float, spec(1.0, number(0.0, 2.0), "c of every hip: the amplitude, hence the speed")),
+        ("turn", float, spec(0.0, number(-1.0, 1.0), "the fraction c is reduced by on the right (> 0) or left (< 0) side")),
+        ("amplitude_rad", float, spec(0.2, number(0.0, 1.5),
+                                      "the hip swing (rad) of x = sqrt(Table 1's mu) at c = 1: hip = amplitude_rad x c / sqrt(1.75)")),
+    ]
+    return make_dataclass("HopfSection", items, frozen=True)
+
+
+HopfSection = _hopf_section()
+
+
 @dataclass(frozen=True)
 class MetronomeSection:
     schedule: str = spec("training", choice("training", "slow", "silence"),
@@ -281,6 +303,7 @@ SECTIONS: dict[str, type] = {
     "controller": ControllerSection,
     "gait": GaitSection,
     "metronome": MetronomeSection,
+    "hopf": HopfSection,
     "fitness": FitnessSection,
     "evolution": EvolutionSection,
     "simulation": SimulationSection,
@@ -310,6 +333,7 @@ class Experiment:
     farm: FarmSection = FarmSection()
     gait: Any = GaitSection()
     metronome: MetronomeSection = MetronomeSection()
+    hopf: Any = HopfSection()
     source: str = field(default="", compare=False)
 
     @property

@@ -187,7 +187,37 @@ class RhythmFitness:
         return RhythmResult(total, t.f_r, t.f_e, t.f_m, t.footstrikes, len(record.positions) - 1, record.reason)
 
 
+@dataclass(frozen=True)
+class DistanceResult:
+    """Seed 001's fitness: the distance walked along the start heading (+x), m."""
+
+    fitness: float
+    sideways: float
+    N: int
+    reason: str
+
+    def to_dict(self) -> dict[str, float | int | str]:
+        return {"fitness": self.fitness, "distance": self.fitness, "sideways": self.sideways, "N": self.N,
+                "reason": self.reason}
+
+    def text(self) -> str:
+        return f"distance {self.fitness:.4g} m  sideways {self.sideways:.3g} m  N {self.N}"
+
+
+class DistanceFitness:
+    """The distance walked in one direction in the evaluation's time (seed 001, section 4): the
+    displacement along the start heading; a fall (h_min) ends the evaluation with the distance
+    walked until then."""
+
+    objectives = ("fitness",)
+
+    def __call__(self, record: Record) -> DistanceResult:
+        xy = np.asarray(record.positions)[:, :2]
+        return DistanceResult(float(xy[-1, 0] - xy[0, 0]), float(xy[-1, 1] - xy[0, 1]), len(xy) - 1, record.reason)
+
+
 FITNESSES: dict[str, Fitness] = {version: SeedFitness(version) for version in WEIGHTS}
+FITNESSES["distance"] = DistanceFitness()
 FITNESSES["rhythm"] = RhythmFitness(movement=True)
 FITNESSES["rhythm-no-move"] = RhythmFitness(movement=False)
 

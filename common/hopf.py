@@ -90,3 +90,20 @@ class HopfCPG:
                 x[i] += dt * dx[i]
                 y[i] += dt * dy[i]
         return x
+
+
+# The parameters a genome may evolve, with the ranges that keep them positive (docs for [hopf]).
+PARAMETERS: dict[str, tuple[str, tuple[float, float]]] = {
+    "mu": ("the oscillation's squared amplitude", (0.05, 5.0)),
+    "omega_stance": ("frequency in the stance half (rad/s)", (0.5, 60.0)),
+    "omega_swing": ("frequency in the swing half (rad/s)", (0.5, 60.0)),
+    "b": ("sharpness of the stance/swing switch", (1.0, 500.0)),
+    "alpha": ("convergence of x to the limit cycle", (0.5, 100.0)),
+    "beta": ("convergence of y to the limit cycle", (0.5, 200.0)),
+}
+assert tuple(PARAMETERS) == NAMES
+
+
+def hip_commands(x: Sequence[float], gains: Sequence[float], scale: float) -> list[float]:
+    """Hip angles (rad) of the oscillators' outputs: ``scale * c_i * x_i`` (m_i = c_i x_i)."""
+    return [scale * c * xi for c, xi in zip(gains, x)]

@@ -24,6 +24,7 @@ from typing import Mapping
 from evofarm.common.robot_info import RobotInfo
 
 from .darwin_op import ACCEL_RANGE, GYRO_RANGE
+from .primitives import box_link, capsule_link, hinge
 
 RADIUS = 0.2
 TORSO_M = 1.0
@@ -31,42 +32,6 @@ LINK_KG = 1.0
 RANGE_RAD = 0.3
 TORQUE_NM = 40.0
 IMU = {f"accel_{a}": (-ACCEL_RANGE, ACCEL_RANGE) for a in "xyz"} | {f"gyro_{a}": (-GYRO_RANGE, GYRO_RANGE) for a in "xyz"}
-
-
-def _inertial(mass: float, ixx: float, iyy: float, izz: float, xyz: str) -> str:
-    return (f'<inertial><origin xyz="{xyz}"/><mass value="{mass}"/>'
-            f'<inertia ixx="{ixx:.6g}" iyy="{iyy:.6g}" izz="{izz:.6g}" ixy="0" ixz="0" iyz="0"/></inertial>')
-
-
-def _box_link(name: str, side: float, mass: float) -> str:
-    i = mass * side * side / 6
-    geometry = f'<geometry><box size="{side} {side} {side}"/></geometry>'
-    return f'<link name="{name}">{_inertial(mass, i, i, i, "0 0 0")}<visual>{geometry}</visual><collision>{geometry}</collision></link>'
-
-
-def _capsule_link(name: str, length: float, mass: float, xyz: str, rpy: str) -> str:
-    """A capsule whose axis (its z) runs ``length`` between its cap centres, centred at ``xyz``
-    and turned by ``rpy`` in its link's frame; inertia as a solid cylinder of that length."""
-    r = RADIUS
-    across = mass * (3 * r * r + length * length) / 12
-    along = mass * r * r / 2
-    # The inertia is in the capsule's frame; URDF's inertial origin carries the same rotation.
-    geometry = f'<geometry><capsule radius="{r}" length="{length}"/></geometry>'
-    origin = f'<origin xyz="{xyz}" rpy="{rpy}"/>'
-    inertial = (f'<inertial>{origin}<mass value="{mass}"/><inertia ixx="{across:.6g}" iyy="{across:.6g}" '
-                f'izz="{along:.6g}" ixy="0" ixz="0" iyz="0"/></inertial>')
-    return f'<link name="{name}">{inertial}<visual>{origin}{geometry}</visual><collision>{origin}{geometry}</collision></link>'
-
-
-def _joint(name: str, parent: str, child: str, xyz: str, axis: str, fixed: Mapping[str, float]) -> str:
-    if name in fixed:  # rigid at its angle: the child turned about the axis
-        ax = [float(a) for a in axis.split()]
-        rpy = " ".join(str(fixed[name] * a) for a in ax)
-        return (f'<joint name="{name}" type="fixed"><parent link="{parent}"/><child link="{child}"/>'
-                f'<origin xyz="{xyz}" rpy="{rpy}"/></joint>')
-    return (f'<joint name="{name}" type="revolute"><parent link="{parent}"/><child link="{child}"/>'
-            f'<origin xyz="{xyz}"/><axis xyz="{axis}"/>'
-            f'<limit lower="{-RANGE_RAD}" upper="{RANGE_RAD}" effort="{TORQUE_NM}" velocity="10"/></joint>')
 
 
 @dataclass(frozen=True)
@@ -103,7 +68,7 @@ class Quadruped:
     accelerometer = (0.0, 0.0, 0.0)
 
     def urdf(self, fixed: Mapping[str, float]) -> str:
-        parts = [f'<?xml version="1.0"?><robot name="{self.name}">', _box_link("torso", TORSO_M, LINK_KG)]
+        parts = [f'<?xml version="1.0"?><robot name="{self.name}">', box_link("torso", (TORSO_M,) * 3, LINK_KG)]
         for leg in self.legs_of:
             ux, uy = leg.out
             yaw = math.atan2(uy, ux)
@@ -112,16 +77,16 @@ class Quadruped:
             parent, at = "torso", f"{leg.at[0]:.6g} {leg.at[1]:.6g} 0"
             upper = 1.0
             if self.split:
-                parts.append(_capsule_link(f"turn_{leg.name}", 0.2, LINK_KG, f"{0.1 * ux:.6g} {0.1 * uy:.6g} 0", along))
-                parts.append(_joint(f"Turn{leg.name}", parent, f"turn_{leg.name}", at, "0 0 1", fixed))
+                parts.append(capsule_link(f"turn_{leg.name}", RADIUS, 0.2, LINK_KG, f"{0.1 * ux:.6g} {0.1 * uy:.6g} 0", along))
+                parts.append(hinge(f"Turn{leg.name}", parent, f"turn_{leg.name}", at, "0 0 1", RANGE_RAD, TORQUE_NM, fixed))
                 parent, at, upper = f"turn_{leg.name}", f"{0.2 * ux:.6g} {0.2 * uy:.6g} 0", 0.8
             half = upper / 2
-            parts.append(_capsule_link(f"upper_{leg.name}", upper, LINK_KG, f"{half * ux:.6g} {half * uy:.6g} 0", along))
-            parts.append(_joint(f"Hip{leg.name}", parent, f"upper_{leg.name}", at, flex, fixed))
+            parts.append(capsule_link(f"upper_{leg.name}", RADIUS, upper, LINK_KG, f"{half * ux:.6g} {half * uy:.6g} 0", along))
+            parts.append(hinge(f"Hip{leg.name}", parent, f"upper_{leg.name}", at, flex, RANGE_RAD, TORQUE_NM, fixed))
             # The lower leg hangs from the knee: knee axis to sole 1 m (0.8 between cap centres + the cap).
-            parts.append(_capsule_link(f"lower_{leg.name}", 0.8 - 0.0, LINK_KG, "0 0 -0.4", "0 0 0"))
-            parts.append(_joint(f"Knee{leg.name}", f"upper_{leg.name}", f"lower_{leg.name}",
-                                f"{upper * ux:.6g} {upper * uy:.6g} 0", flex, fixed))
+            parts.append(capsule_link(f"lower_{leg.name}", RADIUS, 0.8, LINK_KG, "0 0 -0.4"))
+            parts.append(hinge(f"Knee{leg.name}", f"upper_{leg.name}", f"lower_{leg.name}",
+                               f"{upper * ux:.6g} {upper * uy:.6g} 0", flex, RANGE_RAD, TORQUE_NM, fixed))
         parts.append("</robot>")
         return "".join(parts)
 

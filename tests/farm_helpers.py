@@ -169,3 +169,43 @@ def workers(procs, tmp_path, port, n=1, *extra, name="workers"):
     p = Proc(["worker", "--connect", endpoint(port), "--procs", str(n), *extra], tmp_path, name)
     procs.append(p)
     return p
+
+
+def killed_and_resumed(tmp_path: Path, experiment: Path, generations: int, kill_at_results: int, total: int):
+    """Runs an experiment unbroken, and again killed with -9 once its journal holds
+    ``kill_at_results`` results and then resumed, both with one worker (results come back in the
+    order they go out) and seed 3, to ``generations`` steps of ``total`` evaluations; returns the
+    two final populations as (id, genome values) lists."""
+    from evofarm.server import journal
+
+    evofarm = str(Path(sys.executable).with_name("evofarm"))
+
+    def run(*args):
+        done = subprocess.run([evofarm, "run", *args, "--workers", "1", "--no-dashboard", "--listen", endpoint(free_port())],
+                              capture_output=True, text=True, timeout=300, stdin=subprocess.DEVNULL)
+        assert done.returncode == 0, done.stderr[-2000:]
+        return done
+
+    def results(run_dir):
+        return sum(r.get("k") == "result" for r in journal.read(run_dir / "journal.bin").records)
+
+    def population(run_dir):
+        done = subprocess.run([evofarm, "export", str(run_dir), "--population"], capture_output=True, text=True)
+        return [(c["id"], c["genome"]["values"]) for c in json.loads(done.stdout)["cells"]]
+
+    steps = ["--seed", "3", "--max-tournaments", str(generations)]
+    run(str(experiment), *steps, "--run-dir", str(tmp_path / "unbroken"))
+    killed = tmp_path / "killed"
+    proc = subprocess.Popen([evofarm, "run", str(experiment), *steps, "--run-dir", str(killed), "--workers", "1",
+                             "--no-dashboard", "--listen", endpoint(free_port())],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, stdin=subprocess.DEVNULL)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not ((killed / "journal.bin").is_file() and results(killed) >= kill_at_results):
+        time.sleep(0.05)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert kill_at_results <= results(killed) < total, "killed before its end"
+    done = run(str(killed))
+    assert f"{generations} generations reached" in done.stdout and "resumed at" in (killed / "events.log").read_text()
+    assert results(killed) == total
+    return population(killed), population(tmp_path / "unbroken")

@@ -91,50 +91,10 @@ def test_a_checkpoint_mid_generation_resumes_to_the_same_populations_as_an_unbro
 
 def test_a_farm_run_killed_mid_generation_resumes_to_an_unbroken_runs_population(tmp_path):
     """A real farm (one worker: results come back in the order they go out): kill -9 of the run
-    in the middle of a generation, then a resume, ends with the unbroken run's population."""
-    import os
-    import signal
-    import subprocess
-    import sys
-    import time
-    from pathlib import Path
+    three results into its third generation, then a resume, ends with the unbroken run's population."""
+    from .farm_helpers import killed_and_resumed
 
-    import pytest
-
-    from evofarm.server import journal
-
-    from .farm_helpers import endpoint, free_port
-
-    evofarm = str(Path(sys.executable).with_name("evofarm"))
     exp = tmp_path / "a.toml"
     exp.write_text('preset = "darwin-e16"\n[evolution]\nstrategy = "afpo"\nrows = 2\ncols = 3\n')
-
-    def run(*args, timeout=300):
-        return subprocess.run([evofarm, "run", *args, "--workers", "1", "--no-dashboard", "--listen", endpoint(free_port())],
-                              capture_output=True, text=True, timeout=timeout, stdin=subprocess.DEVNULL)
-
-    def population(run_dir):
-        done = subprocess.run([evofarm, "export", str(run_dir), "--population"], capture_output=True, text=True)
-        return [(c["id"], c["genome"]["values"]) for c in json.loads(done.stdout)["cells"]]
-
-    unbroken = run(str(exp), "--seed", "3", "--max-tournaments", "5", "--run-dir", str(tmp_path / "u"))
-    assert unbroken.returncode == 0, unbroken.stderr[-2000:]
-    killed_dir = tmp_path / "k"
-    proc = subprocess.Popen([evofarm, "run", str(exp), "--seed", "3", "--max-tournaments", "5", "--run-dir", str(killed_dir),
-                             "--workers", "1", "--no-dashboard", "--listen", endpoint(free_port())],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, stdin=subprocess.DEVNULL)
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline:  # 13 + 7 + 3: three results into the third generation
-        path = killed_dir / "journal.bin"
-        if path.is_file() and sum(r.get("k") == "result" for r in journal.read(path).records) >= 23:
-            break
-        time.sleep(0.05)
-    else:
-        pytest.fail("the run never got to its third generation")
-    os.kill(proc.pid, signal.SIGKILL)
-    proc.wait()
-    assert sum(r.get("k") == "result" for r in journal.read(killed_dir / "journal.bin").records) < 41, "killed before its end"
-    resumed = run(str(killed_dir))
-    assert resumed.returncode == 0, resumed.stderr[-2000:]
-    assert "5 generations reached" in resumed.stdout and "resumed at" in (killed_dir / "events.log").read_text()
-    assert population(killed_dir) == population(tmp_path / "u")
+    resumed, unbroken = killed_and_resumed(tmp_path, exp, generations=5, kill_at_results=13 + 7 + 3, total=13 + 4 * 7)
+    assert resumed == unbroken
