@@ -9,10 +9,10 @@ from typing import Mapping
 from evofarm.common import plugins
 from evofarm.common.robot_info import RobotInfo, RobotModel
 
-from . import darwin_op, quadrupeds, spdog
+from . import darwin_op, nao, quadrupeds, spdog
 
 ROBOTS: dict[str, RobotModel] = {darwin_op.NAME: darwin_op.MODEL, **{m.name: m for m in quadrupeds.MODELS},
-                                 spdog.NAME: spdog.MODEL}
+                                 spdog.NAME: spdog.MODEL, nao.NAME: nao.MODEL}
 
 
 def robot(name: str) -> RobotModel:

@@ -39,3 +39,23 @@ def hinge(name: str, parent: str, child: str, xyz: str, axis: str, limit: float,
     return (f'<joint name="{name}" type="revolute"><parent link="{parent}"/><child link="{child}"/>'
             f'<origin xyz="{xyz}"/><axis xyz="{axis}"/>'
             f'<limit lower="{-limit}" upper="{limit}" effort="{effort}" velocity="10"/></joint>')
+
+
+def sphere_link(name: str, radius: float, mass: float, xyz: str = "0 0 0") -> str:
+    i = 2 * mass * radius * radius / 5
+    origin = f'<origin xyz="{xyz}"/>'
+    geometry = f'<geometry><sphere radius="{radius}"/></geometry>'
+    return f'<link name="{name}">{_inertial(mass, i, i, i, origin)}<visual>{origin}{geometry}</visual><collision>{origin}{geometry}</collision></link>'
+
+
+def hinge_range(name: str, parent: str, child: str, xyz: str, axis: str, lower: float, upper: float, effort: float,
+                fixed: Mapping[str, float], velocity: float = 10.0) -> str:
+    """A revolute joint from ``lower`` to ``upper`` rad about ``axis`` (rigid at its angle when
+    ``fixed`` names it; the axis then must be a principal one)."""
+    if name in fixed:
+        rpy = " ".join(str(fixed[name] * float(a)) for a in axis.split())
+        return (f'<joint name="{name}" type="fixed"><parent link="{parent}"/><child link="{child}"/>'
+                f'<origin xyz="{xyz}" rpy="{rpy}"/></joint>')
+    return (f'<joint name="{name}" type="revolute"><parent link="{parent}"/><child link="{child}"/>'
+            f'<origin xyz="{xyz}"/><axis xyz="{axis}"/>'
+            f'<limit lower="{lower}" upper="{upper}" effort="{effort}" velocity="{velocity}"/></joint>')

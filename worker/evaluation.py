@@ -207,7 +207,8 @@ class Evaluator:
         world, exp = self.world, self.experiment
         obs = world.observations(readings)  # per frame: every servo angle, accelerometer, gyroscope, touch
         angles, positions = obs[:, : len(world.servos)], as_array(path, 3)
-        touch = obs[:, len(world.servos) + len(IMU):] if world.touch_names else None
+        at = len(world.servos) + len(IMU)
+        touch = obs[:, at : at + len(world.touch_names)] if world.touch_names else None
         result = self.fitness(fit.Record(positions, angles, world.knees, driven, reason, exp.simulation.frame_s,
                                          touch, self.schedule))
         if not math.isfinite(result.fitness):
@@ -218,7 +219,7 @@ class Evaluator:
         exp, frame_s = self.experiment, self.experiment.simulation.frame_s
         frames = np.arange(len(positions), dtype=np.float64)
         columns = ["frame", "time", "x", "y", "z", *self.world.servos]
-        columns += [*IMU, *self.world.touch_names]
+        columns += [*IMU, *self.world.touch_names, *self.world.force_names]
         columns += [f"in_{n}" for n in exp.controller.inputs] + [f"out_{n}" for n in exp.controller.outputs]
         rows = np.column_stack([frames, frames * frame_s, positions, np.degrees(angles), extra])
         return Trace(columns, rows)

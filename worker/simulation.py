@@ -96,13 +96,17 @@ class RobotWorld:
         n_servo = len(self.servos)
         # What `sense` reads, in order: the joints' angles (rad), then the accelerometer (m/s^2)
         # and the gyroscope (rad/s), torso frame.
-        touch = tuple(getattr(model, "touch", ()))
+        # Contact sensors: touch (1 while the link touches the ground, else 0) and force (the
+        # ground's normal force on the link, N).
+        touch, force = tuple(getattr(model, "touch", ())), tuple(getattr(model, "force", ()))
         self.touch_names = tuple(name for name, _ in touch)
+        self.force_names = tuple(name for name, _ in force)
         link_index = {p.getJointInfo(self.robot, j, physicsClientId=self.cid)[12].decode(): j for j in range(n_links)}
         self._touch_links = [link_index[link] for _, link in touch]
-        self.sensed = (*(self.servos[i] for i in self.movable), *IMU, *self.touch_names)
-        # An observation row: every servo angle (rad, model order; rigid ones at their angle), the IMU, the touch sensors.
-        extra = len(IMU) + len(touch)
+        self._force_links = [link_index[link] for _, link in force]
+        self.sensed = (*(self.servos[i] for i in self.movable), *IMU, *self.touch_names, *self.force_names)
+        # An observation row: every servo angle (rad, model order; rigid ones at their angle), the IMU, the contact sensors.
+        extra = len(IMU) + len(touch) + len(force)
         self._rest_row = np.array([self.fixed.get(n, 0.0) for n in self.servos] + [0.0] * extra)
         self._sensed = np.concatenate([self.movable, np.arange(n_servo, n_servo + extra)]).astype(np.intp)
         self.knees = np.array([self._index[n] for n in model.knees], dtype=np.intp)
@@ -293,9 +297,12 @@ class RobotWorld:
         self._v_prev = v
         values += (r00 * ax + r10 * ay + r20 * az, r01 * ax + r11 * ay + r21 * az, r02 * ax + r12 * ay + r22 * az,
                    r00 * wx + r10 * wy + r20 * wz, r01 * wx + r11 * wy + r21 * wz, r02 * wx + r12 * wy + r22 * wz)
-        if self._touch_links:  # one query for all of the robot's contacts with the ground
-            down = {c[3] for c in p.getContactPoints(r, self.plane, physicsClientId=cid)}
+        if self._touch_links or self._force_links:  # one query for all of the robot's contacts with the ground
+            contacts = p.getContactPoints(r, self.plane, physicsClientId=cid)
+            down = {c[3] for c in contacts}
             values += [1.0 if link in down else 0.0 for link in self._touch_links]
+            for link in self._force_links:
+                values.append(sum(c[9] for c in contacts if c[3] == link))
         return origin, values
 
 
