@@ -6,8 +6,9 @@ Frames: x forward, y left, z up (SimSpark's x is lateral: its offsets are turned
 Decisions where the figures are silent: the arms' sizes (boxes of 0.07-0.09 m with SimSpark's
 masses) and the head's neck link; the knee joint 0.06 m below the thigh's centre; servo torques
 (legs 10 N m, arms and head 5 N m); signs such that the seed's crouched stand (hip pitch
--0.525, knee +1.05, ankle pitch -0.525 rad) bends the knees forward with level feet. The hip
-yaw-pitch axes are (0, +-0.7071, 0.7071)... as SimSpark's (-0.7071, 0, +-0.7071) turned.
+-0.525, knee +1.05, ankle pitch -0.525 rad) bends the knees forward with level feet (SimSpark's
+knee, hip and ankle pitch signs are the opposite). The hip yaw-pitch axes are SimSpark's
+(-0.7071, 0, +-0.7071) turned onto these frames: (0, +-0.7071, 0.7071).
 """
 
 from __future__ import annotations
