@@ -122,7 +122,7 @@ def test_hash_and_layout_identity(robots):
         ('[evolution]\nrows = 1\n', "evolution.rows", "an integer from 2"),
         ('[evolution]\nrows = "7"\n', "evolution.rows", "an integer"),
         ('[fitness]\nversion = "F9"\n', "fitness.version", "one of 'F1'"),
-        ('[robot]\nname = "nao"\n', "robot.name", "'darwin-op'"),
+        ('[robot]\nname = "hexapod"\n', "robot.name", "'darwin-op'"),
         ('[robot]\narms = "up"\n', "robot.arms", "'straight'"),
         ('[controller]\ninputs = ["Elbow"]\n', "controller.inputs", "darwin-op name"),
         ('[controller]\noutputs = ["cpg"]\n', "controller.outputs", "only with a 'cpg' input"),
@@ -178,7 +178,7 @@ def test_cli_lists_presets_with_table_columns():
     [
         ("[evolution]\nrowz = 7\n", "evolution.rowz"),
         ("[evolution\n", "valid TOML"),
-        ('[robot]\nname = "nao"\n', "robot.name"),
+        ('[robot]\nname = "hexapod"\n', "robot.name"),
         ("[evolution]\nmutation_rate = 1.5\n", "evolution.mutation_rate"),
     ],
 )

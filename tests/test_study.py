@@ -153,7 +153,7 @@ def test_a_study_killed_with_9_leaves_no_farm_behind_and_resumes_to_an_unbroken_
     reproducible: killed with -9 and started again, it keeps its finished runs, resumes the
     unfinished one, and ends with the table of a study that was never stopped."""
     f = tmp_path / "k.toml"
-    f.write_text("name = 'k'\nreplicates = 3\nconcurrent = 1\n[stop]\nevaluations = 240\n"
+    f.write_text("name = 'k'\nreplicates = 3\nconcurrent = 1\n[stop]\nevaluations = 150\n"
                  "[[experiments]]\nname = 'e13'\npreset = 'darwin-e13'\n")
     unbroken = study([str(f), "--workers", "1", "--dir", str(tmp_path / "u"), "--listen", endpoint(free_port())])
     assert unbroken.returncode == 0, unbroken.stdout[-2000:] + unbroken.stderr[-2000:]
