@@ -131,6 +131,20 @@ def numbers(lo: float, hi: float) -> Check:
     return check
 
 
+def optional_numbers(lo: float, hi: float) -> Check:
+    """A list of numbers, possibly empty."""
+    many = numbers(lo, hi)
+
+    def check(v: Any) -> tuple[float, ...]:
+        if isinstance(v, (list, tuple)) and not v:
+            return ()
+        try:
+            return many(v)
+        except _Bad:
+            raise _Bad(f"a list of numbers from {lo} to {hi} (or [])") from None
+    return check
+
+
 def interval() -> Check:
     def check(v: Any) -> tuple[float, float]:
         if (
@@ -277,6 +291,13 @@ HopfSection = _hopf_section()
 
 
 @dataclass(frozen=True)
+class SinesSection:
+    terms: int = spec(8, integer(1, 64), "sines per servo (the seed: 8, 24 parameters a servo)")
+    start: tuple[float, ...] = spec((), optional_numbers(-1e6, 1e6),
+                                    "the start genome, (a, b, c) rows per servo in output order (evofarm fit-sines writes it); [] = none")
+
+
+@dataclass(frozen=True)
 class MetronomeSection:
     schedule: str = spec("training", choice("training", "slow", "silence"),
                          "the stimulus (seed 003): training (2, 1.33, 1.66 Hz), slow (1, 1.25, 2.5 Hz), "
@@ -304,6 +325,7 @@ SECTIONS: dict[str, type] = {
     "gait": GaitSection,
     "metronome": MetronomeSection,
     "hopf": HopfSection,
+    "sines": SinesSection,
     "fitness": FitnessSection,
     "evolution": EvolutionSection,
     "simulation": SimulationSection,
@@ -334,6 +356,7 @@ class Experiment:
     gait: Any = GaitSection()
     metronome: MetronomeSection = MetronomeSection()
     hopf: Any = HopfSection()
+    sines: SinesSection = SinesSection()
     source: str = field(default="", compare=False)
 
     @property

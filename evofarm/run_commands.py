@@ -27,6 +27,15 @@ def add_parsers(sub) -> None:
                         "(with --gif: beside the GIF too)")
     p.set_defaults(func=cmd_replay)
 
+    p = sub.add_parser("fit-sines", help="fit sums of sines to a recorded motion (a replay's --trace CSV)")
+    p.add_argument("trace", type=Path, metavar="TRACE.csv")
+    p.add_argument("--experiment", required=True, help="a controller.kind = 'sines' experiment: its servos and terms")
+    p.add_argument("--period", type=float, required=True, metavar="S", help="the motion's period (s): the base frequency")
+    p.add_argument("--skip", type=float, default=0.0, metavar="S", help="leave out the first S seconds (a gait's start)")
+    p.add_argument("--out", type=Path, required=True, metavar="EXP.toml",
+                   help="the experiment written: the given one with the fit as [sines] start")
+    p.set_defaults(func=cmd_fit_sines)
+
     p = sub.add_parser("export", help="write individuals of a run as JSON")
     p.add_argument("run_dir", type=Path, metavar="RUN_DIR")
     which = p.add_mutually_exclusive_group()
@@ -109,6 +118,47 @@ def cmd_replay(args: argparse.Namespace, out: TextIO) -> int:
 
 
 # ---- export ----------------------------------------------------------------------------------------
+
+
+def cmd_fit_sines(args: argparse.Namespace, out: TextIO) -> int:
+    import csv
+    import math
+
+    import numpy as np
+
+    from evofarm.cli import load
+    from evofarm.common import sines
+
+    exp = load(args.experiment)
+    if exp.controller.kind != "sines":
+        raise ConfigError("--experiment", args.experiment, "a controller.kind = 'sines' experiment")
+    if not args.period > 0:
+        raise ConfigError("--period", args.period, "seconds > 0")
+    try:
+        rows = list(csv.DictReader(open(args.trace)))
+    except OSError as err:
+        raise ConfigError("TRACE", str(args.trace), f"a readable trace CSV ({err.strerror})") from None
+    if not rows:
+        raise ConfigError("TRACE", str(args.trace), "a trace CSV with rows (replay --trace)")
+    missing = [s for s in exp.controller.outputs if s not in rows[0]]
+    if missing or "time" not in rows[0]:
+        raise ConfigError("TRACE", str(args.trace), "a trace with time and every servo of the experiment; missing: "
+                          + ", ".join(missing or ["time"]))
+    t = np.array([float(r["time"]) for r in rows])
+    keep = t >= args.skip
+    values = []
+    for s in exp.controller.outputs:
+        q = np.radians([float(r[s]) for r in rows])  # traces hold degrees
+        params, r2 = sines.fit(t[keep], q[keep], 2 * math.pi / args.period, exp.sines.terms)
+        values += params.ravel().tolist()
+        out.write(f"{s:16s} R^2 {r2:.4f}\n")
+    from dataclasses import replace
+
+    fitted = replace(exp, sines=replace(exp.sines, start=tuple(values)))
+    args.out.write_text(f"# {args.experiment} with the sums of sines fitted to {args.trace.name} "
+                        f"(period {args.period:g} s) as its start genome.\n" + fitted.to_toml())
+    out.write(f"fit of {len(exp.controller.outputs)} servos written to {args.out}\n")
+    return ExitStatus.SUCCESS
 
 
 def cmd_export(args: argparse.Namespace, out: TextIO) -> int:

@@ -1,0 +1,84 @@
+"""Provides seed 000's sum-of-sines controller (``controller.kind = "sines"``): each driven servo
+follows ``q(t) = sum_k a_k sin(b_k t + c_k)`` (`sines`), open loop; the genome is the servos'
+(a, b, c) rows in ``controller.outputs`` order, ``[sines] terms`` rows each (the seed: 8).
+
+Ranges: a in [0, pi] rad, b in [0, 60] rad/s, c in [-pi, pi]. ``[sines] start`` holds a fit's
+values (`evofarm fit-sines` writes them into an experiment file, which carries them to every
+worker): the start genome (`GenomeTemplate.start`), from which the ES or a population drawn
+around it begins. A target outside its servo's range is clipped to it.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Sequence
+
+import numpy as np
+
+from .errors import ConfigError
+from .genome import GenomeTemplate, plain
+from .robot_info import RobotInfo
+
+KIND = "sines"
+RANGES = ((0.0, math.pi), (0.0, 60.0), (-math.pi, math.pi))
+
+
+class SinesWiring:
+    def __init__(self, exp, robot: RobotInfo):
+        self.driven = tuple(exp.controller.outputs)
+        self.driven_index = np.array([robot.servos.index(s) for s in self.driven], dtype=np.intp)
+        self.pose = robot.initial_pose(exp.robot.legs, exp.robot.arms)
+        self.lo = np.array([robot.servo_range[s][0] for s in self.driven])
+        self.hi = np.array([robot.servo_range[s][1] for s in self.driven])
+        self.terms, self.frame_s = exp.sines.terms, exp.simulation.frame_s
+
+
+class SinesController:
+    def __init__(self, wiring: SinesWiring, values: np.ndarray):
+        w = self.wiring = wiring
+        self.pose, self.driven, self.driven_index = w.pose, w.driven, w.driven_index
+        rows = np.asarray(values, dtype=np.float64).reshape(len(w.driven), w.terms, 3)
+        self.a, self.b, self.c = rows[:, :, 0], rows[:, :, 1], rows[:, :, 2]
+        self.last_inputs = np.zeros(0)
+        self.last_outputs = np.zeros(len(w.driven))
+
+    def act(self, frame: int, readings) -> np.ndarray:
+        w = self.wiring
+        t = frame * w.frame_s
+        q = np.array([sum(a * math.sin(b * t + c) for a, b, c in zip(ar, br, cr))
+                      for ar, br, cr in zip(self.a.tolist(), self.b.tolist(), self.c.tolist())])
+        q = np.minimum(np.maximum(q, w.lo), w.hi)
+        self.last_outputs = 2 * (q - w.lo) / (w.hi - w.lo) - 1
+        return q
+
+
+class SinesKind:
+    sections = ("sines",)
+
+    def layout(self, exp) -> dict[str, Any]:
+        return {"kind": KIND, "outputs": list(exp.controller.outputs), "terms": exp.sines.terms}
+
+    def template(self, exp, layout: str) -> GenomeTemplate:
+        n = len(exp.controller.outputs) * exp.sines.terms
+        lo = np.tile([r[0] for r in RANGES], n)
+        hi = np.tile([r[1] for r in RANGES], n)
+        start = np.clip(np.array(exp.sines.start), lo, hi) if exp.sines.start else None
+        return GenomeTemplate(lo, hi, np.ones(3 * n, dtype=bool), layout, start=start)
+
+    def check(self, exp, robot: RobotInfo, source: str) -> None:
+        for n in exp.controller.outputs:
+            if n not in robot.servos:
+                raise ConfigError("controller.outputs", n, f"a servo of {robot.name}", source)
+        if exp.controller.inputs:
+            raise ConfigError("controller.inputs", list(exp.controller.inputs), "[] (sums of sines run open loop)", source)
+        n = 3 * exp.sines.terms * len(exp.controller.outputs)
+        if exp.sines.start and len(exp.sines.start) != n:
+            raise ConfigError("sines.start", f"{len(exp.sines.start)} values", f"{n}: (a, b, c) x {exp.sines.terms} terms "
+                              f"x {len(exp.controller.outputs)} servos, or []", source)
+
+    def maker(self, exp, robot: RobotInfo, sensors: Sequence[str]):
+        wiring = SinesWiring(exp, robot)
+        return wiring, lambda values: SinesController(wiring, values)
+
+    def summary(self, exp) -> str:
+        return f"sums of {exp.sines.terms} sines on {len(exp.controller.outputs)} servos  {exp.robot.name}"
