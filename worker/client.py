@@ -23,7 +23,7 @@ from typing import Any, Callable
 import zenoh
 
 from evofarm.common import keys, versions, wire
-from evofarm.common.errors import EvofarmError, ValidationError
+from evofarm.common.errors import ConfigError, EvofarmError, ValidationError
 from evofarm.common.experiment import Experiment, experiment_from_dict
 from evofarm.robots import catalog
 
@@ -71,7 +71,7 @@ class Worker:
         self.frame = 0
         self.done_farms: set[str] = set()
         self.seen_farms: set[str] = set()
-        self.refused_farms: set[str] = set()  # farms that run another evaluation version
+        self.refused_farms: set[str] = set()  # farms of another evaluation version, or whose experiment does not load here
         self.farm_last_seen: dict[str, float] = {}
         self.experiments: dict[str, Experiment] = {}
         self.evaluators: dict[str, Evaluator] = {}
@@ -287,7 +287,7 @@ class Worker:
                 continue
             if done and (len(done) >= self._batch() or not waiting):  # full, or no more tasks coming: report
                 over = (self.stopping or (turn_ends is not None and time.monotonic() > turn_ends)
-                        or (farms is not None and set(self.farms()) != farms))
+                        or (farms is not None and set(self.farms()) != farms) or farm in self.refused_farms)
                 want = 0 if over else max(0, self._hold() - len(ready) - owed)
                 pending = self._report(farm, done, want)
                 done = []
@@ -324,6 +324,13 @@ class Worker:
             self._eval_s = eval_s if self._eval_s is None else 0.8 * self._eval_s + 0.2 * eval_s
             self.evaluations += 1
         except Interrupted:
+            result.update(outcome="released")
+        except UnloadableExperiment as err:
+            # Not the genome's fault: failing its tasks would fail every individual of the farm.
+            if farm not in self.refused_farms:
+                log.error("worker %s: not serving farm %s: its experiment does not load with this evofarm (%s)",
+                          self.id, farm, err)
+                self.refused_farms.add(farm)
             result.update(outcome="released")
         except Exception as err:  # a genome that breaks the simulation is a designed path
             reason = f"{type(err).__name__}: {err}"[:500]
@@ -463,7 +470,10 @@ class Worker:
         answer = self._query(keys.of(farm, "experiment"), wire.encode("get_experiment", hash=digest))
         if answer is None or answer["type"] != "experiment":
             raise EvofarmError(f"farm {farm} did not send experiment {digest}")
-        exp = experiment_from_dict(tomllib.loads(answer["toml"]), catalog(), source=f"{farm}:{digest}")
+        try:
+            exp = experiment_from_dict(tomllib.loads(answer["toml"]), catalog(), source=f"{farm}:{digest}")
+        except ConfigError as err:  # a farm of another evofarm (a field, preset or plug-in this one lacks)
+            raise UnloadableExperiment(str(err)) from None
         if exp.hash != digest:
             raise EvofarmError(f"experiment from farm {farm} hashes to {exp.hash}, not {digest}")
         self.experiments[digest] = exp
@@ -474,6 +484,10 @@ class Worker:
         if ev is None:
             ev = self.evaluators[exp.hash] = Evaluator(exp)
         return ev
+
+
+class UnloadableExperiment(EvofarmError):
+    """A farm's experiment that this evofarm cannot load."""
 
 
 class _Pending:
