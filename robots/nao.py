@@ -99,7 +99,7 @@ class Nao:
                       box_link(f"foot_{side}", (0.16, 0.08, 0.02), 0.2, "0.02 0 -0.04"),
                       joint(f"{side}AnkleRoll", f"ankle_{side}", f"foot_{side}", "0 0 0", "1 0 0")]
         parts.append("</robot>")
-        return "".join(parts)
+        return "\n".join(parts)  # one element a line: PyBullet's parser fails on some one-line files of this size
 
 
 MODEL = Nao()

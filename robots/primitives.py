@@ -30,15 +30,8 @@ def capsule_link(name: str, radius: float, length: float, mass: float, xyz: str,
 
 def hinge(name: str, parent: str, child: str, xyz: str, axis: str, limit: float, effort: float,
           fixed: Mapping[str, float]) -> str:
-    """A revolute joint within +-limit rad about ``axis`` (a principal axis), or, when ``fixed``
-    names it, a rigid one at that angle."""
-    if name in fixed:
-        rpy = " ".join(str(fixed[name] * float(a)) for a in axis.split())
-        return (f'<joint name="{name}" type="fixed"><parent link="{parent}"/><child link="{child}"/>'
-                f'<origin xyz="{xyz}" rpy="{rpy}"/></joint>')
-    return (f'<joint name="{name}" type="revolute"><parent link="{parent}"/><child link="{child}"/>'
-            f'<origin xyz="{xyz}"/><axis xyz="{axis}"/>'
-            f'<limit lower="{-limit}" upper="{limit}" effort="{effort}" velocity="10"/></joint>')
+    """A revolute joint within +-limit rad about ``axis`` (see `hinge_range`)."""
+    return hinge_range(name, parent, child, xyz, axis, -limit, limit, effort, fixed)
 
 
 def sphere_link(name: str, radius: float, mass: float, xyz: str = "0 0 0") -> str:
@@ -58,4 +51,4 @@ def hinge_range(name: str, parent: str, child: str, xyz: str, axis: str, lower: 
                 f'<origin xyz="{xyz}" rpy="{rpy}"/></joint>')
     return (f'<joint name="{name}" type="revolute"><parent link="{parent}"/><child link="{child}"/>'
             f'<origin xyz="{xyz}"/><axis xyz="{axis}"/>'
-            f'<limit lower="{lower}" upper="{upper}" effort="{effort}" velocity="{velocity}"/></joint>')
+            f'<limit lower="{lower}" upper="{upper}" effort="{effort}" velocity="{velocity:g}"/></joint>')

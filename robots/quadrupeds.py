@@ -88,7 +88,7 @@ class Quadruped:
             parts.append(hinge(f"Knee{leg.name}", f"upper_{leg.name}", f"lower_{leg.name}",
                                f"{upper * ux:.6g} {upper * uy:.6g} 0", flex, RANGE_RAD, TORQUE_NM, fixed))
         parts.append("</robot>")
-        return "".join(parts)
+        return "\n".join(parts)  # one element a line: PyBullet's parser fails on some one-line files of this size
 
 
 H = TORSO_M / 2

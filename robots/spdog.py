@@ -77,7 +77,7 @@ class SpDog:
             parts.append(hinge(f"Knee{leg}", f"thigh_{leg}", f"shank_{leg}", f"{-d} 0 {-d}", "0 1 0", LIMIT[f"Knee{leg}"],
                                TORQUE[f"Knee{leg}"], fixed))
         parts.append("</robot>")
-        return "".join(parts)
+        return "\n".join(parts)  # one element a line: PyBullet's parser fails on some one-line files of this size
 
 
 MODEL = SpDog()

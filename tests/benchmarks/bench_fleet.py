@@ -33,7 +33,7 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from .bench_farm import EVOFARM, free_port, makespan, simulated_workers
+from .bench_farm import EVOFARM, free_port, makespan, simulated_workers, stop_all
 
 HERE = Path(__file__).resolve().parent
 DEFAULT_RUN = HERE.parent / "data" / "run-v5"
@@ -103,19 +103,6 @@ def drive(port: int, farms: list[str], workers: int, seconds: float, durations: 
             "latency_p99_ms": 1000 * lat[int(0.99 * (len(lat) - 1))] if lat else None}
 
 
-def stop(procs: list[subprocess.Popen]) -> None:
-    for p in procs:
-        try:
-            os.killpg(p.pid, signal.SIGTERM)
-        except ProcessLookupError:
-            pass
-    for p in procs:
-        try:
-            p.wait(30)
-        except subprocess.TimeoutExpired:
-            os.killpg(p.pid, signal.SIGKILL)
-
-
 def generational_rate(durations: list[float], workers: int, generations: int = 200) -> float:
     """Evaluations per second of a pool that waits for each generation of 56 to finish."""
     rng = random.Random(7)
@@ -138,8 +125,7 @@ def cmd_one_farm(args) -> None:
             time.sleep(2.0)
             got = drive(port, ["fleet"], workers, args.seconds, durations, min(4, workers))
         finally:
-            stop([server])
-            shutil.rmtree(tmp, ignore_errors=True)
+            stop_all([server], tmp)
         rate = got["results"] / args.seconds
         ideal = workers / mean
         pool = generational_rate(durations, workers)
@@ -168,8 +154,7 @@ def cmd_study(args) -> None:
         time.sleep(4.0)
         got = drive(port, farms, args.workers, args.seconds, durations, args.processes)
     finally:
-        stop([*servers, router])
-        shutil.rmtree(tmp, ignore_errors=True)
+        stop_all([*servers, router], tmp)
     print(json.dumps({"farms": args.farms, "simulated_workers": args.workers, "eval_s_mean": args.eval_s,
                       "seconds": args.seconds, "results_per_s": round(got["results"] / args.seconds, 1),
                       "ideal_per_s": round(args.workers / args.eval_s, 1),
