@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Callable, Sequence
+from typing import Callable
 
 MU, GAMMA, EPS, ETA, TAU = 1.0, 8.0, 0.9, 0.5, 2.0
 

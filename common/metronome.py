@@ -20,7 +20,6 @@ Arithmetic in Python floats with libm's tanh, so every CPU gives the same number
 from __future__ import annotations
 
 import math
-from dataclasses import asdict
 from typing import Any, Sequence
 
 import numpy as np

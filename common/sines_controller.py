@@ -16,7 +16,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from .errors import ConfigError
-from .genome import GenomeTemplate, plain
+from .genome import GenomeTemplate
 from .robot_info import RobotInfo
 
 KIND = "sines"

@@ -29,7 +29,7 @@ from typing import Any, TextIO
 from evofarm.common.errors import EvofarmError
 
 from .results import curve, run_row
-from .spec import RunPlan, Study
+from .spec import Study
 from .stats import summary_markdown
 
 POLL_S = 0.5

@@ -24,8 +24,6 @@ import json
 import multiprocessing as mp
 import os
 import random
-import shutil
-import signal
 import statistics
 import subprocess
 import tempfile
