@@ -67,28 +67,34 @@ class HopfCPG:
         self.y = [0.0, 0.0, 0.0, 0.0]
         self.advance(warmup)
 
-    def omega(self, y: float) -> float:
-        p = self.p
-        return p.omega_stance * _logistic_weight(-p.b * y) + p.omega_swing * _logistic_weight(p.b * y)
-
     def advance(self, steps: int) -> list[float]:
-        """Integrates ``steps`` Euler steps; returns the outputs x (the list it keeps)."""
-        p, k, dt = self.p, self.k, self.dt
+        """Integrates ``steps`` Euler steps; returns the outputs x (the list it keeps).
+
+        The same arithmetic as the equations above in their order, with the loop over the four
+        oscillators unrolled to locals: this runs 20 times a frame and is half an evaluation."""
+        p, dt, lw = self.p, self.dt, _logistic_weight
+        mu, alpha, beta, b, ws, wf = p.mu, p.alpha, p.beta, p.b, p.omega_stance, p.omega_swing
+        k0, k1, k2, k3 = self.k
         x, y = self.x, self.y
+        x0, x1, x2, x3 = x
+        y0, y1, y2, y3 = y
         for _ in range(steps):
-            dx, dy = [0.0] * 4, [0.0] * 4
-            for i in range(4):
-                xi, yi = x[i], y[i]
-                g = p.mu - (xi * xi + yi * yi)
-                w = self.omega(yi)
-                c = 0.0
-                for j in range(4):
-                    c += k[i][j] * y[j]
-                dx[i] = p.alpha * g * xi - w * yi
-                dy[i] = p.beta * g * yi + w * xi + c
-            for i in range(4):
-                x[i] += dt * dx[i]
-                y[i] += dt * dy[i]
+            g0, g1 = mu - (x0 * x0 + y0 * y0), mu - (x1 * x1 + y1 * y1)
+            g2, g3 = mu - (x2 * x2 + y2 * y2), mu - (x3 * x3 + y3 * y3)
+            w0 = ws * lw(-b * y0) + wf * lw(b * y0)
+            w1 = ws * lw(-b * y1) + wf * lw(b * y1)
+            w2 = ws * lw(-b * y2) + wf * lw(b * y2)
+            w3 = ws * lw(-b * y3) + wf * lw(b * y3)
+            c0 = 0.0 + k0[0] * y0 + k0[1] * y1 + k0[2] * y2 + k0[3] * y3
+            c1 = 0.0 + k1[0] * y0 + k1[1] * y1 + k1[2] * y2 + k1[3] * y3
+            c2 = 0.0 + k2[0] * y0 + k2[1] * y1 + k2[2] * y2 + k2[3] * y3
+            c3 = 0.0 + k3[0] * y0 + k3[1] * y1 + k3[2] * y2 + k3[3] * y3
+            x0, y0 = x0 + dt * (alpha * g0 * x0 - w0 * y0), y0 + dt * (beta * g0 * y0 + w0 * x0 + c0)
+            x1, y1 = x1 + dt * (alpha * g1 * x1 - w1 * y1), y1 + dt * (beta * g1 * y1 + w1 * x1 + c1)
+            x2, y2 = x2 + dt * (alpha * g2 * x2 - w2 * y2), y2 + dt * (beta * g2 * y2 + w2 * x2 + c2)
+            x3, y3 = x3 + dt * (alpha * g3 * x3 - w3 * y3), y3 + dt * (beta * g3 * y3 + w3 * x3 + c3)
+        x[:] = (x0, x1, x2, x3)
+        y[:] = (y0, y1, y2, y3)
         return x
 
 
