@@ -485,85 +485,126 @@ def cmd_synthetic(args) -> None:
 
 
 def simulated_workers(port: int, farms: str | list[str], n: int, seconds: float, eval_ms: float, out,
-                      durations: list[float] | None = None, seed: int | None = None) -> None:
+                      durations: list[float] | None = None, seed: int | None = None, prefetch: int = 0) -> None:
     """n simulated workers sharing one session, driven by one thread (threads blocking in
     their own queries cost this 2-core machine more than the server they load): each one asks
     its farm (worker i serves ``farms[i % len(farms)]``), evaluates (returns at once, waits
     0.5-1.5x ``eval_ms``, or waits a time drawn from ``durations``, in seconds, without using
-    the CPU) and reports, its report asking for the next task. Puts (results, dispatch
-    latencies, seconds spent evaluating, in-flight seconds, most in flight at once) on ``out``."""
+    the CPU) and reports, its report asking for the next tasks. With ``prefetch`` it holds
+    tasks as `worker.client` does: a batch of about 100 ms of evaluation plus ``prefetch``,
+    within the server's cap (``hold``), so it evaluates while the next ones come. Puts
+    (results, dispatch latencies, seconds spent evaluating, seconds of tasks held, most held
+    at once) on ``out``."""
     import heapq
     import queue
     import random
+    from collections import deque
 
     import zenoh
 
     from evofarm.common import wire
     from evofarm.server.service import take
+    from evofarm.worker.client import batch_size
 
     farms = [farms] if isinstance(farms, str) else farms
     session = _probe(port)
     events: queue.SimpleQueue = queue.SimpleQueue()  # (worker, query number, reply bytes or None: it ended)
-    gen = [0] * n  # each worker's current query: events of its older ones are stale
-    sent = [0.0] * n  # when its last report went
+    sent = [0.0] * n  # when its last report went (0: its next tasks are counted already)
     latencies: list[float] = []
     count, busy, stop_at = 0, 0.0, time.perf_counter() + seconds
     ids = [f"cap-{os.getpid()}-{i}" for i in range(n)]
     farm_of = [farms[i % len(farms)] for i in range(n)]
-    asks = [wire.encode("get_task", worker=w, host="bench", wait_s=1.0) for w in ids]
     tokens = [session.liveliness().declare_token(f"evofarm/{farm_of[i]}/alive/{w}")  # registered, as workers are
               for i, w in enumerate(ids)]
+    ready = [deque() for _ in range(n)]  # tasks in hand, not yet evaluated
+    done: list[list[dict]] = [[] for _ in range(n)]  # evaluated, not yet reported
+    asked: list[dict[int, int]] = [{} for _ in range(n)]  # open queries that ask for tasks -> tasks still owed
+    working = [False] * n
+    cap = [1 + prefetch] * n  # what the server lets it hold (each `tasks` reply says)
+    mean_s = (sum(durations) / len(durations)) if durations else eval_ms / 1000
+    batch = [1] * n
+    serial = 0
+    held = 0  # tasks leased to these workers and not yet reported
 
-    def query(i: int, key: str, payload: bytes) -> None:
-        gen[i] += 1
-        g = gen[i]
+    def hold(i: int) -> int:
+        batch[i] = min(batch_size(mean_s) if prefetch else 1, max(1, cap[i] - prefetch))
+        return min(batch[i] + prefetch, cap[i])
+
+    def query(i: int, key: str, payload: bytes, wanted: int) -> None:
+        nonlocal serial
+        serial += 1
+        g = serial
+        if wanted:
+            asked[i][g] = wanted
         session.get(key, zenoh.handlers.Callback(
             lambda r: events.put((i, g, r.ok.payload.to_bytes() if r.ok is not None else b"")),
             lambda: events.put((i, g, None))), payload=payload, timeout=5.0, consolidation=zenoh.ConsolidationMode.NONE)
 
-    def report(i: int, task: dict) -> None:
-        nonlocal count
-        sent[i] = time.perf_counter()
-        count += 1
-        query(i, f"evofarm/{farm_of[i]}/result", wire.encode("report", worker=ids[i], host="bench", next=1, results=[
-            {"task_id": task["task_id"], "lease": task["lease"], "outcome": "result", "fitness": 1.0}]))
+    def step(i: int) -> None:
+        """What the worker does next, as `worker.client` does it: report a full batch (or what it
+        has when no more tasks are coming), evaluate what it holds, or ask when it has nothing."""
+        nonlocal count, busy, held
+        if working[i]:
+            return
+        owed = sum(asked[i].values())
+        if done[i] and (len(done[i]) >= batch[i] or not asked[i]):
+            want = max(0, hold(i) - len(ready[i]) - owed)
+            sent[i], count, held = time.perf_counter(), count + len(done[i]), held - len(done[i])
+            query(i, f"evofarm/{farm_of[i]}/result", wire.encode("report", worker=ids[i], host="bench", next=want,
+                  results=[{"task_id": t["task_id"], "lease": t["lease"], "outcome": "result", "fitness": 1.0}
+                           for t in done[i]]), want)
+            done[i] = []
+        if ready[i]:
+            task, now = ready[i].popleft(), time.perf_counter()
+            if durations or eval_ms > 0:
+                d = rng.choice(durations) if durations else rng.uniform(0.5, 1.5) * eval_ms / 1000
+                busy += min(d, max(0.0, stop_at - now))
+                working[i] = True
+                heapq.heappush(evaluating, (now + d, i, task))
+            else:
+                done[i].append(task)
+                step(i)
+        elif not done[i] and not asked[i]:
+            query(i, f"evofarm/{farm_of[i]}/task", wire.encode("get_task", worker=ids[i], host="bench", wait_s=1.0,
+                                                               count=hold(i)), hold(i))
 
     rng, evaluating = random.Random(os.getpid() if seed is None else seed), []  # (when done, worker, task): a heap
-    in_flight_s, most, last = 0.0, 0, time.perf_counter()
+    held_s, most, last = 0.0, 0, time.perf_counter()
     for i in range(n):
-        query(i, f"evofarm/{farm_of[i]}/task", asks[i])
+        step(i)
     while time.perf_counter() < stop_at:
         t = time.perf_counter()
-        in_flight_s += len(evaluating) * (t - last)
-        last, most = t, max(most, len(evaluating))
+        held_s += held * (t - last)
+        last, most = t, max(most, held)
         while evaluating and evaluating[0][0] <= time.perf_counter():
             _, i, task = heapq.heappop(evaluating)
-            report(i, task)
+            working[i] = False
+            done[i].append(task)
+            step(i)
         wait = 0.5 if not evaluating else max(0.0, evaluating[0][0] - time.perf_counter())
         try:
             i, g, data = take(events, wait)  # events.get(timeout=wait) can hang (see `take`)
         except queue.Empty:
             continue
-        if g != gen[i] or data == b"":
+        if data is None:  # the query ended (with or without its tasks)
+            if asked[i].pop(g, None) is not None:
+                step(i)
             continue
-        if data is None:  # the query ended without a task (a "none", or a report answered by its ack only)
-            query(i, f"evofarm/{farm_of[i]}/task", asks[i])
+        if data == b"" or g not in asked[i]:
             continue
         msg = wire.decode(data)
         if msg["type"] != "tasks":
             continue
-        now = time.perf_counter()
-        if sent[i]:  # dispatch latency: its report sent -> its next task received (however it came)
-            latencies.append(now - sent[i])
-        gen[i] += 1  # what else this query brings (its ack, its end) is stale: the worker has its task
-        if durations or eval_ms > 0:
-            d = rng.choice(durations) if durations else rng.uniform(0.5, 1.5) * eval_ms / 1000
-            busy += min(d, max(0.0, stop_at - now))
-            heapq.heappush(evaluating, (now + d, i, msg["tasks"][0]))
-        else:
-            report(i, msg["tasks"][0])
+        if sent[i]:  # dispatch latency: its report sent -> its next tasks received (however they came)
+            latencies.append(time.perf_counter() - sent[i])
+            sent[i] = 0.0
+        asked[i].pop(g)  # what else this query brings (its ack, its end) is stale: its tasks are here
+        cap[i] = msg.get("hold", cap[i])
+        ready[i].extend(msg["tasks"])
+        held += len(msg["tasks"])
+        step(i)
     session.close()
-    out.put((count, latencies, busy, in_flight_s, most))
+    out.put((count, latencies, busy, held_s, most))
 
 
 def cmd_capacity(args) -> None:

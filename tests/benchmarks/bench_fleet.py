@@ -10,11 +10,16 @@ drawn from a recorded darwin-e16 run's evaluations, so that the cores are not th
             utilisation (time evaluating / workers x wall time) and the dispatch latency (a
             report sent to the next task received: median, p99)
 
+The simulated workers hold tasks as `evofarm worker` does (a batch of about 100 ms of
+evaluation plus `--prefetch`, default 1, within the server's cap), so they evaluate while
+their next tasks come.
+
 A recorded evaluation's time is its frames times the frame cost of a full evaluation measured
 here first (a 640-frame darwin-e16 evaluation, standing), the time a worker of this machine
 would take.
 
 Run: .venv/bin/python -m tests.benchmarks.bench_fleet one-farm|study [--run RUN_DIR] [--seconds S]
+     .venv/bin/python -m tests.benchmarks.bench_fleet record --run RUN_DIR   (rewrites the recording)
 """
 
 from __future__ import annotations
@@ -34,7 +39,7 @@ from pathlib import Path
 from .bench_farm import EVOFARM, free_port, makespan, simulated_workers, stop_all
 
 HERE = Path(__file__).resolve().parent
-DEFAULT_RUN = HERE.parent / "data" / "run-v5"
+FRAMES = HERE / "darwin-e16-frames.json"  # the last 2,000 evaluations of a 6,000-evaluation darwin-e16 run
 GRID = 56
 
 
@@ -58,8 +63,8 @@ def frame_seconds() -> float:
     return (time.perf_counter() - t0) / exp.simulation.frames
 
 
-def recorded_durations(run_dir: Path, per_frame: float, last: int) -> list[float]:
-    """The run's last ``last`` evaluations' times: frames simulated (N of each slope) x ``per_frame``."""
+def recorded_frames(run_dir: Path, last: int) -> list[int]:
+    """The run's last ``last`` evaluations' frames simulated (N + 1 of each slope)."""
     from evofarm.server import journal
 
     results = [r for r in journal.read(run_dir / "journal.bin").records if r.get("k") == "result"]
@@ -68,7 +73,22 @@ def recorded_durations(run_dir: Path, per_frame: float, last: int) -> list[float
         d = r.get("d") or {}
         slopes = d.get("slopes") or [d]
         frames.append(sum(s.get("N", 0) + 1 for s in slopes))
+    return frames
+
+
+def recorded_durations(args, per_frame: float) -> list[float]:
+    """Evaluation times: the frames of ``--run``'s last evaluations (default: the shipped
+    recording, `FRAMES`) x ``per_frame``."""
+    frames = recorded_frames(Path(args.run), args.last) if args.run else json.loads(FRAMES.read_text())["frames"]
     return [f * per_frame for f in frames]
+
+
+def cmd_record(args) -> None:
+    """Writes `FRAMES` from a darwin-e16 run directory."""
+    frames = recorded_frames(Path(args.run), args.last)
+    FRAMES.write_text(json.dumps({"run": "darwin-e16 --seed 1 --max-evaluations 6000 --workers 2",
+                                  "last": len(frames), "frames": frames}) + "\n")
+    print(f"{FRAMES}: {len(frames)} evaluations, mean {statistics.mean(frames):.1f} frames")
 
 
 def start_server(tmp: Path, farm: str, port: int, router: bool) -> subprocess.Popen:
@@ -78,7 +98,8 @@ def start_server(tmp: Path, farm: str, port: int, router: bool) -> subprocess.Po
                             start_new_session=True)
 
 
-def drive(port: int, farms: list[str], workers: int, seconds: float, durations: list[float], processes: int) -> dict:
+def drive(port: int, farms: list[str], workers: int, seconds: float, durations: list[float], processes: int,
+          prefetch: int) -> dict:
     """Runs ``workers`` simulated workers in ``processes`` processes; their totals."""
     ctx = mp.get_context("spawn")
     out = ctx.Queue()
@@ -87,7 +108,7 @@ def drive(port: int, farms: list[str], workers: int, seconds: float, durations: 
     starts = [sum(per[:k]) for k in range(processes)]
     procs = [ctx.Process(target=simulated_workers,
                          args=(port, [farms[(s + i) % len(farms)] for i in range(len(farms))], n, seconds, 0.0, out,
-                               durations, 1000 + k))
+                               durations, 1000 + k, prefetch))
              for k, (n, s) in enumerate(zip(per, starts)) if n]
     for p in procs:
         p.start()
@@ -110,9 +131,9 @@ def generational_rate(durations: list[float], workers: int, generations: int = 2
 
 def cmd_one_farm(args) -> None:
     per_frame = args.frame_ms / 1000 if args.frame_ms else frame_seconds()
-    durations = recorded_durations(Path(args.run), per_frame, args.last)
+    durations = recorded_durations(args, per_frame)
     mean = statistics.mean(durations)
-    print(json.dumps({"run": str(args.run), "evaluations_drawn_from": len(durations), "frame_ms": round(per_frame * 1000, 4),
+    print(json.dumps({"run": str(args.run or FRAMES.name), "evaluations_drawn_from": len(durations), "frame_ms": round(per_frame * 1000, 4),
                       "eval_ms_mean": round(1000 * mean, 2), "eval_ms_median": round(1000 * statistics.median(durations), 2),
                       "eval_ms_max": round(1000 * max(durations), 2)}), flush=True)
     for workers in args.workers:
@@ -121,7 +142,7 @@ def cmd_one_farm(args) -> None:
         server = start_server(tmp, "fleet", port, router=True)
         try:
             time.sleep(2.0)
-            got = drive(port, ["fleet"], workers, args.seconds, durations, min(4, workers))
+            got = drive(port, ["fleet"], workers, args.seconds, durations, min(4, workers), args.prefetch)
         finally:
             stop_all([server], tmp)
         rate = got["results"] / args.seconds
@@ -137,7 +158,7 @@ def cmd_one_farm(args) -> None:
 
 def cmd_study(args) -> None:
     per_frame = args.frame_ms / 1000 if args.frame_ms else frame_seconds()
-    durations = recorded_durations(Path(args.run), per_frame, args.last)
+    durations = recorded_durations(args, per_frame)
     scale = args.eval_s / statistics.mean(durations)
     durations = [d * scale for d in durations]
     tmp = Path(tempfile.mkdtemp(prefix="bench-fleet-study-"))
@@ -150,7 +171,7 @@ def cmd_study(args) -> None:
         time.sleep(1.0)
         servers = [start_server(tmp, f, port, router=False) for f in farms]
         time.sleep(4.0)
-        got = drive(port, farms, args.workers, args.seconds, durations, args.processes)
+        got = drive(port, farms, args.workers, args.seconds, durations, args.processes, args.prefetch)
     finally:
         stop_all([*servers, router], tmp)
     print(json.dumps({"farms": args.farms, "simulated_workers": args.workers, "eval_s_mean": args.eval_s,
@@ -164,12 +185,17 @@ def cmd_study(args) -> None:
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="cmd", required=True)
+    rec = sub.add_parser("record")
+    rec.add_argument("--run", required=True, help="a darwin-e16 run directory")
+    rec.add_argument("--last", type=int, default=2000, help="its last N evaluations")
+    rec.set_defaults(func=cmd_record)
     for name, func in (("one-farm", cmd_one_farm), ("study", cmd_study)):
         p = sub.add_parser(name)
-        p.add_argument("--run", default=str(DEFAULT_RUN), help="a darwin-e16 run directory whose evaluations are drawn")
+        p.add_argument("--run", help=f"a darwin-e16 run directory whose evaluations are drawn (default: {FRAMES.name})")
         p.add_argument("--last", type=int, default=2000, help="its last N evaluations")
         p.add_argument("--frame-ms", type=float, help="a frame's cost (default: measured here first)")
         p.add_argument("--seconds", type=float, default=20.0)
+        p.add_argument("--prefetch", type=int, default=1, help="tasks a worker holds beyond its batch (the worker's own default)")
         p.set_defaults(func=func)
     sub.choices["one-farm"].add_argument("--workers", type=int, nargs="+", default=[2, 8, 16, 32, 64])
     sub.choices["study"].add_argument("--farms", type=int, default=20)
