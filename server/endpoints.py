@@ -87,6 +87,10 @@ class Endpoints:
                 if outcome.status == "forged":
                     wanted = 0  # who forges one result gets no work
         if wanted:
+            # Workers waiting with nothing in hand come first: the reporter asks for its next
+            # tasks while it still has one to evaluate, and with more workers than the grid has
+            # individuals in flight, its prefetch would leave them idle.
+            self._serve_waiting(now)
             answer = self._hand_out(worker, host, wanted, now)
             if isinstance(answer, list):
                 # First reply, at once: the worker starts its next evaluations while the fsync runs.
@@ -123,11 +127,12 @@ class Endpoints:
         if not (sched.finished or (sched.strategy.pending and not sched.paused) or deadlines):
             return
         still = []
+        shared = len(self.waiting) > 1  # one task each while several wait: a batch to one would idle the others
         for i, (deadline, query, msg) in enumerate(self.waiting):
             if sched.finished:
                 answer = "done"
             elif sched.strategy.pending and not sched.paused:
-                answer = self._hand_out(msg["worker"], msg["host"], msg.get("count", 1), now)
+                answer = self._hand_out(msg["worker"], msg["host"], 1 if shared else msg.get("count", 1), now)
             elif not deadlines:  # nothing more to hand out: the rest wait as they were
                 still.extend(self.waiting[i:])
                 break

@@ -264,7 +264,10 @@ class Scheduler:
         when, cap = self._cap
         if now - when >= 1.0 or now < when:
             live = sum(1 for w in self.workers.values() if w.state not in ("lost", "gone") and w.id in self.registered)
-            cap = max(2, len(self.strategy.cells()) // (3 * max(1, live)))
+            cells = len(self.strategy.cells())
+            # 2 while every worker's two fit in half the grid (at most about that many are in
+            # flight at once); with more workers, one each: a prefetched task would idle another.
+            cap = max(2 if 4 * live <= cells else 1, cells // (3 * max(1, live)))
             self._cap = (now, cap)
         return cap
 
