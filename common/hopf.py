@@ -50,13 +50,6 @@ class HopfParameters:
 NAMES = ("mu", "omega_stance", "omega_swing", "b", "alpha", "beta")
 
 
-def _logistic_weight(z: float) -> float:
-    """1 / (exp(z) + 1), without overflow for large z."""
-    if z > 700.0:
-        return 0.0
-    return 1.0 / (math.exp(z) + 1.0)
-
-
 class HopfCPG:
     """The four oscillators; `advance` integrates them, `x` holds the outputs."""
 
@@ -70,9 +63,10 @@ class HopfCPG:
     def advance(self, steps: int) -> list[float]:
         """Integrates ``steps`` Euler steps; returns the outputs x (the list it keeps).
 
-        The same arithmetic as the equations above in their order, with the loop over the four
-        oscillators unrolled to locals: this runs 20 times a frame and is half an evaluation."""
-        p, dt, lw = self.p, self.dt, _logistic_weight
+        The same arithmetic as the equations above in their order, unrolled over the four
+        oscillators to locals: this runs 20 times a frame and was half an evaluation. A logistic
+        weight 1 / (exp(z) + 1) is 0 for z > 700, where exp would overflow."""
+        p, dt, exp = self.p, self.dt, math.exp
         mu, alpha, beta, b, ws, wf = p.mu, p.alpha, p.beta, p.b, p.omega_stance, p.omega_swing
         k0, k1, k2, k3 = self.k
         x, y = self.x, self.y
@@ -81,10 +75,14 @@ class HopfCPG:
         for _ in range(steps):
             g0, g1 = mu - (x0 * x0 + y0 * y0), mu - (x1 * x1 + y1 * y1)
             g2, g3 = mu - (x2 * x2 + y2 * y2), mu - (x3 * x3 + y3 * y3)
-            w0 = ws * lw(-b * y0) + wf * lw(b * y0)
-            w1 = ws * lw(-b * y1) + wf * lw(b * y1)
-            w2 = ws * lw(-b * y2) + wf * lw(b * y2)
-            w3 = ws * lw(-b * y3) + wf * lw(b * y3)
+            z0 = b * y0
+            z1 = b * y1
+            z2 = b * y2
+            z3 = b * y3
+            w0 = ws * (0.0 if -z0 > 700.0 else 1.0 / (exp(-z0) + 1.0)) + wf * (0.0 if z0 > 700.0 else 1.0 / (exp(z0) + 1.0))
+            w1 = ws * (0.0 if -z1 > 700.0 else 1.0 / (exp(-z1) + 1.0)) + wf * (0.0 if z1 > 700.0 else 1.0 / (exp(z1) + 1.0))
+            w2 = ws * (0.0 if -z2 > 700.0 else 1.0 / (exp(-z2) + 1.0)) + wf * (0.0 if z2 > 700.0 else 1.0 / (exp(z2) + 1.0))
+            w3 = ws * (0.0 if -z3 > 700.0 else 1.0 / (exp(-z3) + 1.0)) + wf * (0.0 if z3 > 700.0 else 1.0 / (exp(z3) + 1.0))
             c0 = 0.0 + k0[0] * y0 + k0[1] * y1 + k0[2] * y2 + k0[3] * y3
             c1 = 0.0 + k1[0] * y0 + k1[1] * y1 + k1[2] * y2 + k1[3] * y3
             c2 = 0.0 + k2[0] * y0 + k2[1] * y1 + k2[2] * y2 + k2[3] * y3

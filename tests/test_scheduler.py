@@ -204,7 +204,7 @@ def test_every_status_fits_the_schema_dashboards_check():
     assert s.status(2.0, "f", "e")["finished"]
 
 
-def test_a_worker_may_hold_its_share_of_a_third_of_the_grid_and_at_least_two():
+def test_a_worker_may_hold_its_share_of_a_third_of_the_grid_and_two_while_the_workers_fit_half_of_it():
     t = GenomeTemplate(np.full(4, -1.0), np.full(4, 1.0), np.ones(4, bool), "t")
     s = Scheduler(GridTournament(t, ConservativeGaussMutator(), 7, 8, np.random.default_rng(0)), StopCondition(),
                   started=0.0)
@@ -225,6 +225,13 @@ def test_a_worker_may_hold_its_share_of_a_third_of_the_grid_and_at_least_two():
     for w in "bcdefghi":
         s.worker_gone(w, 2.0)
     assert s.hold_cap(3.0) == 18  # only "j" is left: 56 // 3
+    for k in range(13):  # with "j", 14 workers: two each fit in half the grid's cells...
+        s.register(f"w{k}", 3.5)
+        s.seen(f"w{k}", "h", 3.5)
+    assert s.hold_cap(4.5) == 2
+    s.register("w13", 4.6)  # ... 15 workers' do not: a prefetched task would idle another worker
+    s.seen("w13", "h", 4.6)
+    assert s.hold_cap(5.6) == 1 and s.allowance("w13", 5.6) == 1
 
 
 def test_a_worker_holding_a_batch_is_evaluating_its_oldest_task_until_it_has_none():
