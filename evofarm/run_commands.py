@@ -45,7 +45,7 @@ def add_parsers(sub) -> None:
     p.add_argument("--out", type=Path, metavar="FILE", help="write there instead of standard output")
     p.set_defaults(func=cmd_export)
 
-    p = sub.add_parser("plot", help="fitness curves, the best's path and traces as PNG")
+    p = sub.add_parser("plot", help="fitness curves, the best's path, traces and gait as PNG")
     p.add_argument("run_dir", type=Path, metavar="RUN_DIR")
     p.add_argument("--out", type=Path, metavar="DIR", help="where to write the PNGs (default RUN_DIR/plots)")
     p.set_defaults(func=cmd_plot)
@@ -208,8 +208,8 @@ def cmd_plot(args: argparse.Namespace, out: TextIO) -> int:
     unit = run.strategy.unit
     ax.set_xlabel(unit)
     ax.set_ylabel("fitness")
-    per = exp.evolution.rows * exp.evolution.cols
-    ax.set_title(f"{args.run_dir.name}: fitness (one point per {per} {unit})")
+    every = f" (one point every {rows[1].steps - rows[0].steps} {unit})" if len(rows) > 1 else ""
+    ax.set_title(f"{args.run_dir.name}: fitness{every}")
     ax.legend()
     ax.grid(alpha=0.3)
     written.append(_save(fig, outdir / "fitness.png", plt))
@@ -246,6 +246,19 @@ def cmd_plot(args: argparse.Namespace, out: TextIO) -> int:
         a.legend(fontsize=7)
     axes[0].set_title(f"individual {record['id']}: servos, accelerometer, gyroscope")
     written.append(_save(fig, outdir / "best_traces.png", plt))
+
+    # The gait's phases: each driven servo over the evaluation's last three seconds, one row each.
+    names = [n for n in exp.controller.outputs if n != "cpg"]
+    last = time_s >= time_s[-1] - 3.0
+    fig, axes = plt.subplots(len(names), 1, figsize=(9, 0.9 * len(names) + 1.2), sharex=True, squeeze=False)
+    for ax, name in zip(axes[:, 0], names):
+        ax.plot(time_s[last], tr.column(name)[last], lw=1.0)
+        ax.set_ylabel(name, rotation=0, ha="right", va="center", fontsize=8)
+        ax.tick_params(labelsize=7)
+        ax.grid(alpha=0.3)
+    axes[-1, 0].set_xlabel("time (s)")
+    axes[0, 0].set_title(f"individual {record['id']}: servo angles (deg), the last 3 s")
+    written.append(_save(fig, outdir / "best_gait.png", plt))
     for path in written:
         out.write(f"wrote {path}\n")
     return ExitStatus.SUCCESS

@@ -494,7 +494,10 @@ def simulated_workers(port: int, farms: str | list[str], n: int, seconds: float,
     tasks as `worker.client` does: a batch of about 100 ms of evaluation plus ``prefetch``,
     within the server's cap (``hold``), so it evaluates while the next ones come. Puts
     (results, dispatch latencies, seconds spent evaluating, seconds of tasks held, most held
-    at once) on ``out``."""
+    at once, reports asking for tasks, those the farm had none for) on ``out``. A dispatch
+    latency is a report asking for tasks sent -> its tasks received; a report the farm has
+    none for (its grid has nothing more to hand out) is counted apart: its worker waits for
+    work, not for the dispatch."""
     import heapq
     import queue
     import random
@@ -509,8 +512,9 @@ def simulated_workers(port: int, farms: str | list[str], n: int, seconds: float,
     farms = [farms] if isinstance(farms, str) else farms
     session = _probe(port)
     events: queue.SimpleQueue = queue.SimpleQueue()  # (worker, query number, reply bytes or None: it ended)
-    sent = [0.0] * n  # when its last report went (0: its next tasks are counted already)
+    sent: dict[int, float] = {}  # open reports that ask for tasks -> when they went
     latencies: list[float] = []
+    asking = unanswered = 0
     count, busy, stop_at = 0, 0.0, time.perf_counter() + seconds
     ids = [f"cap-{os.getpid()}-{i}" for i in range(n)]
     farm_of = [farms[i % len(farms)] for i in range(n)]
@@ -530,7 +534,7 @@ def simulated_workers(port: int, farms: str | list[str], n: int, seconds: float,
         batch[i] = min(batch_size(mean_s) if prefetch else 1, max(1, cap[i] - prefetch))
         return min(batch[i] + prefetch, cap[i])
 
-    def query(i: int, key: str, payload: bytes, wanted: int) -> None:
+    def query(i: int, key: str, payload: bytes, wanted: int) -> int:
         nonlocal serial
         serial += 1
         g = serial
@@ -539,20 +543,23 @@ def simulated_workers(port: int, farms: str | list[str], n: int, seconds: float,
         session.get(key, zenoh.handlers.Callback(
             lambda r: events.put((i, g, r.ok.payload.to_bytes() if r.ok is not None else b"")),
             lambda: events.put((i, g, None))), payload=payload, timeout=5.0, consolidation=zenoh.ConsolidationMode.NONE)
+        return g
 
     def step(i: int) -> None:
         """What the worker does next, as `worker.client` does it: report a full batch (or what it
         has when no more tasks are coming), evaluate what it holds, or ask when it has nothing."""
-        nonlocal count, busy, held
+        nonlocal count, busy, held, asking
         if working[i]:
             return
         owed = sum(asked[i].values())
         if done[i] and (len(done[i]) >= batch[i] or not asked[i]):
             want = max(0, hold(i) - len(ready[i]) - owed)
-            sent[i], count, held = time.perf_counter(), count + len(done[i]), held - len(done[i])
-            query(i, f"evofarm/{farm_of[i]}/result", wire.encode("report", worker=ids[i], host="bench", next=want,
-                  results=[{"task_id": t["task_id"], "lease": t["lease"], "outcome": "result", "fitness": 1.0}
-                           for t in done[i]]), want)
+            count, held = count + len(done[i]), held - len(done[i])
+            g = query(i, f"evofarm/{farm_of[i]}/result", wire.encode("report", worker=ids[i], host="bench", next=want,
+                      results=[{"task_id": t["task_id"], "lease": t["lease"], "outcome": "result", "fitness": 1.0}
+                               for t in done[i]]), want)
+            if want:
+                sent[g], asking = time.perf_counter(), asking + 1
             done[i] = []
         if ready[i]:
             task, now = ready[i].popleft(), time.perf_counter()
@@ -588,6 +595,7 @@ def simulated_workers(port: int, farms: str | list[str], n: int, seconds: float,
             continue
         if data is None:  # the query ended (with or without its tasks)
             if asked[i].pop(g, None) is not None:
+                unanswered += sent.pop(g, None) is not None  # a report the farm had no task for
                 step(i)
             continue
         if data == b"" or g not in asked[i]:
@@ -595,16 +603,15 @@ def simulated_workers(port: int, farms: str | list[str], n: int, seconds: float,
         msg = wire.decode(data)
         if msg["type"] != "tasks":
             continue
-        if sent[i]:  # dispatch latency: its report sent -> its next tasks received (however they came)
-            latencies.append(time.perf_counter() - sent[i])
-            sent[i] = 0.0
+        if g in sent:
+            latencies.append(time.perf_counter() - sent.pop(g))
         asked[i].pop(g)  # what else this query brings (its ack, its end) is stale: its tasks are here
         cap[i] = msg.get("hold", cap[i])
         ready[i].extend(msg["tasks"])
         held += len(msg["tasks"])
         step(i)
     session.close()
-    out.put((count, latencies, busy, held_s, most))
+    out.put((count, latencies, busy, held_s, most, asking, unanswered))
 
 
 def cmd_capacity(args) -> None:

@@ -7,8 +7,9 @@ drawn from a recorded darwin-e16 run's evaluations, so that the cores are not th
             for its slowest); and the grid's own limit: the individuals in flight at once
   study     20 farms on one router served by 500 simulated workers evaluating about 1 s each
             (the same times scaled to a mean of 1 s; 25 workers per farm): the workers'
-            utilisation (time evaluating / workers x wall time) and the dispatch latency (a
-            report sent to the next task received: median, p99)
+            utilisation (time evaluating / workers x wall time), the dispatch latency (a
+            report asking for tasks sent -> its tasks received: median, p99) and the share of
+            reports the farm had no task for (its grid had nothing more out to give)
 
 The simulated workers hold tasks as `evofarm worker` does (a batch of about 100 ms of
 evaluation plus `--prefetch`, default 1, within the server's cap), so they evaluate while
@@ -119,7 +120,8 @@ def drive(port: int, farms: list[str], workers: int, seconds: float, durations: 
     return {"results": sum(g[0] for g in got), "busy_s": sum(g[2] for g in got),
             "in_flight_s": sum(g[3] for g in got), "most_in_flight": sum(g[4] for g in got),
             "latency_median_ms": 1000 * statistics.median(lat) if lat else None,
-            "latency_p99_ms": 1000 * lat[int(0.99 * (len(lat) - 1))] if lat else None}
+            "latency_p99_ms": 1000 * lat[int(0.99 * (len(lat) - 1))] if lat else None,
+            "reports_without_task": sum(g[6] for g in got) / max(1, sum(g[5] for g in got))}
 
 
 def generational_rate(durations: list[float], workers: int, generations: int = 200) -> float:
@@ -179,7 +181,8 @@ def cmd_study(args) -> None:
                       "ideal_per_s": round(args.workers / args.eval_s, 1),
                       "utilisation": round(got["busy_s"] / (args.workers * args.seconds), 3),
                       "dispatch_latency_median_ms": round(got["latency_median_ms"], 2),
-                      "dispatch_latency_p99_ms": round(got["latency_p99_ms"], 2)}))
+                      "dispatch_latency_p99_ms": round(got["latency_p99_ms"], 2),
+                      "reports_without_task": round(got["reports_without_task"], 3)}))
 
 
 def main(argv=None) -> None:
