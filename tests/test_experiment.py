@@ -35,11 +35,11 @@ TABLE_4_1 = {  # E: (I, H, O, arms, cpg, h_min, cod, sloped, fitness)
 }
 
 
-RHYTHM = ["rhythm-radial-1dof", "rhythm-radial-2dof", "rhythm-bilateral-2dof", "rhythm-1dof-no-move", "rhythm-1dof-pareto"]
+RHYTHM = ["rhythm-radial-1dof", "rhythm-radial-1dof-random", "rhythm-radial-2dof", "rhythm-bilateral-2dof", "rhythm-1dof-no-move", "rhythm-1dof-pareto"]
 SPDOG = ["spdog-trot", "spdog-trot-es", "spdog-trot-es-small", "spdog-trot-es-slippery"]
 
 
-def test_all_30_presets_are_listed():
+def test_all_31_presets_are_listed():
     names = preset_names()
     assert sorted(names) == sorted([f"darwin-e{i}" for i in range(1, 18)] + [
         "darwin-e16-f5", "darwin-e16-random", "darwin-walk", "darwin-walk-evolved", *RHYTHM, *SPDOG])
@@ -167,7 +167,7 @@ def test_cli_lists_presets_with_table_columns():
     done = _cli("presets")
     assert done.returncode == 0, done.stderr
     lines = done.stdout.strip().splitlines()
-    assert len(lines) == 30
+    assert len(lines) == 31
     e16 = next(line for line in lines if line.startswith("darwin-e16 "))
     for part in ("16/5/10", "straight", "CPG no", "27cm", "0.05m/s", "flat", "F4"):
         assert part in e16
