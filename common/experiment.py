@@ -241,8 +241,11 @@ class EvolutionSection:
     selection: str = spec("plus", choice("plus", "comma"), "es: the next parents from parents and offspring, or offspring only")
     tau: float = spec(1.0, number(0.0, 10.0), "es: step sizes change by exp(tau N(0, 1)) per generation")
     initial_sigma: float = spec(1.0, number(0.0, 1e6, lo_open=True), "es: every parameter's first step size")
-    init: str = spec("random", choice("random", "start"),
-                     "es: first parents uniform in the ranges, or all at the controller's start genome")
+    init: str = spec("random", choice("random", "start", "around"),
+                     "grid-tournament, es: the first population uniform in the ranges, all at the controller's "
+                     "start genome, or around it (spread)")
+    spread: float = spec(0.1, number(0.0, 10.0, lo_open=True),
+                         "with init = around: each locus' Gaussian sigma, a fraction of its range")
 
 
 @dataclass(frozen=True)

@@ -130,6 +130,15 @@ class GenomeTemplate:
         values = np.where(self.mutable, draw, values)
         return self.make(values)
 
+    def around(self, rng: np.random.Generator, spread: float) -> Genome:
+        """Returns the start genome with each mutable locus moved by a Gaussian of ``spread``
+        times its range, clipped to the range (a first population drawn around a fitted or
+        hand-set genome, `evolution.init = "around"`)."""
+        if self.start is None:
+            raise ValueError("this controller has no start genome")
+        moved = self.start + spread * (self.hi - self.lo) * rng.standard_normal(len(self))
+        return self.make(np.where(self.mutable, np.clip(moved, self.lo, self.hi), self.start))
+
     def make(self, values: np.ndarray) -> Genome:
         return Genome(np.asarray(values, dtype=np.float64).copy(), self.lo, self.hi, self.mutable, self.layout)
 

@@ -69,6 +69,7 @@ def new_run(exp: Experiment, run_dir: Path | None = None, farm: str | None = Non
     if max_tournaments is not None:
         stop = replace(stop, tournaments=max_tournaments)
     exp = replace(exp, evolution=replace(exp.evolution, seed=seed), stop=stop, source=exp.source)
+    strategy = fresh_strategy(exp)  # before anything is written: its settings may be refused
     store = RunStore(run_dir)
     store.create(exp)
     from .journal import Journal
@@ -76,7 +77,7 @@ def new_run(exp: Experiment, run_dir: Path | None = None, farm: str | None = Non
     journal = Journal(store.journal_path)
     journal.append(records.RunStart(0, 0.0, versions.EVALUATION, farm, seed).record())
     journal.sync()
-    return Run(exp, farm, store, _scheduler(exp, fresh_strategy(exp), now), journal,
+    return Run(exp, farm, store, _scheduler(exp, strategy, now), journal,
                [f"new run of {exp.source or 'an experiment'} with seed {seed}"])
 
 
@@ -106,7 +107,14 @@ def fresh_strategy(exp: Experiment):
     e = exp.evolution
     cls = strategy_class(e.strategy)
     options = {name: getattr(e, name) for name in getattr(cls, "options", ())}
-    return cls(exp.template(), mutator_of(exp), e.rows, e.cols, np.random.default_rng(e.seed), **options)
+    if e.init != "random" and "init" not in options:
+        raise ConfigError("evolution.init", e.init, f"random (strategy {e.strategy} draws its own individuals)",
+                          exp.source)
+    template = exp.template()
+    if e.init != "random" and template.start is None:
+        raise ConfigError("evolution.init", e.init, f"random (controller {exp.controller.kind} has no start genome)",
+                          exp.source)
+    return cls(template, mutator_of(exp), e.rows, e.cols, np.random.default_rng(e.seed), **options)
 
 
 def check_new_run_dir(run_dir: Path | None) -> None:

@@ -14,6 +14,8 @@ from evofarm.common.errors import ConfigError
 from evofarm.common.experiment import load_experiment, preset_names
 from evofarm.robots import catalog
 
+from .farm_helpers import free_port
+
 TABLE_4_1 = {  # E: (I, H, O, arms, cpg, h_min, cod, sloped, fitness)
     1: (16, 5, 10, "bent", False, 0.17, 0.0, False, "F1"),
     2: (16, 0, 10, "bent", False, 0.17, 0.0, False, "F2"),
@@ -274,3 +276,14 @@ def test_network_timings_are_not_part_of_the_experiments_identity(robots):
     assert slower.hash == exp.hash and slower.layout == exp.layout
     other = replace(exp, fitness=replace(exp.fitness, h_min=0.2))
     assert other.hash != exp.hash
+
+
+@pytest.mark.parametrize("body, needle", [
+    ('preset = "darwin-e16"\n[evolution]\ninit = "around"\n', "controller ctrnn has no start genome"),
+    ('preset = "rhythm-radial-1dof"\n[evolution]\ninit = "start"\n', "strategy afpo draws its own"),
+])
+def test_a_first_population_the_run_cannot_have_is_refused_before_its_directory_is_made(tmp_path, body, needle):
+    done = _cli("server", write(tmp_path, body), "--run-dir", str(tmp_path / "run"), "--listen",
+                f"tcp/127.0.0.1:{free_port()}")
+    assert done.returncode == 2 and "evolution.init" in done.stderr and needle in done.stderr
+    assert done.stderr.count("\n") == 1 and not (tmp_path / "run").exists()

@@ -295,3 +295,25 @@ def test_deferred_offspring_are_made_when_the_block_ends_or_when_asked_for():
             s.tell(ind.id, 10.0)
         assert s.ask() is not None  # someone is pending: its genome is made before it goes out
         assert all(np.isfinite(c.genome.values).all() for c in s.grid.cells)
+
+
+def test_a_first_population_drawn_around_a_start_genome():
+    """evolution.init = "around" (seed 000's GA starts from a sine fit): each mutable locus a
+    Gaussian of spread x its range about the start, clipped; immutable loci at the start's."""
+    mutable = np.ones(N_LOCI, bool)
+    mutable[0] = False
+    start = np.zeros(N_LOCI)
+    start[0], start[-1] = 0.3, 0.95
+    t = GenomeTemplate(np.full(N_LOCI, -1.0), np.full(N_LOCI, 1.0), mutable, "t", start=start)
+    s = GridTournament(t, ConservativeGaussMutator(), 7, 8, np.random.default_rng(3), init="around", spread=0.05)
+    values = np.array([c.genome.values for c in s.cells()])
+    assert np.all(values[:, 0] == 0.3), "immutable: the start's"
+    assert 0.09 < np.std(values[:, 1:-1]) < 0.11 and abs(np.mean(values[:, 1:-1])) < 0.01  # 0.05 x the range of 2
+    assert np.any(values[:, -1] == 1.0) and np.all(values[:, -1] <= 1.0), "clipped to the range"
+    again = GridTournament(t, ConservativeGaussMutator(), 7, 8, np.random.default_rng(3), init="around", spread=0.05)
+    assert np.array_equal(values, [c.genome.values for c in again.cells()]), "seeded: the same population"
+    at = GridTournament(t, ConservativeGaussMutator(), 7, 8, np.random.default_rng(3), init="start")
+    assert all(np.array_equal(c.genome.values, t.start) for c in at.cells())
+    with pytest.raises(ValueError, match="start genome"):
+        GridTournament(GenomeTemplate(t.lo, t.hi, t.mutable, "t"), ConservativeGaussMutator(), 7, 8,
+                       np.random.default_rng(0), init="around")

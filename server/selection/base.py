@@ -144,10 +144,19 @@ class CellPopulation:
     layout: ClassVar[str] = "grid"
     options: ClassVar[tuple[str, ...]] = ()  # [evolution] settings the constructor takes as keywords
 
-    def __init__(self, template: GenomeTemplate, mutator: Mutator, rows: int, cols: int, rng: np.random.Generator):
+    def __init__(self, template: GenomeTemplate, mutator: Mutator, rows: int, cols: int, rng: np.random.Generator,
+                 init: str = "random", spread: float = 0.1, seeded: int | None = None):
+        """``init``: the first population uniform in the ranges ("random"), every one at the
+        controller's start genome ("start"), or drawn around it ("around", a Gaussian of
+        ``spread`` times each range); the first ``seeded`` individuals (default: all) so."""
         self.template, self.mutator, self.rng = template, mutator, rng
         self.rows, self.cols = rows, cols
         self._cells = [Individual(i, template.random(rng)) for i in range(rows * cols)]
+        if init != "random":
+            if template.start is None:
+                raise ValueError(f"evolution.init = {init!r} needs a controller with a start genome")
+            for ind in self._cells[:seeded]:
+                ind.genome = template.make(template.start) if init == "start" else template.around(rng, spread)
         self.next_id = rows * cols
         self.steps = 0
         self.evaluations = 0

@@ -11,8 +11,8 @@ parents and offspring (plus) or of the offspring alone (comma) are the next pare
 
 The first offspring are drawn from the first parents at once (drawing them needs no fitness),
 so the first generation evaluates mu + lambda and every later one lambda: mu + g lambda in all,
-handed out one at a time. The parents start uniform in the ranges, or all at the controller's
-start genome (``evolution.init = "start"``: the seed's Table 1), each step size at
+handed out one at a time. The parents start uniform in the ranges, all at the controller's
+start genome (``evolution.init = "start"``: the seed's Table 1) or around it ("around"), each step size at
 ``evolution.initial_sigma``. The population is shown as a list, parents first, with each one's
 mean step size.
 """
@@ -33,19 +33,14 @@ class EvolutionStrategy(CellPopulation):
     unit = "generations"
     step_kind = "generation"
     layout = "list"
-    options = ("offspring", "mix", "selection", "tau", "initial_sigma", "init")
+    options = ("offspring", "mix", "selection", "tau", "initial_sigma", "init", "spread")
 
     def __init__(self, template: GenomeTemplate, mutator: Mutator, rows: int, cols: int, rng: np.random.Generator,
                  offspring: int = 100, mix: int = 2, selection: str = "plus", tau: float = 1.0,
-                 initial_sigma: float = 1.0, init: str = "random"):
+                 initial_sigma: float = 1.0, init: str = "random", spread: float = 0.1):
         self.mu, self.lam, self.rho = rows * cols, offspring, min(mix, rows * cols)
         self.selection, self.tau = selection, tau
-        super().__init__(template, mutator, self.mu + self.lam, 1, rng)
-        if init == "start":
-            if getattr(template, "start", None) is None:
-                raise ValueError("evolution.init = 'start' needs a controller with a start genome")
-            for ind in self._cells[: self.mu]:
-                ind.genome = template.make(template.start)
+        super().__init__(template, mutator, self.mu + self.lam, 1, rng, init, spread, seeded=self.mu)
         n = len(template)
         self._sigma = {ind.id: np.full(n, float(initial_sigma)) for ind in self._cells[: self.mu]}
         children = self._offspring(self._cells[: self.mu])

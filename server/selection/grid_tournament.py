@@ -23,7 +23,8 @@ class GridTournament(CellPopulation):
     """The grid population under local tournament selection.
 
     Args:
-        template: the genome layout; initial genomes are uniform in its ranges.
+        template: the genome layout; initial genomes are uniform in its ranges (or, with
+            ``init``, at or around its start genome: `CellPopulation`).
         mutator: makes an offspring genome from a winner's genome.
         rows, cols: grid size (7 x 8 in the seed).
         rng: the only source of randomness.
@@ -32,8 +33,11 @@ class GridTournament(CellPopulation):
     unit = "tournaments"
     step_kind = "tournament"
 
-    def __init__(self, template: GenomeTemplate, mutator: Mutator, rows: int, cols: int, rng: np.random.Generator):
-        super().__init__(template, mutator, rows, cols, rng)
+    options = ("init", "spread")
+
+    def __init__(self, template: GenomeTemplate, mutator: Mutator, rows: int, cols: int, rng: np.random.Generator,
+                 init: str = "random", spread: float = 0.1):
+        super().__init__(template, mutator, rows, cols, rng, init, spread)
         self.grid = Grid(rows, cols, self._cells)
 
     @property
