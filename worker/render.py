@@ -22,9 +22,19 @@ SIZE = (320, 240)
 FPS = 10
 
 
-def _camera(target, size):
-    view = p.computeViewMatrixFromYawPitchRoll([target[0], target[1], 0.2], 0.9, 50, -25, 0, 2)
-    proj = p.computeProjectionMatrixFOV(50, size[0] / size[1], 0.02, 20)
+def _frame(world) -> tuple[float, float]:
+    """The camera's distance and height for this robot: 0.9 m and 0.2 m (the DARwIn-OP's), or
+    more for a bigger robot, from its bounding box at the start (a spDog, the 1 m quadrupeds)."""
+    boxes = [p.getAABB(world.robot, link, physicsClientId=world.cid)
+             for link in range(-1, p.getNumJoints(world.robot, physicsClientId=world.cid))]
+    lo, hi = np.min([b[0] for b in boxes], axis=0), np.max([b[1] for b in boxes], axis=0)
+    span = float(np.max(hi - lo))
+    return max(0.9, 1.6 * span), max(0.2, 0.5 * float(hi[2]))
+
+
+def _camera(target, size, distance=0.9, height=0.2):
+    view = p.computeViewMatrixFromYawPitchRoll([target[0], target[1], height], distance, 50, -25, 0, 2)
+    proj = p.computeProjectionMatrixFOV(50, size[0] / size[1], 0.02, 20 * distance)
     return view, proj
 
 
@@ -50,10 +60,14 @@ def render_gif(evaluator: Evaluator, values: np.ndarray, out: Path, size=SIZE, f
     every = max(1, round(1.0 / (fps * frame_s)))
     shots = []
 
+    framing: list[tuple[float, float]] = []
+
     def progress(i: int) -> None:
         if i % every == 0:
+            if not framing:
+                framing.append(_frame(world))
             com, _ = p.getBasePositionAndOrientation(world.robot, physicsClientId=world.cid)
-            view, proj = _camera(com, size)
+            view, proj = _camera(com, size, *framing[0])
             img = p.getCameraImage(size[0], size[1], view, proj, shadow=0, renderer=p.ER_TINY_RENDERER,
                                    physicsClientId=world.cid)
             rgb = np.reshape(np.asarray(img[2], dtype=np.uint8), (size[1], size[0], 4))[:, :, :3]
