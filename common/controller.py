@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any, Callable, Protocol, Sequence
 
 import numpy as np
 
-from . import hopf_controller, metronome, plugins, sines_controller, walking_engine
+from . import hopf_controller, keyframes, metronome, plugins, sines_controller, walking_engine
 from .errors import ConfigError
 from .genome import GenomeTemplate, plain
 from .robot_info import CPG, RobotInfo
@@ -315,7 +315,8 @@ class WalkingEngineKind:
 WALKING_ENGINE = "walking-engine"
 CONTROLLERS: dict[str, ControllerKind] = {"ctrnn": CTRNNKind(), WALKING_ENGINE: WalkingEngineKind(),
                                           metronome.KIND: metronome.MetronomeKind(), hopf_controller.KIND: hopf_controller.HopfKind(),
-                                          sines_controller.KIND: sines_controller.SinesKind()}
+                                          sines_controller.KIND: sines_controller.SinesKind(),
+                                          keyframes.KIND: keyframes.KeyframesKind()}
 
 
 def controller_kind(name: str) -> ControllerKind:

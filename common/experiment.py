@@ -301,6 +301,16 @@ class SinesSection:
 
 
 @dataclass(frozen=True)
+class KeyframesSection:
+    times: tuple[float, ...] = spec((), optional_numbers(0.0, 1e6),
+                                    "the keyframes' times (s, increasing from 0; evofarm record-keyframes writes them)")
+    angles: tuple[float, ...] = spec((), optional_numbers(-10.0, 10.0),
+                                     "servo targets (rad), a row per time in controller.outputs order, flattened")
+    loop_s: float = spec(0.0, number(0.0, 1e6), "repeat the motion with this period (s); 0 = play once, hold the last")
+    speed: float = spec(1.0, number(0.0, 100.0, lo_open=True), "playback speed factor")
+
+
+@dataclass(frozen=True)
 class MetronomeSection:
     schedule: str = spec("training", choice("training", "slow", "silence"),
                          "the stimulus (seed 003): training (2, 1.33, 1.66 Hz), slow (1, 1.25, 2.5 Hz), "
@@ -329,6 +339,7 @@ SECTIONS: dict[str, type] = {
     "metronome": MetronomeSection,
     "hopf": HopfSection,
     "sines": SinesSection,
+    "keyframes": KeyframesSection,
     "fitness": FitnessSection,
     "evolution": EvolutionSection,
     "simulation": SimulationSection,
@@ -360,6 +371,7 @@ class Experiment:
     metronome: MetronomeSection = MetronomeSection()
     hopf: Any = HopfSection()
     sines: SinesSection = SinesSection()
+    keyframes: KeyframesSection = KeyframesSection()
     source: str = field(default="", compare=False)
 
     @property

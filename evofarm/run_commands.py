@@ -1,12 +1,13 @@
-"""Provides the commands that read a run directory: `evofarm replay`, `export` and `plot`."""
+"""Provides the commands that read a run directory or a recording: `evofarm replay`, `export`,
+`plot`, `fit-sines` and `record-keyframes`."""
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 from pathlib import Path
 from typing import Any, TextIO
-
 
 from evofarm.common.errors import ConfigError
 from evofarm.exit_codes import ExitStatus
@@ -35,6 +36,15 @@ def add_parsers(sub) -> None:
     p.add_argument("--out", type=Path, required=True, metavar="EXP.toml",
                    help="the experiment written: the given one with the fit as [sines] start")
     p.set_defaults(func=cmd_fit_sines)
+
+    p = sub.add_parser("record-keyframes", help="a recorded motion (a replay's --trace CSV) as a keyframes experiment")
+    p.add_argument("trace", type=Path, metavar="TRACE.csv")
+    p.add_argument("--experiment", required=True, help="a controller.kind = 'keyframes' experiment: its robot and servos")
+    p.add_argument("--skip", type=float, default=0.0, metavar="S", help="start the motion S seconds into the trace")
+    p.add_argument("--every", type=int, default=1, metavar="K", help="a keyframe every K frames of the trace")
+    p.add_argument("--loop", type=float, metavar="S", help="keep S seconds and repeat them (a gait's period)")
+    p.add_argument("--out", type=Path, required=True, metavar="EXP.toml", help="the experiment written, with the motion")
+    p.set_defaults(func=cmd_record_keyframes)
 
     p = sub.add_parser("export", help="write individuals of a run as JSON")
     p.add_argument("run_dir", type=Path, metavar="RUN_DIR")
@@ -117,13 +127,10 @@ def cmd_replay(args: argparse.Namespace, out: TextIO) -> int:
     return ExitStatus.SUCCESS
 
 
-# ---- export ----------------------------------------------------------------------------------------
+# ---- recordings ------------------------------------------------------------------------------------
 
 
 def cmd_fit_sines(args: argparse.Namespace, out: TextIO) -> int:
-    import csv
-    import math
-
     import numpy as np
 
     from evofarm.cli import load
@@ -134,16 +141,7 @@ def cmd_fit_sines(args: argparse.Namespace, out: TextIO) -> int:
         raise ConfigError("--experiment", args.experiment, "a controller.kind = 'sines' experiment")
     if not args.period > 0:
         raise ConfigError("--period", args.period, "seconds > 0")
-    try:
-        rows = list(csv.DictReader(open(args.trace)))
-    except OSError as err:
-        raise ConfigError("TRACE", str(args.trace), f"a readable trace CSV ({err.strerror})") from None
-    if not rows:
-        raise ConfigError("TRACE", str(args.trace), "a trace CSV with rows (replay --trace)")
-    missing = [s for s in exp.controller.outputs if s not in rows[0]]
-    if missing or "time" not in rows[0]:
-        raise ConfigError("TRACE", str(args.trace), "a trace with time and every servo of the experiment; missing: "
-                          + ", ".join(missing or ["time"]))
+    rows = _trace_rows(args.trace, exp)
     t = np.array([float(r["time"]) for r in rows])
     keep = t >= args.skip
     values = []
@@ -159,6 +157,77 @@ def cmd_fit_sines(args: argparse.Namespace, out: TextIO) -> int:
                         f"(period {args.period:g} s) as its start genome.\n" + fitted.to_toml())
     out.write(f"fit of {len(exp.controller.outputs)} servos written to {args.out}\n")
     return ExitStatus.SUCCESS
+
+
+def _trace_rows(path: Path, exp) -> list[dict[str, str]]:
+    """A replay's --trace CSV, with a time and every servo ``exp`` drives.
+
+    Raises:
+        ConfigError: not readable, empty, or a column missing.
+    """
+    import csv
+
+    try:
+        with open(path, newline="") as f:
+            rows = list(csv.DictReader(f))
+    except OSError as err:
+        raise ConfigError("TRACE", str(path), f"a readable trace CSV ({err.strerror})") from None
+    if not rows:
+        raise ConfigError("TRACE", str(path), "a trace CSV with rows (replay --trace)")
+    missing = [s for s in exp.controller.outputs if s not in rows[0]]
+    if missing or "time" not in rows[0]:
+        raise ConfigError("TRACE", str(path), "a trace with time and every servo of the experiment; missing: "
+                          + ", ".join(missing or ["time"]))
+    return rows
+
+
+def cmd_record_keyframes(args: argparse.Namespace, out: TextIO) -> int:
+    """A trace's servo targets every --every frames from --skip on, as a keyframes experiment:
+    where the recorded controller drove a servo, the target it commanded at each frame (a trace's
+    row holds the outputs of the frame before: row f + 1's `out_` columns), else the angle
+    measured then."""
+    from dataclasses import replace
+
+    from evofarm.cli import load
+    from evofarm.robots import catalog
+
+    exp = load(args.experiment)
+    if exp.controller.kind != "keyframes":
+        raise ConfigError("--experiment", args.experiment, "a controller.kind = 'keyframes' experiment")
+    if args.every < 1:
+        raise ConfigError("--every", args.every, "a whole number of frames >= 1")
+    if args.loop is not None and not args.loop > 0:
+        raise ConfigError("--loop", args.loop, "seconds > 0")
+    rows = _trace_rows(args.trace, exp)
+    ranges = catalog()[exp.robot.name].servo_range
+    frames = [(r, nxt) for r, nxt in zip(rows, rows[1:]) if float(r["time"]) >= args.skip][:: args.every]
+    t0 = float(frames[0][0]["time"]) if frames else 0.0
+    if args.loop is not None:
+        frames = [f for f in frames if float(f[0]["time"]) - t0 < args.loop]
+    if len(frames) < 2:
+        raise ConfigError("--skip", args.skip, f"a time that leaves two frames or more of the trace's "
+                          f"{float(rows[-1]['time']):g} s")
+    commanded = [s for s in exp.controller.outputs if rows[0].get(f"out_{s}", "") != ""]
+    angles = []
+    for r, nxt in frames:
+        for s in exp.controller.outputs:
+            if s in commanded:  # o in [-1, 1] over the servo's range
+                lo, hi = ranges[s]
+                angles.append(lo + (float(nxt[f"out_{s}"]) + 1.0) / 2.0 * (hi - lo))
+            else:
+                angles.append(math.radians(float(r[s])))  # traces hold measured angles in degrees
+    times = tuple(round(float(r["time"]) - t0, 9) for r, _ in frames)
+    recorded = replace(exp, keyframes=replace(exp.keyframes, times=times, angles=tuple(angles),
+                                              loop_s=args.loop if args.loop is not None else exp.keyframes.loop_s))
+    args.out.write_text(f"# {args.experiment} playing {args.trace.name} from {args.skip:g} s, every {args.every} "
+                        f"frame(s).\n" + recorded.to_toml())
+    servos = len(exp.controller.outputs)
+    out.write(f"{len(times)} keyframes of {servos} servos ({len(commanded)} commanded targets, "
+              f"{servos - len(commanded)} measured angles) written to {args.out}\n")
+    return ExitStatus.SUCCESS
+
+
+# ---- export ----------------------------------------------------------------------------------------
 
 
 def cmd_export(args: argparse.Namespace, out: TextIO) -> int:

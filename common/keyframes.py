@@ -1,0 +1,101 @@
+"""Provides the keyframes controller (``controller.kind = "keyframes"``): a recorded motion played
+back open loop, each driven servo's target interpolated linearly between keyframes at the
+control cycle. Seed 000's pipeline starts from such a recording (a teaching gait), which the
+sum-of-sines fit and the adaptive CPG then learn.
+
+``[keyframes] times`` (s, increasing, from 0) and ``angles`` (rad: one row per time, the
+servos in ``controller.outputs`` order, flattened) are the motion, inline so that the
+experiment file carries it to every worker (`evofarm record-keyframes` writes them from a
+replay's trace). With ``loop_s`` the motion repeats with that period, the last keyframe
+interpolated back to the first; without, the last keyframe is held. ``speed`` plays it faster
+or slower. No keyframes hold the initial pose (the experiment `record-keyframes` fills). Nothing
+evolves: the genome is empty. A target outside its servo's range is clipped.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+import numpy as np
+
+from .errors import ConfigError
+from .genome import GenomeTemplate
+from .robot_info import RobotInfo
+
+KIND = "keyframes"
+
+
+class KeyframesWiring:
+    def __init__(self, exp, robot: RobotInfo):
+        k = exp.keyframes
+        self.driven = tuple(exp.controller.outputs)
+        self.driven_index = np.array([robot.servos.index(s) for s in self.driven], dtype=np.intp)
+        self.pose = robot.initial_pose(exp.robot.legs, exp.robot.arms)
+        self.lo = np.array([robot.servo_range[s][0] for s in self.driven])
+        self.hi = np.array([robot.servo_range[s][1] for s in self.driven])
+        times = np.array(k.times or (0.0,), dtype=np.float64)
+        angles = (np.array(k.angles, dtype=np.float64).reshape(len(times), len(self.driven)) if k.times
+                  else np.array([[self.pose[s] for s in self.driven]]))  # none: the initial pose, held
+        if k.loop_s > 0 and k.times:  # the wrap: the first keyframe again at loop_s
+            times, angles = np.append(times, k.loop_s), np.vstack([angles, angles[:1]])
+        self.times, self.angles, self.loop_s = times, angles, k.loop_s
+        self.step_s = exp.simulation.frame_s * k.speed  # motion time per frame
+
+
+class KeyframesController:
+    def __init__(self, wiring: KeyframesWiring, values: np.ndarray):
+        w = self.wiring = wiring
+        self.pose, self.driven, self.driven_index = w.pose, w.driven, w.driven_index
+        self.last_inputs = np.zeros(0)
+        self.last_outputs = np.zeros(len(w.driven))
+
+    def act(self, frame: int, readings) -> np.ndarray:
+        w = self.wiring
+        t = frame * w.step_s
+        if w.loop_s > 0:
+            t %= w.loop_s
+        i = int(np.searchsorted(w.times, t, side="right")) - 1
+        if i >= len(w.times) - 1:
+            q = w.angles[-1]
+        else:
+            f = (t - w.times[i]) / (w.times[i + 1] - w.times[i])
+            q = w.angles[i] + f * (w.angles[i + 1] - w.angles[i])
+        q = np.minimum(np.maximum(q, w.lo), w.hi)
+        self.last_outputs = 2 * (q - w.lo) / (w.hi - w.lo) - 1
+        return q
+
+
+class KeyframesKind:
+    sections = ("keyframes",)
+
+    def layout(self, exp) -> dict[str, Any]:
+        return {"kind": KIND, "outputs": list(exp.controller.outputs)}
+
+    def template(self, exp, layout: str) -> GenomeTemplate:
+        return GenomeTemplate(np.zeros(0), np.zeros(0), np.zeros(0, dtype=bool), layout, start=np.zeros(0))
+
+    def check(self, exp, robot: RobotInfo, source: str) -> None:
+        k, outputs = exp.keyframes, exp.controller.outputs
+        for n in outputs:
+            if n not in robot.servos:
+                raise ConfigError("controller.outputs", n, f"a servo of {robot.name}", source)
+        if exp.controller.inputs:
+            raise ConfigError("controller.inputs", list(exp.controller.inputs), "[] (keyframes play open loop)", source)
+        if k.times and (k.times[0] != 0.0 or any(b <= a for a, b in zip(k.times, k.times[1:]))):
+            raise ConfigError("keyframes.times", f"{len(k.times)} times", "increasing times from 0 "
+                              "(evofarm record-keyframes writes them)", source)
+        if len(k.angles) != len(k.times) * len(outputs):
+            raise ConfigError("keyframes.angles", f"{len(k.angles)} values",
+                              f"{len(k.times) * len(outputs)}: a row of {len(outputs)} servo angles per time", source)
+        if k.times and 0 < k.loop_s <= k.times[-1]:
+            raise ConfigError("keyframes.loop_s", k.loop_s, f"0 (no loop) or more than the last time, {k.times[-1]} s",
+                              source)
+
+    def maker(self, exp, robot: RobotInfo, sensors: Sequence[str]):
+        wiring = KeyframesWiring(exp, robot)
+        return wiring, lambda values: KeyframesController(wiring, values)
+
+    def summary(self, exp) -> str:
+        k = exp.keyframes
+        loop = f", looped every {k.loop_s:g} s" if k.loop_s and k.times else ""
+        return f"{len(k.times)} keyframes on {len(exp.controller.outputs)} servos{loop}  {exp.robot.name}"
