@@ -20,18 +20,17 @@ import numpy as np
 from . import hopf
 from .errors import ConfigError
 from .genome import GenomeTemplate, plain
+from .open_loop import DrivenServos, check_open_loop
 from .robot_info import RobotInfo
 
 KIND = "hopf-cpg"
 TABLE_1_AMPLITUDE = math.sqrt(hopf.HopfParameters().mu)
 
 
-class HopfWiring:
+class HopfWiring(DrivenServos):
     def __init__(self, exp, robot: RobotInfo):
+        super().__init__(exp, robot)
         h = exp.hopf
-        self.driven = tuple(exp.controller.outputs)
-        self.driven_index = np.array([robot.servos.index(s) for s in self.driven], dtype=np.intp)
-        self.pose = robot.initial_pose(exp.robot.legs, exp.robot.arms)
         self.rest = [self.pose[s] for s in self.driven]
         right = 1.0 - max(0.0, h.turn)
         left = 1.0 - max(0.0, -h.turn)
@@ -78,8 +77,7 @@ class HopfKind:
         if len(c.outputs) != 4 or any(n not in robot.servos for n in c.outputs):
             raise ConfigError("controller.outputs", list(c.outputs),
                               f"four {robot.name} hip servos: left fore, right fore, left hind, right hind", source)
-        if c.inputs:
-            raise ConfigError("controller.inputs", list(c.inputs), "[] (the CPG runs open loop)", source)
+        check_open_loop(exp, robot, source, "the CPG's oscillators", servos=False)
 
     def maker(self, exp, robot: RobotInfo, sensors: Sequence[str]):
         wiring = HopfWiring(exp, robot)

@@ -20,19 +20,16 @@ import numpy as np
 
 from .errors import ConfigError
 from .genome import GenomeTemplate
+from .open_loop import DrivenServos, check_open_loop
 from .robot_info import RobotInfo
 
 KIND = "keyframes"
 
 
-class KeyframesWiring:
+class KeyframesWiring(DrivenServos):
     def __init__(self, exp, robot: RobotInfo):
+        super().__init__(exp, robot)
         k = exp.keyframes
-        self.driven = tuple(exp.controller.outputs)
-        self.driven_index = np.array([robot.servos.index(s) for s in self.driven], dtype=np.intp)
-        self.pose = robot.initial_pose(exp.robot.legs, exp.robot.arms)
-        self.lo = np.array([robot.servo_range[s][0] for s in self.driven])
-        self.hi = np.array([robot.servo_range[s][1] for s in self.driven])
         times = np.array(k.times or (0.0,), dtype=np.float64)
         angles = (np.array(k.angles, dtype=np.float64).reshape(len(times), len(self.driven)) if k.times
                   else np.array([[self.pose[s] for s in self.driven]]))  # none: the initial pose, held
@@ -60,8 +57,7 @@ class KeyframesController:
         else:
             f = (t - w.times[i]) / (w.times[i + 1] - w.times[i])
             q = w.angles[i] + f * (w.angles[i + 1] - w.angles[i])
-        q = np.minimum(np.maximum(q, w.lo), w.hi)
-        self.last_outputs = 2 * (q - w.lo) / (w.hi - w.lo) - 1
+        q, self.last_outputs = w.clip(q)
         return q
 
 
@@ -76,11 +72,7 @@ class KeyframesKind:
 
     def check(self, exp, robot: RobotInfo, source: str) -> None:
         k, outputs = exp.keyframes, exp.controller.outputs
-        for n in outputs:
-            if n not in robot.servos:
-                raise ConfigError("controller.outputs", n, f"a servo of {robot.name}", source)
-        if exp.controller.inputs:
-            raise ConfigError("controller.inputs", list(exp.controller.inputs), "[] (keyframes play open loop)", source)
+        check_open_loop(exp, robot, source, "keyframes")
         if k.times and (k.times[0] != 0.0 or any(b <= a for a, b in zip(k.times, k.times[1:]))):
             raise ConfigError("keyframes.times", f"{len(k.times)} times", "increasing times from 0 "
                               "(evofarm record-keyframes writes them)", source)

@@ -17,19 +17,16 @@ import numpy as np
 
 from .errors import ConfigError
 from .genome import GenomeTemplate
+from .open_loop import DrivenServos, check_open_loop
 from .robot_info import RobotInfo
 
 KIND = "sines"
 RANGES = ((0.0, math.pi), (0.0, 60.0), (-math.pi, math.pi))
 
 
-class SinesWiring:
+class SinesWiring(DrivenServos):
     def __init__(self, exp, robot: RobotInfo):
-        self.driven = tuple(exp.controller.outputs)
-        self.driven_index = np.array([robot.servos.index(s) for s in self.driven], dtype=np.intp)
-        self.pose = robot.initial_pose(exp.robot.legs, exp.robot.arms)
-        self.lo = np.array([robot.servo_range[s][0] for s in self.driven])
-        self.hi = np.array([robot.servo_range[s][1] for s in self.driven])
+        super().__init__(exp, robot)
         self.terms, self.frame_s = exp.sines.terms, exp.simulation.frame_s
 
 
@@ -47,8 +44,7 @@ class SinesController:
         t = frame * w.frame_s
         q = np.array([sum(a * math.sin(b * t + c) for a, b, c in zip(ar, br, cr))
                       for ar, br, cr in zip(self.a.tolist(), self.b.tolist(), self.c.tolist())])
-        q = np.minimum(np.maximum(q, w.lo), w.hi)
-        self.last_outputs = 2 * (q - w.lo) / (w.hi - w.lo) - 1
+        q, self.last_outputs = w.clip(q)
         return q
 
 
@@ -66,11 +62,7 @@ class SinesKind:
         return GenomeTemplate(lo, hi, np.ones(3 * n, dtype=bool), layout, start=start)
 
     def check(self, exp, robot: RobotInfo, source: str) -> None:
-        for n in exp.controller.outputs:
-            if n not in robot.servos:
-                raise ConfigError("controller.outputs", n, f"a servo of {robot.name}", source)
-        if exp.controller.inputs:
-            raise ConfigError("controller.inputs", list(exp.controller.inputs), "[] (sums of sines run open loop)", source)
+        check_open_loop(exp, robot, source, "sums of sines")
         n = 3 * exp.sines.terms * len(exp.controller.outputs)
         if exp.sines.start and len(exp.sines.start) != n:
             raise ConfigError("sines.start", f"{len(exp.sines.start)} values", f"{n}: (a, b, c) x {exp.sines.terms} terms "
