@@ -24,6 +24,8 @@ import math
 from dataclasses import dataclass, field
 from typing import Callable
 
+import numpy as np
+
 MU, GAMMA, EPS, ETA, TAU = 1.0, 8.0, 0.9, 0.5, 2.0
 
 
@@ -91,3 +93,68 @@ class AdaptivePool:
 def components(pool: AdaptivePool) -> list[tuple[float, float]]:
     """(frequency, amplitude) of each oscillator, by frequency."""
     return sorted((w, abs(a) * math.sqrt(MU)) for w, a in zip(pool.omega, pool.alpha))
+
+
+def _wrap(a: np.ndarray) -> np.ndarray:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def learn(signals: np.ndarray, dt: float, omega0: np.ndarray, parents: list[int], seconds: float,
+          eps: float = EPS, eta: float = ETA) -> dict[str, np.ndarray]:
+    """Learns a motion: one pool of adaptive oscillators per signal (a servo's teaching signal),
+    the pools coupled through their first oscillators along ``parents`` (a pool's parent's index,
+    itself for the root), the seed's equations for every oscillator at once.
+
+    Args:
+        signals: (samples, servos) one period of each teaching signal, sampled every ``dt``,
+            repeated for ``seconds``.
+        omega0: (servos, oscillators) the starting frequencies (rad/s).
+        parents: each pool's reference pool.
+
+    Returns the learnt ``omega`` and ``alpha`` (servos, oscillators), ``phase``, each
+    oscillator's phase at the motion's start (the state after whole periods: what the seed
+    hands to the controller), and ``phi``, the lag each keeps behind its reference (the pool's
+    first oscillator; a first oscillator, its parent pool's first).
+    """
+    period = len(signals)
+    n, k = omega0.shape
+    omega = omega0.astype(np.float64).copy()
+    x, y = np.ones((n, k)), np.zeros((n, k))
+    alpha, phi = np.zeros((n, k)), np.zeros((n, k))
+    unwrapped = np.zeros((n, k))  # the phases, unwrapped (theta of the seed's Eq. 10, continuous)
+    last = np.full((n, k), math.pi / 2)  # theta of (x, y) = (1, 0)
+    ref_pool = np.array(parents)
+    steps = int(round(seconds / dt / period)) * period  # whole periods: the motion's start at the end
+    for step in range(steps):
+        teach = signals[step % period]
+        r = np.sqrt(x * x + y * y)
+        r = np.where(r > 1e-12, r, 1e-12)
+        theta = np.where(x >= 0.0, 1.0, -1.0) * np.arccos(np.clip(-y / r, -1.0, 1.0))
+        unwrapped += _wrap(theta - last)
+        last = theta
+        F = teach - np.sum(alpha * x, axis=1)
+        ref_theta = np.empty((n, k))
+        ref_omega = np.empty((n, k))
+        ref_theta[:, 1:], ref_omega[:, 1:] = unwrapped[:, :1], omega[:, :1]
+        ref_theta[:, 0], ref_omega[:, 0] = unwrapped[ref_pool, 0], omega[ref_pool, 0]
+        lag = omega / ref_omega * ref_theta - unwrapped - phi
+        g = GAMMA * (MU - r * r)
+        dx = g * x - omega * y + eps * F[:, None]
+        dy = g * y + omega * x
+        dw = -eps * F[:, None] * y / r
+        x, y = x + dt * dx, y + dt * dy
+        omega = omega + dt * dw
+        alpha = alpha + dt * eta * x * F[:, None]
+        phi = phi + dt * np.sin(lag)
+    # The state at the end (the motion's start again): each oscillator's phase, and its lag.
+    r = np.sqrt(x * x + y * y)
+    theta = np.where(x >= 0.0, 1.0, -1.0) * np.arccos(np.clip(-y / np.maximum(r, 1e-12), -1.0, 1.0))
+    return {"omega": omega, "alpha": alpha, "phase": theta, "phi": _wrap(phi)}
+
+
+def playback(omega: np.ndarray, alpha: np.ndarray, phase: np.ndarray, t: float, speed: float = 1.0) -> np.ndarray:
+    """Each pool's output at time ``t`` of playback (no teaching signal): every oscillator on its
+    limit cycle (r = sqrt(mu), x = r sin theta) and phase-locked to its reference as learnt, so
+    theta = phase + speed omega t, the coupled system's unperturbed solution; ``speed`` scales
+    every frequency (the seed's speed change)."""
+    return np.sum(alpha * math.sqrt(MU) * np.sin(phase + speed * omega * t), axis=1)

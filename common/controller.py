@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any, Callable, Protocol, Sequence
 
 import numpy as np
 
-from . import hopf_controller, keyframes, metronome, plugins, sines_controller, walking_engine
+from . import cpg_controller, hopf_controller, keyframes, metronome, plugins, sines_controller, walking_engine
 from .errors import ConfigError
 from .genome import GenomeTemplate, plain
 from .robot_info import CPG, RobotInfo
@@ -154,7 +154,8 @@ class GaitWiring:
         self.pose = robot.initial_pose(experiment.robot.legs, experiment.robot.arms)
         self.driven = tuple(c.outputs)
         self.driven_index = np.array([robot.servos.index(n) for n in c.outputs], dtype=np.intp)
-        self.engine_index = [walking_engine.JOINTS.index(n) for n in c.outputs]
+        self.body = walking_engine.BODIES[robot.name]
+        self.engine_index = [self.body.joints.index(n) for n in c.outputs]
         self.gyro = (sensors.index("gyro_x"), sensors.index("gyro_y"))
         lo = np.array([robot.servo_range[n][0] for n in c.outputs])
         hi = np.array([robot.servo_range[n][1] for n in c.outputs])
@@ -168,8 +169,9 @@ class GaitWiring:
 
 
 class GaitController:
-    """The ROBOTIS walking engine as a controller: four 8 ms engine ticks per frame (the Webots
-    gait manager's rule for a 32 ms step), the last tick's angles the servo targets.
+    """The ROBOTIS walking engine as a controller: the engine's ticks that fill a frame (the
+    DARwIn-OP's four 8 ms ticks per 32 ms frame, the Webots gait manager's rule; the NAO's one
+    per 20 ms cycle), the last tick's angles the servo targets.
 
     Args:
         wiring: the experiment's `GaitWiring`.
@@ -179,9 +181,9 @@ class GaitController:
     def __init__(self, wiring: GaitWiring, values: np.ndarray):
         w = self.wiring = wiring
         self.pose, self.driven, self.driven_index = w.pose, w.driven, w.driven_index
-        self.engine = walking_engine.WalkingEngine(w.parameters(values))
+        self.engine = walking_engine.WalkingEngine(w.parameters(values), w.body)
         frame_ms = w.experiment.simulation.frame_s * 1000.0
-        self.ticks = max(1, int(round(frame_ms / walking_engine.TICK_MS)))
+        self.ticks = max(1, int(round(frame_ms / w.body.tick_ms)))
         self._targets = np.array([self.pose[n] for n in self.driven])
         self._readings: Sequence[float] = ()
 
@@ -296,10 +298,14 @@ class WalkingEngineKind:
             if n not in robot.sensors:
                 raise ConfigError("controller.inputs", n, "a sensor (the walking engine's trace shows sensors): "
                                   + ", ".join(robot.sensors), source)
+        body = walking_engine.BODIES.get(robot.name)
+        if body is None:
+            raise ConfigError("controller.kind", WALKING_ENGINE, "a controller of a robot the walking engine knows: "
+                              + ", ".join(walking_engine.BODIES), source)
         for n in c.outputs:
-            if n not in walking_engine.JOINTS:
+            if n not in body.joints:
                 raise ConfigError("controller.outputs", n, "a servo the walking engine drives: "
-                                  + ", ".join(walking_engine.JOINTS), source)
+                                  + ", ".join(body.joints), source)
 
     def maker(self, exp: Experiment, robot: RobotInfo, sensors: Sequence[str]):
         wiring = GaitWiring(exp, robot, sensors)
@@ -316,7 +322,7 @@ WALKING_ENGINE = "walking-engine"
 CONTROLLERS: dict[str, ControllerKind] = {"ctrnn": CTRNNKind(), WALKING_ENGINE: WalkingEngineKind(),
                                           metronome.KIND: metronome.MetronomeKind(), hopf_controller.KIND: hopf_controller.HopfKind(),
                                           sines_controller.KIND: sines_controller.SinesKind(),
-                                          keyframes.KIND: keyframes.KeyframesKind()}
+                                          keyframes.KIND: keyframes.KeyframesKind(), cpg_controller.KIND: cpg_controller.CpgKind()}
 
 
 def controller_kind(name: str) -> ControllerKind:

@@ -298,6 +298,8 @@ class SinesSection:
     terms: int = spec(8, integer(1, 64), "sines per servo (the seed: 8, 24 parameters a servo)")
     start: tuple[float, ...] = spec((), optional_numbers(-1e6, 1e6),
                                     "the start genome, (a, b, c) rows per servo in output order (evofarm fit-sines writes it); [] = none")
+    fade_in_s: float = spec(0.0, number(0.0, 60.0), "the targets move from the initial pose to the sines over this time (s)")
+    evolve_frequencies: bool = spec(True, boolean(), "a genome's frequencies (b) mutate; false: the start genome's stay")
 
 
 @dataclass(frozen=True)
@@ -332,6 +334,21 @@ class FarmSection:
     long_poll_s: float = spec(5.0, number(0.0, 60.0), "a task query waits this long for work (s)")
 
 
+@dataclass(frozen=True)
+class AdaptiveCpgSection:
+    oscillators: int = spec(4, integer(1, 16), "adaptive oscillators per servo (the seed: 4)")
+    omega: tuple[float, ...] = spec((), optional_numbers(0.0, 1000.0),
+                                    "learnt frequencies (rad/s), a row of oscillators per servo in controller.outputs "
+                                    "order, flattened (evofarm learn-cpg writes them)")
+    alpha: tuple[float, ...] = spec((), optional_numbers(-100.0, 100.0), "learnt amplitudes (rad), as omega")
+    phase: tuple[float, ...] = spec((), optional_numbers(-10.0, 10.0), "each oscillator's phase at the motion's start (rad), as omega")
+    offset: tuple[float, ...] = spec((), optional_numbers(-10.0, 10.0), "each servo's mean angle (rad)")
+    speed: float = spec(1.0, number(0.0, 10.0, lo_open=True), "every frequency times this (the seed's speed change)")
+    fade_in_s: float = spec(0.0, number(0.0, 60.0), "the targets move from the initial pose to the CPG's over this time (s)")
+    radius: float = spec(0.0, number(-1000.0, 1000.0), "the curvilinear walk's turning radius (m; > 0 turns left, < 0 right); 0 = straight")
+    turn_gain: float = spec(0.064, number(0.0, 10.0), "the hip yaw-pitch pair's turning rhythm is turn_gain / radius rad (the seed's AccX)")
+
+
 SECTIONS: dict[str, type] = {
     "robot": RobotSection,
     "controller": ControllerSection,
@@ -340,6 +357,7 @@ SECTIONS: dict[str, type] = {
     "hopf": HopfSection,
     "sines": SinesSection,
     "keyframes": KeyframesSection,
+    "adaptive_cpg": AdaptiveCpgSection,
     "fitness": FitnessSection,
     "evolution": EvolutionSection,
     "simulation": SimulationSection,
@@ -372,6 +390,7 @@ class Experiment:
     hopf: Any = HopfSection()
     sines: SinesSection = SinesSection()
     keyframes: KeyframesSection = KeyframesSection()
+    adaptive_cpg: AdaptiveCpgSection = AdaptiveCpgSection()
     source: str = field(default="", compare=False)
 
     @property
@@ -512,8 +531,16 @@ def _read_raw(spec_: str, seen: tuple[str, ...] = ()) -> tuple[dict[str, Any], s
 
 
 def merge(base: dict[str, Any], over: dict[str, Any], source: str = "") -> dict[str, Any]:
-    """Overrides ``base`` with ``over``, key by key within each section."""
+    """Overrides ``base`` with ``over``, key by key within each section. Where ``over`` changes
+    the controller's kind, the sections of ``base``'s kind ([gait] of a walking-engine preset)
+    are left out: a recording of a gait starts from the gait's preset."""
     out = {k: dict(v) if isinstance(v, dict) else v for k, v in base.items()}
+    old = (base.get("controller") or {}).get("kind", ControllerSection().kind)
+    new = over.get("controller").get("kind", old) if isinstance(over.get("controller"), dict) else old
+    if new != old:
+        keep = set(CONTROLLERS[new].sections) if new in CONTROLLERS else set()
+        for name in set(CONTROLLERS[old].sections if old in CONTROLLERS else ()) - keep:
+            out.pop(name, None)
     for key, value in over.items():
         if key in SECTIONS:
             if not isinstance(value, dict):

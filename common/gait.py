@@ -4,7 +4,8 @@
 driven leg servo keeps moving periodically: the autocorrelation of its angle has a peak of at
 least 0.5 at a lag between 0.25 s and 2.5 s, with an amplitude (standard deviation) of at
 least 2 degrees, over at least 5 s. "Locomotion": oscillating while the robot's position moves
-at least 0.5 m from the start. Pure numpy over recorded arrays.
+at least 0.5 m from the start. And how much the path turns (`turning`). Pure numpy over
+recorded arrays.
 """
 
 from __future__ import annotations
@@ -30,6 +31,24 @@ class Gait:
     amplitude_deg: float
     distance_m: float  # |p_N - p_0| on the ground plane
     duration_s: float
+    turn_deg_per_m: float | None = None  # the path's curvature: heading change per metre walked
+
+
+def turning(time_s: np.ndarray, xy: np.ndarray, window_s: float = 1.0) -> float | None:
+    """The path's curvature after the first second, in degrees of heading per metre walked: the
+    heading of each ``window_s`` of travel (a window averages a gait's sway out), unwrapped, its
+    change from first to last over the path's length; > 0 turns left. None on a path shorter
+    than two windows or of less than 0.1 m."""
+    dt = float(time_s[1] - time_s[0]) if len(time_s) > 1 else 1.0
+    step = max(1, int(round(window_s / dt)))
+    points = xy[step::step]
+    d = np.diff(points, axis=0)
+    length = float(np.sum(np.hypot(d[:, 0], d[:, 1])))
+    if len(d) < 2 or length < 0.1:
+        return None
+    heading = np.unwrap(np.arctan2(d[:, 1], d[:, 0]))
+    mid = np.hypot(d[:, 0], d[:, 1])[1:-1].sum() + 0.5 * (np.hypot(*d[0]) + np.hypot(*d[-1]))
+    return float(np.degrees(heading[-1] - heading[0]) / mid)
 
 
 def analyse(time_s: np.ndarray, xy: np.ndarray, angles_deg: dict[str, np.ndarray]) -> Gait:
@@ -67,4 +86,4 @@ def analyse(time_s: np.ndarray, xy: np.ndarray, angles_deg: dict[str, np.ndarray
     peak, servo, period, amp = best
     oscillating = peak >= MIN_PEAK
     return Gait(oscillating, oscillating and distance >= MIN_DISTANCE_M, period if oscillating else None,
-                servo if oscillating else None, peak, amp, distance, duration)
+                servo if oscillating else None, peak, amp, distance, duration, turning(time_s, xy))

@@ -20,6 +20,18 @@ class DrivenServos:
         self.lo = np.array([robot.servo_range[s][0] for s in self.driven])
         self.hi = np.array([robot.servo_range[s][1] for s in self.driven])
 
+    def fade_in(self, q: np.ndarray, t: float, seconds: float) -> np.ndarray:
+        """The targets moved from the initial pose to ``q`` over the first ``seconds`` (a
+        periodic motion that starts mid-stride from a stand does not jolt the robot)."""
+        if t >= seconds:
+            return q
+        start = self.start_targets
+        return start + (t / seconds) * (q - start)
+
+    @property
+    def start_targets(self) -> np.ndarray:
+        return np.array([self.pose[s] for s in self.driven])
+
     def clip(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Targets within the servos' ranges, and each as an output in [-1, 1] over its range."""
         q = np.minimum(np.maximum(q, self.lo), self.hi)

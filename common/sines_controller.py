@@ -5,7 +5,9 @@ follows ``q(t) = sum_k a_k sin(b_k t + c_k)`` (`sines`), open loop; the genome i
 Ranges: a in [0, pi] rad, b in [0, 60] rad/s, c in [-pi, pi]. ``[sines] start`` holds a fit's
 values (`evofarm fit-sines` writes them into an experiment file, which carries them to every
 worker): the start genome (`GenomeTemplate.start`), from which the ES or a population drawn
-around it begins. A target outside its servo's range is clipped to it.
+around it begins; with ``evolve_frequencies = false`` the frequencies are the start genome's
+(a frequency 0.03 rad/s off moves its sine 0.6 rad in 20 s). ``fade_in_s`` blends the targets from the initial pose into the sines (a gait
+fitted mid-stride starts from a stand). A target outside its servo's range is clipped to it.
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ RANGES = ((0.0, math.pi), (0.0, 60.0), (-math.pi, math.pi))
 class SinesWiring(DrivenServos):
     def __init__(self, exp, robot: RobotInfo):
         super().__init__(exp, robot)
-        self.terms, self.frame_s = exp.sines.terms, exp.simulation.frame_s
+        self.terms, self.frame_s, self.fade_in_s = exp.sines.terms, exp.simulation.frame_s, exp.sines.fade_in_s
 
 
 class SinesController:
@@ -44,7 +46,7 @@ class SinesController:
         t = frame * w.frame_s
         q = np.array([sum(a * math.sin(b * t + c) for a, b, c in zip(ar, br, cr))
                       for ar, br, cr in zip(self.a.tolist(), self.b.tolist(), self.c.tolist())])
-        q, self.last_outputs = w.clip(q)
+        q, self.last_outputs = w.clip(w.fade_in(q, t, w.fade_in_s))
         return q
 
 
@@ -59,7 +61,10 @@ class SinesKind:
         lo = np.tile([r[0] for r in RANGES], n)
         hi = np.tile([r[1] for r in RANGES], n)
         start = np.clip(np.array(exp.sines.start), lo, hi) if exp.sines.start else None
-        return GenomeTemplate(lo, hi, np.ones(3 * n, dtype=bool), layout, start=start)
+        mutable = np.ones(3 * n, dtype=bool)
+        if not exp.sines.evolve_frequencies:
+            mutable[1::3] = False  # every b: a fitted gait's harmonics stay harmonics
+        return GenomeTemplate(lo, hi, mutable, layout, start=start)
 
     def check(self, exp, robot: RobotInfo, source: str) -> None:
         check_open_loop(exp, robot, source, "sums of sines")

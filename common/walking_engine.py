@@ -21,6 +21,10 @@ quarters of the period, with double support around them:
 - with ``balance`` on, the gyroscope's roll and pitch rates feed the hip roll, knee, ankle pitch
   and ankle roll (the engine's gains, in its units: MX-28 steps per count of Webots' gyroscope).
 
+The engine drives a `Body`: the DARwIn-OP's legs (the default) or another robot's of the same
+kind (hip yaw, roll and pitch about one point, knee, ankle pitch and roll about one point), such
+as seed 000's NAO.
+
 Lengths are in millimetres and angles in degrees, as the engine's parameters are published;
 `WalkingEngine.tick` returns servo angles in radians in this project's convention (the Webots and
 ROBOTIS framework angles). Pure Python: no simulator, no numpy on the per-tick path.
@@ -32,26 +36,57 @@ import math
 from dataclasses import dataclass, fields, replace
 from typing import Mapping
 
-# The leg (ROBOTIS Kinematics: LEG_SIDE_OFFSET 37, THIGH 93, CALF 93, ANKLE 33.5 mm).
-THIGH_MM = 93.0
-CALF_MM = 93.0
-ANKLE_MM = 33.5
-LEG_MM = THIGH_MM + CALF_MM + ANKLE_MM
-
-TICK_MS = 8.0  # the engine's time unit
+TICK_MS = 8.0  # the DARwIn-OP engine's time unit
 # One MX-28 step is 360/4096 degrees; Webots' gyroscope reads 512 counts per 27.925 rad/s.
 DEG_PER_STEP = 360.0 / 4096.0
 GYRO_COUNTS_PER_RAD_S = 512.0 / 27.925
 
-# The joints the engine drives, in its order: right leg (hip yaw, hip roll, hip pitch, knee, ankle
-# pitch, ankle roll), left leg, right and left shoulder pitch; and how its angles map onto the
-# servos (the sign of each servo against the engine's angle, and the shoulders' rest angles).
-JOINTS = ("PelvYR", "PelvR", "LegUpperR", "LegLowerR", "AnkleR", "FootR",
-          "PelvYL", "PelvL", "LegUpperL", "LegLowerL", "AnkleL", "FootL",
-          "ShoulderR", "ShoulderL")
-SIGN = (-1, -1, 1, 1, -1, 1, -1, -1, -1, -1, 1, 1, 1, -1)
-REST_DEG = (0.0,) * 12 + (-48.345, 41.313)
-REST = tuple(math.radians(a) for a in REST_DEG)  # every angle 0 but the shoulders
+
+@dataclass(frozen=True)
+class Body:
+    """A robot as the engine drives it: the leg's lengths (hip to knee, knee to ankle, ankle to
+    sole, in mm), the 14 servos in the engine's order (right leg: hip yaw, hip roll, hip pitch,
+    knee, ankle pitch, ankle roll; left leg; right and left shoulder pitch), each servo's sign
+    against the engine's angle and its rest angle (deg), and the engine's tick."""
+
+    thigh_mm: float
+    calf_mm: float
+    ankle_mm: float
+    joints: tuple[str, ...]
+    sign: tuple[int, ...]
+    rest_deg: tuple[float, ...]
+    tick_ms: float = TICK_MS
+
+    @property
+    def leg_mm(self) -> float:
+        return self.thigh_mm + self.calf_mm + self.ankle_mm
+
+    @property
+    def rest(self) -> tuple[float, ...]:
+        return tuple(math.radians(a) for a in self.rest_deg)
+
+
+# The DARwIn-OP (ROBOTIS Kinematics: LEG_SIDE_OFFSET 37, THIGH 93, CALF 93, ANKLE 33.5 mm; every
+# angle at rest 0 but the shoulders').
+DARWIN = Body(93.0, 93.0, 33.5,
+              ("PelvYR", "PelvR", "LegUpperR", "LegLowerR", "AnkleR", "FootR",
+               "PelvYL", "PelvL", "LegUpperL", "LegLowerL", "AnkleL", "FootL", "ShoulderR", "ShoulderL"),
+              (-1, -1, 1, 1, -1, 1, -1, -1, -1, -1, 1, 1, 1, -1), (0.0,) * 12 + (-48.345, 41.313))
+# Seed 000's NAO (robots/nao.py): knee 100 mm below the hip, ankle 120 mm below the knee, sole 50 mm
+# below the ankle; its hinges turn as the engine's angles do (hip and ankle rolls about x, the
+# pitches about y, the knee positive bent), so every sign is +1. The engine's hip yaw drives the
+# hip yaw-pitch hinge, whose axis is tilted: a gait that needs a hip yaw (turning, yawed or
+# pitched feet: a_move, yaw_offset, pitch_offset) is not what it asks for on this robot. One tick
+# per 20 ms control cycle.
+NAO = Body(100.0, 120.0, 50.0,
+           tuple(f"{side}{j}" for side in "RL" for j in ("HipYawPitch", "HipRoll", "HipPitch", "KneePitch",
+                                                        "AnklePitch", "AnkleRoll")) + ("RShoulderPitch", "LShoulderPitch"),
+           (1,) * 14, (0.0,) * 14, tick_ms=20.0)
+BODIES = {"darwin-op": DARWIN, "nao": NAO}
+
+# The DARwIn-OP's figures under their old names.
+THIGH_MM, CALF_MM, ANKLE_MM, LEG_MM = DARWIN.thigh_mm, DARWIN.calf_mm, DARWIN.ankle_mm, DARWIN.leg_mm
+JOINTS = DARWIN.joints
 _HIP_ROLL = (1, 7)
 _HIP_PITCH = (2, 8)
 
@@ -133,17 +168,19 @@ class WalkingEngine:
 
     Args:
         params: the gait.
+        body: the robot it drives.
     """
 
-    def __init__(self, params: GaitParameters):
+    def __init__(self, params: GaitParameters, body: Body = DARWIN):
         self.p = params
+        self.body = body
         if params.period_ms <= 0.0 or not 0.0 <= params.dsp_ratio < 1.0:
             raise ValueError(f"no gait with period {params.period_ms} ms and double support {params.dsp_ratio}")
         self.time_ms = 0.0
         self._set_timing()
         self._set_moves(0.0, 0.0, 0.0)  # a gait starts in place; its steps come in at the first phase
         self._cache: dict[tuple[float, float, float, float], tuple[float, ...]] = {}
-        self._last = self._angles(0.0) or REST  # what a tick gives while its feet are out of reach
+        self._last = self._angles(0.0) or body.rest  # what a tick gives while its feet are out of reach
 
     def _set_timing(self) -> None:
         p = self.p
@@ -165,11 +202,12 @@ class WalkingEngine:
         self.a_shift = abs(self.a_amp)
 
     def tick(self, gyro_roll: float = 0.0, gyro_pitch: float = 0.0) -> tuple[float, ...]:
-        """One 8 ms tick: the servo angles (rad) of `JOINTS` at the engine's clock, which then
+        """One tick: the servo angles (rad) of the body's joints at the engine's clock, which then
         advances. ``gyro_roll`` and ``gyro_pitch`` (rad/s about the torso's x and y axes) are used
         with ``balance`` on."""
         p, t = self.p, self.time_ms
-        half = TICK_MS / 2
+        tick = self.body.tick_ms
+        half = tick / 2
         if t == 0.0:
             self._set_timing()
         elif self.phase1 - half <= t < self.phase1 + half or self.phase3 - half <= t < self.phase3 + half:
@@ -182,7 +220,7 @@ class WalkingEngine:
         if angles is None:
             angles = self._cache[key] = self._angles(t) or self._last  # out of reach: the engine keeps its last
         self._last = angles
-        self.time_ms = t + TICK_MS
+        self.time_ms = t + tick
         if self.time_ms >= self.period:
             self.time_ms = 0.0
         if not p.balance:
@@ -235,10 +273,11 @@ class WalkingEngine:
             pelvis_r = _wave(t, z_period, s, -swing / 2, -swing / 2)
 
         roll, pitch, yaw = math.radians(p.roll_offset), math.radians(p.pitch_offset), math.radians(p.yaw_offset)
+        body = self.body
         right = leg_angles(x_swap + x_r + p.x_offset, y_swap + y_r - p.y_offset / 2, z_swap + z_r + p.z_offset,
-                           -roll / 2, pitch, c_r - yaw / 2)
+                           -roll / 2, pitch, c_r - yaw / 2, body)
         left = leg_angles(x_swap + x_l + p.x_offset, y_swap + y_l + p.y_offset / 2, z_swap + z_l + p.z_offset,
-                          roll / 2, pitch, c_l + yaw / 2)
+                          roll / 2, pitch, c_l + yaw / 2, body)
         if right is None or left is None:
             return None
         if x_amp == 0.0:
@@ -248,12 +287,13 @@ class WalkingEngine:
             arm_l = -arm_r
         engine = [math.degrees(a) for a in (*right, *left)] + [arm_r, arm_l]
         out = []
+        sign = body.sign
         for i, a in enumerate(engine):
-            deg = REST_DEG[i] + SIGN[i] * a
+            deg = body.rest_deg[i] + sign[i] * a
             if i in _HIP_ROLL:
-                deg += SIGN[i] * (pelvis_r if i == 1 else pelvis_l)
+                deg += sign[i] * (pelvis_r if i == 1 else pelvis_l)
             elif i in _HIP_PITCH:
-                deg -= SIGN[i] * p.hip_pitch_offset
+                deg -= sign[i] * p.hip_pitch_offset
             out.append(math.radians(deg))
         return tuple(out)
 
@@ -269,16 +309,17 @@ class WalkingEngine:
                                        (4, fb, p.balance_ankle_pitch_gain, -1.0),
                                        (5, rl, p.balance_ankle_roll_gain, -1.0)):
                 i = leg + j
-                out[i] += math.radians(sign * SIGN[i] * err * gain)
+                out[i] += math.radians(sign * self.body.sign[i] * err * gain)
         return tuple(out)
 
 
-def leg_angles(x: float, y: float, z: float, roll: float, pitch: float, yaw: float) -> tuple[float, ...] | None:
+def leg_angles(x: float, y: float, z: float, roll: float, pitch: float, yaw: float,
+               body: Body = DARWIN) -> tuple[float, ...] | None:
     """The leg's six angles (rad: hip yaw, hip roll, hip pitch, knee, ankle pitch, ankle roll, in
     the engine's convention) that put the sole at (x, y, z) mm and (roll, pitch, yaw) rad, ``z``
     measured up from the sole's position with the leg straight; None when it is out of reach.
 
-    The closed form of the DARwIn-OP's leg (hip yaw, then hip roll and pitch about one point, knee,
+    The closed form of a leg like the DARwIn-OP's (hip yaw, then hip roll and pitch about one point, knee,
     ankle pitch and roll about one point): the knee from the hip-ankle distance, the ankle roll
     from the hip seen in the foot's frame, hip yaw and roll from the orientation left after the
     ankle roll, and the pitches from the sagittal triangle.
@@ -290,10 +331,11 @@ def leg_angles(x: float, y: float, z: float, roll: float, pitch: float, yaw: flo
     r00, r01, r02 = cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr
     r10, r11, r12 = sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr
     r20, r21, r22 = -sp, cp * sr, cp * cr
-    px, py, pz = x, y, z - LEG_MM
+    thigh, calf, ankle = body.thigh_mm, body.calf_mm, body.ankle_mm
+    px, py, pz = x, y, z - body.leg_mm
     # The ankle's centre: up the foot's own z axis from the sole.
-    ax, ay, az = px + r02 * ANKLE_MM, py + r12 * ANKLE_MM, pz + r22 * ANKLE_MM
-    reach = (ax * ax + ay * ay + az * az - THIGH_MM ** 2 - CALF_MM ** 2) / (2.0 * THIGH_MM * CALF_MM)
+    ax, ay, az = px + r02 * ankle, py + r12 * ankle, pz + r22 * ankle
+    reach = (ax * ax + ay * ay + az * az - thigh ** 2 - calf ** 2) / (2.0 * thigh * calf)
     if not -1.0 <= reach <= 1.0:
         return None
     knee = math.acos(reach)
@@ -301,8 +343,8 @@ def leg_angles(x: float, y: float, z: float, roll: float, pitch: float, yaw: flo
     hy = -(r01 * px + r11 * py + r21 * pz)
     hz = -(r02 * px + r12 * py + r22 * pz)
     k2 = hy * hy + hz * hz
-    l = math.sqrt(hy * hy + (hz - ANKLE_MM) ** 2)
-    m = max(-1.0, min(1.0, (k2 - l * l - ANKLE_MM ** 2) / (2.0 * l * ANKLE_MM)))
+    l = math.sqrt(hy * hy + (hz - ankle) ** 2)
+    m = max(-1.0, min(1.0, (k2 - l * l - ankle ** 2) / (2.0 * l * ankle)))
     ankle_roll = math.acos(m) if hy >= 0.0 else -math.acos(m)
     # The orientation left above the ankle roll: R Rx(-ankle_roll) (its translation is not needed).
     ca, sa = math.cos(ankle_roll), math.sin(ankle_roll)
@@ -313,8 +355,8 @@ def leg_angles(x: float, y: float, z: float, roll: float, pitch: float, yaw: flo
     cyw, syw = math.cos(hip_yaw), math.sin(hip_yaw)
     hip_roll = math.atan2(q21, -q01 * syw + q11 * cyw)
     sagittal = math.atan2(q02 * cyw + q12 * syw, q00 * cyw + q10 * syw)  # hip + knee + ankle pitch
-    k = math.sin(knee) * CALF_MM
-    l = -THIGH_MM - math.cos(knee) * CALF_MM
+    k = math.sin(knee) * calf
+    l = -thigh - math.cos(knee) * calf
     m = cyw * ax + syw * ay
     n = math.cos(hip_roll) * az + syw * math.sin(hip_roll) * ax - cyw * math.sin(hip_roll) * ay
     s = (k * n + l * m) / (k * k + l * l)

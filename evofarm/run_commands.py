@@ -1,5 +1,5 @@
 """Provides the commands that read a run directory or a recording: `evofarm replay`, `export`,
-`plot`, `fit-sines` and `record-keyframes`."""
+`plot`, `fit-sines`, `learn-cpg` and `record-keyframes`."""
 
 from __future__ import annotations
 
@@ -36,6 +36,16 @@ def add_parsers(sub) -> None:
     p.add_argument("--out", type=Path, required=True, metavar="EXP.toml",
                    help="the experiment written: the given one with the fit as [sines] start")
     p.set_defaults(func=cmd_fit_sines)
+
+    p = sub.add_parser("learn-cpg", help="teach the adaptive CPG a recorded motion (a replay's --trace CSV)")
+    p.add_argument("trace", type=Path, metavar="TRACE.csv")
+    p.add_argument("--experiment", required=True, help="a controller.kind = 'adaptive-cpg' experiment: its servos")
+    p.add_argument("--period", type=float, required=True, metavar="S", help="the motion's period (s)")
+    p.add_argument("--skip", type=float, default=0.0, metavar="S",
+                   help="the period learnt starts S seconds into the trace (past a gait's start)")
+    p.add_argument("--seconds", type=float, default=200.0, metavar="S", help="how long the teaching runs (s)")
+    p.add_argument("--out", type=Path, required=True, metavar="EXP.toml", help="the experiment written, with what was learnt")
+    p.set_defaults(func=cmd_learn_cpg)
 
     p = sub.add_parser("record-keyframes", help="a recorded motion (a replay's --trace CSV) as a keyframes experiment")
     p.add_argument("trace", type=Path, metavar="TRACE.csv")
@@ -141,13 +151,12 @@ def cmd_fit_sines(args: argparse.Namespace, out: TextIO) -> int:
         raise ConfigError("--experiment", args.experiment, "a controller.kind = 'sines' experiment")
     if not args.period > 0:
         raise ConfigError("--period", args.period, "seconds > 0")
-    rows = _trace_rows(args.trace, exp)
-    t = np.array([float(r["time"]) for r in rows])
-    keep = t >= args.skip
+    times, motion, _ = _motion(_trace_rows(args.trace, exp), exp, args.skip)
+    if len(times) < 2:
+        raise ConfigError("--skip", args.skip, "a time that leaves two frames or more of the trace")
     values = []
     for s in exp.controller.outputs:
-        q = np.radians([float(r[s]) for r in rows])  # traces hold degrees
-        params, r2 = sines.fit(t[keep], q[keep], 2 * math.pi / args.period, exp.sines.terms)
+        params, r2 = sines.fit(np.array(times), np.array(motion[s]), 2 * math.pi / args.period, exp.sines.terms)
         values += params.ravel().tolist()
         out.write(f"{s:16s} R^2 {r2:.4f}\n")
     from dataclasses import replace
@@ -156,6 +165,64 @@ def cmd_fit_sines(args: argparse.Namespace, out: TextIO) -> int:
     args.out.write_text(f"# {args.experiment} with the sums of sines fitted to {args.trace.name} "
                         f"(period {args.period:g} s) as its start genome.\n" + fitted.to_toml())
     out.write(f"fit of {len(exp.controller.outputs)} servos written to {args.out}\n")
+    return ExitStatus.SUCCESS
+
+
+START = 0.98  # the oscillators' first frequencies, times the harmonics of the period
+
+
+def cmd_learn_cpg(args: argparse.Namespace, out: TextIO) -> int:
+    """One period of a trace's motion (`_motion`), each servo's deviation from its mean taught to
+    a pool of adaptive oscillators (`adaptive_cpg.learn`), scaled to a peak of 1 while it learns
+    (the oscillators' amplitude is sqrt(mu) = 1) and sampled every millisecond (periodic linear
+    interpolation of the trace's frames); the oscillators start at START times 1, 2, 3, ... times the
+    period's frequency."""
+    import numpy as np
+
+    from evofarm.cli import load
+    from evofarm.common import adaptive_cpg, cpg_controller
+
+    exp = load(args.experiment)
+    if exp.controller.kind != cpg_controller.KIND:
+        raise ConfigError("--experiment", args.experiment, f"a controller.kind = '{cpg_controller.KIND}' experiment")
+    if not args.period > 0:
+        raise ConfigError("--period", args.period, "seconds > 0")
+    if not args.seconds >= args.period:
+        raise ConfigError("--seconds", args.seconds, f"at least the period, {args.period:g} s")
+    times, motion, _ = _motion(_trace_rows(args.trace, exp), exp, args.skip)
+    keep = [i for i, t in enumerate(times) if t - times[0] < args.period - 1e-9] if times else []
+    if len(keep) < 4 or times[-1] - times[0] < args.period - exp.simulation.frame_s - 1e-9:
+        raise ConfigError("--skip", args.skip, f"a time that leaves a whole period ({args.period:g} s) of the trace")
+    outputs, dt, k = exp.controller.outputs, 1e-3, exp.adaptive_cpg.oscillators
+    t = np.array([times[i] - times[0] for i in keep])
+    fine = np.arange(0.0, args.period, dt)
+    q = np.column_stack([np.interp(fine, t, [motion[s][i] for i in keep], period=args.period) for s in outputs])
+    offset = q.mean(axis=0)
+    scale = np.abs(q - offset).max(axis=0)
+    scale = np.where(scale > 1e-9, scale, 1.0)
+    base = 2 * math.pi / args.period
+    omega0 = np.tile(START * base * np.arange(1, k + 1), (len(outputs), 1))
+    chain = cpg_controller.parents(outputs)
+    out.write(f"teaching {len(outputs)} servos x {k} oscillators for {args.seconds:g} s ...\n")
+    learnt = adaptive_cpg.learn((q - offset) / scale, dt, omega0, chain, args.seconds)
+    alpha = learnt["alpha"] * scale[:, None]
+    # The phases at the trace's time 0, as playback starts: the motion's time, not the period's.
+    phase = np.mod(learnt["phase"] - learnt["omega"] * times[0] + math.pi, 2 * math.pi) - math.pi
+    played = np.array([adaptive_cpg.playback(learnt["omega"], alpha, phase, times[0] + x) for x in fine]) + offset
+    for j, s in enumerate(outputs):
+        total = float(np.sum((q[:, j] - offset[j]) ** 2))
+        r2 = 1.0 - float(np.sum((q[:, j] - played[:, j]) ** 2)) / total if total > 0 else 1.0
+        parts = ", ".join(f"{w / base:.3f}f:{a:+.3f}" for w, a in zip(learnt["omega"][j], alpha[j]))
+        out.write(f"{s:16s} R^2 {r2:.4f}  (frequency/the period's: amplitude rad) {parts}\n")
+    from dataclasses import replace
+
+    taught = replace(exp, adaptive_cpg=replace(exp.adaptive_cpg, omega=tuple(learnt["omega"].ravel().tolist()),
+                                               alpha=tuple(alpha.ravel().tolist()),
+                                               phase=tuple(phase.ravel().tolist()),
+                                               offset=tuple(offset.tolist())))
+    args.out.write_text(f"# {args.experiment} with the adaptive CPG taught {args.trace.name} (period {args.period:g} s, "
+                        f"from {args.skip:g} s, {args.seconds:g} s of teaching).\n" + taught.to_toml())
+    out.write(f"learnt CPG of {len(outputs)} servos written to {args.out}\n")
     return ExitStatus.SUCCESS
 
 
@@ -181,15 +248,31 @@ def _trace_rows(path: Path, exp) -> list[dict[str, str]]:
     return rows
 
 
+def _motion(rows: list[dict[str, str]], exp, skip: float) -> tuple[list[float], dict[str, list[float]], int]:
+    """The motion a trace recorded from ``skip`` s on: its times and each servo's angles (rad),
+    where the recorded controller drove the servo the target it commanded at each frame (a
+    trace's row holds the outputs of the frame before: row f + 1's `out_` columns), else the
+    angle measured then; and how many servos were commanded."""
+    from evofarm.robots import catalog
+
+    ranges = catalog()[exp.robot.name].servo_range
+    frames = [(r, nxt) for r, nxt in zip(rows, rows[1:]) if float(r["time"]) >= skip]
+    commanded = {s for s in exp.controller.outputs if rows[0].get(f"out_{s}", "") != ""}
+    motion: dict[str, list[float]] = {}
+    for s in exp.controller.outputs:
+        if s in commanded:  # o in [-1, 1] over the servo's range
+            lo, hi = ranges[s]
+            motion[s] = [lo + (float(nxt[f"out_{s}"]) + 1.0) / 2.0 * (hi - lo) for _, nxt in frames]
+        else:
+            motion[s] = [math.radians(float(r[s])) for r, _ in frames]  # traces hold degrees
+    return [float(r["time"]) for r, _ in frames], motion, len(commanded)
+
+
 def cmd_record_keyframes(args: argparse.Namespace, out: TextIO) -> int:
-    """A trace's servo targets every --every frames from --skip on, as a keyframes experiment:
-    where the recorded controller drove a servo, the target it commanded at each frame (a trace's
-    row holds the outputs of the frame before: row f + 1's `out_` columns), else the angle
-    measured then."""
+    """A trace's motion (`_motion`) every --every frames from --skip on, as a keyframes experiment."""
     from dataclasses import replace
 
     from evofarm.cli import load
-    from evofarm.robots import catalog
 
     exp = load(args.experiment)
     if exp.controller.kind != "keyframes":
@@ -199,31 +282,23 @@ def cmd_record_keyframes(args: argparse.Namespace, out: TextIO) -> int:
     if args.loop is not None and not args.loop > 0:
         raise ConfigError("--loop", args.loop, "seconds > 0")
     rows = _trace_rows(args.trace, exp)
-    ranges = catalog()[exp.robot.name].servo_range
-    frames = [(r, nxt) for r, nxt in zip(rows, rows[1:]) if float(r["time"]) >= args.skip][:: args.every]
-    t0 = float(frames[0][0]["time"]) if frames else 0.0
+    times, motion, commanded = _motion(rows, exp, args.skip)
+    keep = list(range(0, len(times), args.every))
+    t0 = times[0] if times else 0.0
     if args.loop is not None:
-        frames = [f for f in frames if float(f[0]["time"]) - t0 < args.loop]
-    if len(frames) < 2:
+        keep = [i for i in keep if times[i] - t0 < args.loop - 1e-6]  # a trace's times carry float noise
+    if len(keep) < 2:
         raise ConfigError("--skip", args.skip, f"a time that leaves two frames or more of the trace's "
                           f"{float(rows[-1]['time']):g} s")
-    commanded = [s for s in exp.controller.outputs if rows[0].get(f"out_{s}", "") != ""]
-    angles = []
-    for r, nxt in frames:
-        for s in exp.controller.outputs:
-            if s in commanded:  # o in [-1, 1] over the servo's range
-                lo, hi = ranges[s]
-                angles.append(lo + (float(nxt[f"out_{s}"]) + 1.0) / 2.0 * (hi - lo))
-            else:
-                angles.append(math.radians(float(r[s])))  # traces hold measured angles in degrees
-    times = tuple(round(float(r["time"]) - t0, 9) for r, _ in frames)
+    angles = [motion[s][i] for i in keep for s in exp.controller.outputs]
+    times = tuple(round(times[i] - t0, 9) for i in keep)
     recorded = replace(exp, keyframes=replace(exp.keyframes, times=times, angles=tuple(angles),
                                               loop_s=args.loop if args.loop is not None else exp.keyframes.loop_s))
     args.out.write_text(f"# {args.experiment} playing {args.trace.name} from {args.skip:g} s, every {args.every} "
                         f"frame(s).\n" + recorded.to_toml())
     servos = len(exp.controller.outputs)
-    out.write(f"{len(times)} keyframes of {servos} servos ({len(commanded)} commanded targets, "
-              f"{servos - len(commanded)} measured angles) written to {args.out}\n")
+    out.write(f"{len(times)} keyframes of {servos} servos ({commanded} commanded targets, "
+              f"{servos - commanded} measured angles) written to {args.out}\n")
     return ExitStatus.SUCCESS
 
 

@@ -24,3 +24,56 @@ def test_four_oscillators_learn_the_frequencies_and_amplitudes_of_a_signal():
     learnt = components(pool)
     for (w, a), (w0, a0) in zip(learnt, [(15, 0.8), (30, 1.0), (45, 1.4), (60, 0.5)]):
         assert w == pytest.approx(w0, rel=0.01) and a == pytest.approx(a0, rel=0.05), learnt
+
+
+def test_the_pools_couple_as_the_seed_does_along_each_leg_the_hips_and_to_the_other_sides_hip():
+    from evofarm.common.cpg_controller import parents
+    from evofarm.common.walking_engine import NAO
+
+    ref = dict(zip(NAO.joints, (NAO.joints[i] for i in parents(NAO.joints))))
+    assert ref["RHipYawPitch"] == "RHipYawPitch" and ref["LHipYawPitch"] == "RHipYawPitch"
+    assert [ref[f"L{j}"] for j in ("HipRoll", "HipPitch", "KneePitch", "AnklePitch", "AnkleRoll")] == [
+        "LHipYawPitch", "LHipRoll", "LHipPitch", "LKneePitch", "LAnklePitch"]
+    assert ref["RShoulderPitch"] == "LHipPitch" and ref["LShoulderPitch"] == "RHipPitch"
+
+
+def test_learn_cpg_teaches_a_recorded_motion_that_the_controller_plays_back(tmp_path):
+    """A recorded motion (a trace CSV: three servos' sines of one period with offsets and phases)
+    taught by the command: R^2 1 for each servo, the base frequency learnt, and the written
+    experiment's controller plays the motion from the trace's time 0 (the period learnt starts
+    between frames)."""
+    import csv
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    import numpy as np
+
+    from evofarm.common.cpg_controller import CpgController, CpgWiring
+    from evofarm.common.experiment import load_experiment
+    from evofarm.robots import catalog
+
+    base = tmp_path / "cpg.toml"
+    base.write_text('preset = "darwin-walk"\n[controller]\nkind = "adaptive-cpg"\ninputs = []\n'
+                    'outputs = ["LegUpperR", "LegLowerR", "AnkleR"]\n')
+    exp = load_experiment(str(base), catalog())
+    period, t = 0.6, np.arange(0, 4, exp.simulation.frame_s)
+    w = 2 * math.pi / period
+    motion = {"LegUpperR": 0.1 + 0.2 * np.sin(w * t), "LegLowerR": 0.6 + 0.25 * np.sin(w * t + 1.0),
+              "AnkleR": 0.1 * np.sin(w * t + 2.0)}
+    trace = tmp_path / "walk.csv"
+    with open(trace, "w", newline="") as f:
+        out = csv.writer(f)
+        out.writerow(["frame", "time", *motion])
+        for i, ti in enumerate(t):
+            out.writerow([i, ti, *(math.degrees(motion[s][i]) for s in motion)])
+    taught = tmp_path / "taught.toml"
+    done = subprocess.run([str(Path(sys.executable).with_name("evofarm")), "learn-cpg", str(trace), "--experiment",
+                           str(base), "--period", str(period), "--skip", "1.2", "--seconds", "30", "--out", str(taught)],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.count("R^2 1.0000") == 3 and done.stdout.count("1.000f:") == 3, done.stdout
+    again = load_experiment(str(taught), catalog())
+    ctrl = CpgController(CpgWiring(again, catalog()[again.robot.name]), again.template().start)
+    for frame in range(0, 120, 7):
+        assert np.allclose(ctrl.act(frame, []), [motion[s][frame] for s in motion], atol=0.01)

@@ -39,12 +39,13 @@ TABLE_4_1 = {  # E: (I, H, O, arms, cpg, h_min, cod, sloped, fitness)
 
 RHYTHM = ["rhythm-radial-1dof", "rhythm-radial-1dof-random", "rhythm-radial-2dof", "rhythm-bilateral-2dof", "rhythm-1dof-no-move", "rhythm-1dof-pareto"]
 SPDOG = ["spdog-trot", "spdog-trot-es", "spdog-trot-es-small", "spdog-trot-es-slippery"]
+NAO = ["nao-walk", "nao-keyframes", "nao-sines-ga", "nao-cpg", "nao-cpg-curve"]
 
 
-def test_all_31_presets_are_listed():
+def test_all_36_presets_are_listed():
     names = preset_names()
     assert sorted(names) == sorted([f"darwin-e{i}" for i in range(1, 18)] + [
-        "darwin-e16-f5", "darwin-e16-random", "darwin-walk", "darwin-walk-evolved", *RHYTHM, *SPDOG])
+        "darwin-e16-f5", "darwin-e16-random", "darwin-walk", "darwin-walk-evolved", *RHYTHM, *SPDOG, *NAO])
     assert names[0] == "darwin-e1" and names.index("darwin-e16-f5") == names.index("darwin-e16") + 1
 
 
@@ -169,7 +170,7 @@ def test_cli_lists_presets_with_table_columns():
     done = _cli("presets")
     assert done.returncode == 0, done.stderr
     lines = done.stdout.strip().splitlines()
-    assert len(lines) == 31
+    assert len(lines) == 36
     e16 = next(line for line in lines if line.startswith("darwin-e16 "))
     for part in ("16/5/10", "straight", "CPG no", "27cm", "0.05m/s", "flat", "F4"):
         assert part in e16
@@ -287,3 +288,16 @@ def test_a_first_population_the_run_cannot_have_is_refused_before_its_directory_
                 f"tcp/127.0.0.1:{free_port()}")
     assert done.returncode == 2 and "evolution.init" in done.stderr and needle in done.stderr
     assert done.stderr.count("\n") == 1 and not (tmp_path / "run").exists()
+
+
+def test_a_file_that_changes_the_controller_kind_leaves_out_the_presets_sections_of_the_old_kind(tmp_path):
+    """A recording of the NAO's teaching gait starts from its walking-engine preset: its [gait]
+    goes, its robot, servos and settings stay; a [gait] the file itself gives is still refused."""
+    f = tmp_path / "kf.toml"
+    f.write_text('preset = "nao-walk"\n[controller]\nkind = "keyframes"\ninputs = []\n')
+    exp = load_experiment(str(f), catalog())
+    assert exp.robot.name == "nao" and exp.controller.outputs == load_experiment("nao-walk", catalog()).controller.outputs
+    assert exp.simulation.substeps == 4 and exp.gait == type(exp.gait)()
+    f.write_text('preset = "nao-walk"\n[controller]\nkind = "keyframes"\ninputs = []\n[gait]\nx_move = 10.0\n')
+    with pytest.raises(ConfigError, match=r"\[gait\]"):
+        load_experiment(str(f), catalog())
