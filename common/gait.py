@@ -36,12 +36,12 @@ class Gait:
 
 def turning(time_s: np.ndarray, xy: np.ndarray, window_s: float = 1.0) -> float | None:
     """The path's curvature after the first second, in degrees of heading per metre walked: the
-    heading of each ``window_s`` of travel (a window averages a gait's sway out), unwrapped, its
-    change from first to last over the path's length; > 0 turns left. None on a path shorter
-    than two windows or of less than 0.1 m."""
+    heading of each ``window_s`` of travel (a gait period's window takes its sway out),
+    unwrapped, its change from first to last over the path's length; > 0 turns left. None on a
+    path shorter than two windows or of less than 0.1 m."""
     dt = float(time_s[1] - time_s[0]) if len(time_s) > 1 else 1.0
     step = max(1, int(round(window_s / dt)))
-    points = xy[step::step]
+    points = xy[int(round(1.0 / dt))::step]
     d = np.diff(points, axis=0)
     length = float(np.sum(np.hypot(d[:, 0], d[:, 1])))
     if len(d) < 2 or length < 0.1:
@@ -86,4 +86,5 @@ def analyse(time_s: np.ndarray, xy: np.ndarray, angles_deg: dict[str, np.ndarray
     peak, servo, period, amp = best
     oscillating = peak >= MIN_PEAK
     return Gait(oscillating, oscillating and distance >= MIN_DISTANCE_M, period if oscillating else None,
-                servo if oscillating else None, peak, amp, distance, duration, turning(time_s, xy))
+                servo if oscillating else None, peak, amp, distance, duration,
+                turning(time_s, xy, period if oscillating else 1.0))

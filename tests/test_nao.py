@@ -137,5 +137,5 @@ def test_the_learnt_cpg_walks_as_far_as_its_teaching_gait_and_curves_more_as_the
         _, curved = _walk(replace(cpg, adaptive_cpg=replace(cpg.adaptive_cpg, radius=radius)), trace=True)
         tr = curved.traces[0]
         assert curved.reason == "time limit"
-        turns.append(turning(tr.column("time"), tr.rows[:, 2:4]))
+        turns.append(turning(tr.column("time"), tr.rows[:, 2:4], 0.76))
     assert 0 < turns[0] < turns[1], f"degrees per metre at 2 m and 1 m: {turns}"
