@@ -16,14 +16,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
-from typing import Any, Sequence
+from typing import Sequence
 
 import numpy as np
 
 from . import adaptive_cpg
 from .errors import ConfigError
-from .genome import GenomeTemplate
-from .open_loop import DrivenServos, check_open_loop
+from .open_loop import DrivenServos, OpenLoopController, PlaybackKind, check_open_loop
 from .robot_info import RobotInfo
 
 KIND = "adaptive-cpg"
@@ -78,12 +77,8 @@ class CpgWiring(DrivenServos):
         self.turn_ref = names.index(TURN_REFERENCE) if TURN_REFERENCE in names else 0
 
 
-class CpgController:
-    def __init__(self, wiring: CpgWiring, values: np.ndarray):
-        w = self.wiring = wiring
-        self.pose, self.driven, self.driven_index = w.pose, w.driven, w.driven_index
-        self.last_inputs = np.zeros(0)
-        self.last_outputs = np.zeros(len(w.driven))
+class CpgController(OpenLoopController):
+    wiring: CpgWiring
 
     def act(self, frame: int, readings) -> np.ndarray:
         w = self.wiring
@@ -98,14 +93,9 @@ class CpgController:
         return q
 
 
-class CpgKind:
+class CpgKind(PlaybackKind):
+    kind = KIND
     sections = ("adaptive_cpg",)
-
-    def layout(self, exp) -> dict[str, Any]:
-        return {"kind": KIND, "outputs": list(exp.controller.outputs)}
-
-    def template(self, exp, layout: str) -> GenomeTemplate:
-        return GenomeTemplate(np.zeros(0), np.zeros(0), np.zeros(0, dtype=bool), layout, start=np.zeros(0))
 
     def check(self, exp, robot: RobotInfo, source: str) -> None:
         c, n = exp.adaptive_cpg, len(exp.controller.outputs)

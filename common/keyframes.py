@@ -14,13 +14,12 @@ evolves: the genome is empty. A target outside its servo's range is clipped.
 
 from __future__ import annotations
 
-from typing import Any, Sequence
+from typing import Sequence
 
 import numpy as np
 
 from .errors import ConfigError
-from .genome import GenomeTemplate
-from .open_loop import DrivenServos, check_open_loop
+from .open_loop import DrivenServos, OpenLoopController, PlaybackKind, check_open_loop
 from .robot_info import RobotInfo
 
 KIND = "keyframes"
@@ -39,12 +38,8 @@ class KeyframesWiring(DrivenServos):
         self.step_s = exp.simulation.frame_s * k.speed  # motion time per frame
 
 
-class KeyframesController:
-    def __init__(self, wiring: KeyframesWiring, values: np.ndarray):
-        w = self.wiring = wiring
-        self.pose, self.driven, self.driven_index = w.pose, w.driven, w.driven_index
-        self.last_inputs = np.zeros(0)
-        self.last_outputs = np.zeros(len(w.driven))
+class KeyframesController(OpenLoopController):
+    wiring: KeyframesWiring
 
     def act(self, frame: int, readings) -> np.ndarray:
         w = self.wiring
@@ -61,14 +56,9 @@ class KeyframesController:
         return q
 
 
-class KeyframesKind:
+class KeyframesKind(PlaybackKind):
+    kind = KIND
     sections = ("keyframes",)
-
-    def layout(self, exp) -> dict[str, Any]:
-        return {"kind": KIND, "outputs": list(exp.controller.outputs)}
-
-    def template(self, exp, layout: str) -> GenomeTemplate:
-        return GenomeTemplate(np.zeros(0), np.zeros(0), np.zeros(0, dtype=bool), layout, start=np.zeros(0))
 
     def check(self, exp, robot: RobotInfo, source: str) -> None:
         k, outputs = exp.keyframes, exp.controller.outputs

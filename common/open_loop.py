@@ -1,12 +1,14 @@
-"""Provides what the open-loop controllers (the Hopf CPG, sums of sines, keyframes) share: the
-servos they drive, with their ranges and the initial pose, their targets clipped to those
-ranges, and the checks that they drive servos and read no sensor."""
+"""Provides what the open-loop controllers (the Hopf CPG, sums of sines, keyframes, the adaptive
+CPG) share: the servos they drive, with their ranges and the initial pose, their targets faded
+in from the pose and clipped to those ranges, the checks that they drive servos and read no
+sensor, and the kind of a controller that plays a given motion."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from .errors import ConfigError
+from .genome import GenomeTemplate
 from .robot_info import RobotInfo
 
 
@@ -47,3 +49,26 @@ def check_open_loop(exp, robot: RobotInfo, source: str, what: str, servos: bool 
                 raise ConfigError("controller.outputs", n, f"a servo of {robot.name}", source)
     if exp.controller.inputs:
         raise ConfigError("controller.inputs", list(exp.controller.inputs), f"[] ({what} run open loop)", source)
+
+
+class OpenLoopController:
+    """A controller of `DrivenServos` that reads nothing: its wiring, servos and last outputs."""
+
+    def __init__(self, wiring: DrivenServos, values: np.ndarray):
+        w = self.wiring = wiring
+        self.pose, self.driven, self.driven_index = w.pose, w.driven, w.driven_index
+        self.last_inputs = np.zeros(0)
+        self.last_outputs = np.zeros(len(w.driven))
+
+
+class PlaybackKind:
+    """What the kinds whose motion is given, not evolved (keyframes, the learnt CPG), share: an
+    empty genome, a layout of the kind and its servos."""
+
+    kind = ""
+
+    def layout(self, exp) -> dict:
+        return {"kind": self.kind, "outputs": list(exp.controller.outputs)}
+
+    def template(self, exp, layout: str) -> GenomeTemplate:
+        return GenomeTemplate(np.zeros(0), np.zeros(0), np.zeros(0, dtype=bool), layout, start=np.zeros(0))

@@ -19,7 +19,7 @@ import numpy as np
 
 from .errors import ConfigError
 from .genome import GenomeTemplate
-from .open_loop import DrivenServos, check_open_loop
+from .open_loop import DrivenServos, OpenLoopController, check_open_loop
 from .robot_info import RobotInfo
 
 KIND = "sines"
@@ -32,14 +32,13 @@ class SinesWiring(DrivenServos):
         self.terms, self.frame_s, self.fade_in_s = exp.sines.terms, exp.simulation.frame_s, exp.sines.fade_in_s
 
 
-class SinesController:
+class SinesController(OpenLoopController):
+    wiring: SinesWiring
+
     def __init__(self, wiring: SinesWiring, values: np.ndarray):
-        w = self.wiring = wiring
-        self.pose, self.driven, self.driven_index = w.pose, w.driven, w.driven_index
-        rows = np.asarray(values, dtype=np.float64).reshape(len(w.driven), w.terms, 3)
+        super().__init__(wiring, values)
+        rows = np.asarray(values, dtype=np.float64).reshape(len(wiring.driven), wiring.terms, 3)
         self.a, self.b, self.c = rows[:, :, 0], rows[:, :, 1], rows[:, :, 2]
-        self.last_inputs = np.zeros(0)
-        self.last_outputs = np.zeros(len(w.driven))
 
     def act(self, frame: int, readings) -> np.ndarray:
         w = self.wiring

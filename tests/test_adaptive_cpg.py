@@ -42,7 +42,6 @@ def test_learn_cpg_teaches_a_recorded_motion_that_the_controller_plays_back(tmp_
     taught by the command: R^2 1 for each servo, the base frequency learnt, and the written
     experiment's controller plays the motion from the trace's time 0 (the period learnt starts
     between frames)."""
-    import csv
     import subprocess
     import sys
     from pathlib import Path
@@ -52,6 +51,7 @@ def test_learn_cpg_teaches_a_recorded_motion_that_the_controller_plays_back(tmp_
     from evofarm.common.cpg_controller import CpgController, CpgWiring
     from evofarm.common.experiment import load_experiment
     from evofarm.robots import catalog
+    from tests.trace_helpers import write_trace
 
     base = tmp_path / "cpg.toml"
     base.write_text('preset = "darwin-walk"\n[controller]\nkind = "adaptive-cpg"\ninputs = []\n'
@@ -61,12 +61,7 @@ def test_learn_cpg_teaches_a_recorded_motion_that_the_controller_plays_back(tmp_
     w = 2 * math.pi / period
     motion = {"LegUpperR": 0.1 + 0.2 * np.sin(w * t), "LegLowerR": 0.6 + 0.25 * np.sin(w * t + 1.0),
               "AnkleR": 0.1 * np.sin(w * t + 2.0)}
-    trace = tmp_path / "walk.csv"
-    with open(trace, "w", newline="") as f:
-        out = csv.writer(f)
-        out.writerow(["frame", "time", *motion])
-        for i, ti in enumerate(t):
-            out.writerow([i, ti, *(math.degrees(motion[s][i]) for s in motion)])
+    trace = write_trace(tmp_path / "walk.csv", t, motion)
     taught = tmp_path / "taught.toml"
     done = subprocess.run([str(Path(sys.executable).with_name("evofarm")), "learn-cpg", str(trace), "--experiment",
                            str(base), "--period", str(period), "--skip", "1.2", "--seconds", "30", "--out", str(taught)],

@@ -33,7 +33,6 @@ def test_a_knee_like_periodic_motion_fits_to_r2_099_with_8_terms():
 def test_fit_sines_writes_an_experiment_whose_start_genome_is_the_fit(tmp_path):
     """A recorded motion (a trace CSV of sums of harmonics, in degrees) fitted by the command:
     R^2 1 for every servo, and the written experiment's start genome plays the motion back."""
-    import csv
     import subprocess
     import sys
     from pathlib import Path
@@ -41,6 +40,7 @@ def test_fit_sines_writes_an_experiment_whose_start_genome_is_the_fit(tmp_path):
     from evofarm.common.experiment import load_experiment
     from evofarm.common.sines_controller import SinesController, SinesWiring
     from evofarm.robots import catalog
+    from tests.trace_helpers import write_trace
 
     base = tmp_path / "sines.toml"
     base.write_text('preset = "darwin-walk"\n[controller]\nkind = "sines"\ninputs = []\n')
@@ -48,12 +48,7 @@ def test_fit_sines_writes_an_experiment_whose_start_genome_is_the_fit(tmp_path):
     t = np.arange(0, 8, exp.simulation.frame_s)
     w = 2 * math.pi / 0.6
     motion = {s: 0.1 * (k + 1) + 0.2 * np.sin(w * t + k) + 0.05 * np.cos(2 * w * t) for k, s in enumerate(exp.controller.outputs)}
-    trace = tmp_path / "walk.csv"
-    with open(trace, "w", newline="") as f:
-        out = csv.writer(f)
-        out.writerow(["frame", "time", *motion])
-        for i, ti in enumerate(t):
-            out.writerow([i, ti, *(math.degrees(motion[s][i]) for s in motion)])
+    trace = write_trace(tmp_path / "walk.csv", t, motion)
     fitted = tmp_path / "fitted.toml"
     done = subprocess.run([str(Path(sys.executable).with_name("evofarm")), "fit-sines", str(trace), "--experiment", str(base),
                            "--period", "0.6", "--out", str(fitted)], capture_output=True, text=True, timeout=60)
