@@ -264,6 +264,9 @@ class SimulationSection:
     servo_acceleration: float = spec(55.0, number(0.0, 1e6),
                                      "servo acceleration limit (rad/s^2); 0 = none")
     joint_damping: float = spec(0.002, number(0.0, 10.0), "viscous damping of every servo joint (N m s/rad)")
+    servo_update: str = spec("step", choice("step", "frame"),
+                             "the servo's velocity law runs every physics step (Webots), or once a frame and holds "
+                             "(the RoboCup 3D simulator's NAO: a velocity each 20 ms cycle)")
 
 
 # What a run's experiment file written before the servo settings existed was simulated with.

@@ -35,6 +35,28 @@ def test_the_nao_has_22_hinges_weighs_4_61_kg_and_stands_20_s_crouched():
     assert sum(readings[-2:]) == pytest.approx(mass * 9.81, rel=0.05), "the feet's force sensors carry its weight"
 
 
+def test_the_naos_servos_take_a_velocity_each_cycle_that_closes_the_error_in_one():
+    """The seed's simulator's servo: each 20 ms cycle a velocity of 50 x (target - angle), held for
+    the cycle (servo_update = "frame"): an unloaded head yaw asked 0.05 rad on gets there in one
+    cycle; with the law run every 5 ms sub-step it gets two thirds of the way."""
+    moved = {}
+    for update in ("frame", "step"):
+        settings = SimulationSection(frame_s=0.02, substeps=4, servo_gain=50.0, servo_max_velocity=6.14,
+                                     servo_acceleration=0.0, servo_update=update)
+        world = RobotWorld(settings, ROBOTS["nao"])
+        try:
+            pose = ROBOTS["nao"].info.initial_pose("crouch", "down")
+            world.start(pose)
+            before = p.getJointState(world.robot, world.link_of["HeadYaw"], physicsClientId=world.cid)[0]
+            world.command([pose[s] + (0.05 if s == "HeadYaw" else 0.0) for s in ROBOTS["nao"].info.servos])
+            world.step_frame()
+            moved[update] = p.getJointState(world.robot, world.link_of["HeadYaw"], physicsClientId=world.cid)[0] - before
+        finally:
+            world.close()
+    assert moved["frame"] == pytest.approx(0.05, rel=0.05)
+    assert 0.55 * 0.05 < moved["step"] < 0.8 * 0.05
+
+
 def test_the_limits_are_the_figures_with_the_motion_files_signs():
     deg = {k: (round(math.degrees(lo)), round(math.degrees(hi))) for k, (lo, hi) in LIMITS.items()}
     assert deg["LKneePitch"] == (-1, 130) and deg["LHipPitch"] == (-100, 25) and deg["LAnklePitch"] == (-75, 45)

@@ -10,6 +10,8 @@ velocity is ``servo_gain`` times the error, within the speed limit, changing by 
 ``servo_acceleration`` per second, driven with at most the MX-28's torque, on joints with
 ``joint_damping``. The velocity law runs every sub-step, as Webots runs it every basic step.
 Without an acceleration limit the same law is PyBullet's own position motor (one command a frame).
+With ``servo_update = "frame"`` the law runs once a frame and its velocity holds for the frame's
+sub-steps (the RoboCup 3D simulator's hinges take a velocity each 20 ms cycle).
 (Webots' static friction of 0.025 N m, 1 % of the servo's torque, has no place here: a PyBullet
 joint has one motor, and the servo is it.)
 
@@ -113,8 +115,9 @@ class RobotWorld:
         self.max_torque = [model.max_torque[self.servos[i]] for i in self.movable]
         # POSITION_CONTROL asks for joint speed = positionGain * error / step (pybullet-notes.md).
         self.gains = [settings.servo_gain * self.dt] * len(self.joints)
-        self._ramped = settings.servo_acceleration > 0.0  # the velocity law in Python, every sub-step
-        self._dv = settings.servo_acceleration * self.dt
+        self._per_frame_law = settings.servo_update == "frame"  # the velocity law once a frame, held
+        self._ramped = settings.servo_acceleration > 0.0 and not self._per_frame_law  # in Python, every sub-step
+        self._dv = settings.servo_acceleration * (settings.frame_s if self._per_frame_law else self.dt)
         self._targets: list[float] = []
         self._v = [0.0] * len(self.joints)  # the servos' commanded velocities
         # Drag off (it is not the robot's), links' friction 1 so the contact's is the plane's.
@@ -125,7 +128,7 @@ class RobotWorld:
             p.changeDynamics(self.robot, link, lateralFriction=1.0, frictionAnchor=1, physicsClientId=self.cid)
         for j, force in zip(self.joints, self.max_torque):
             p.changeDynamics(self.robot, j, jointDamping=settings.joint_damping, physicsClientId=self.cid)
-            if not self._ramped:  # maxVelocity survives later array commands and restores (pybullet-notes.md)
+            if not (self._ramped or self._per_frame_law):  # maxVelocity survives later array commands and restores (pybullet-notes.md)
                 p.setJointMotorControl2(
                     self.robot, j, p.POSITION_CONTROL, targetPosition=0.0, force=force,
                     maxVelocity=settings.servo_max_velocity, physicsClientId=self.cid,
@@ -214,9 +217,12 @@ class RobotWorld:
         p.resetBaseVelocity(r, [0, 0, 0], [0, 0, 0], physicsClientId=cid)
         # Let it settle under gravity with the servos holding the pose, then start from there:
         # a robot at rest, its servos loaded, its soles in contact.
-        self.command([pose[n] for n in self.servos])
+        held = [pose[n] for n in self.servos]
+        self.command(held)
         p.setGravity(0, 0, -GRAVITY, physicsClientId=cid)
         for _ in range(int(round(SETTLE_S / self.settings.frame_s))):
+            if self._per_frame_law:
+                self.command(held)  # its velocity holds for a frame only
             self.step_frame()
         # Put the settled robot's position (the torso link frame's origin) at x = y = 0.
         origin, _ = self.sense(first=True)
@@ -233,6 +239,10 @@ class RobotWorld:
         """Position targets (rad), one per joint of `movable`, in that order (the per-frame call)."""
         if self._ramped:
             self._targets = list(targets)
+            return
+        if self._per_frame_law:
+            self._targets = list(targets)
+            self._servo_step()
             return
         p.setJointMotorControlArray(
             self.robot, self.joints, p.POSITION_CONTROL, targetPositions=targets,
@@ -251,16 +261,19 @@ class RobotWorld:
             p.stepSimulation(physicsClientId=cid)
 
     def _servo_step(self) -> None:
-        """Webots' position control for one step: v = gain * error, within the speed limit, at
-        most ``dv`` from the last commanded v, then a velocity motor with the servo's torque."""
+        """Webots' position control for one step (or a frame): v = gain * error, within the speed
+        limit, at most ``dv`` from the last commanded v (if ``dv`` > 0), then a velocity motor with
+        the servo's torque."""
         cid, r, s = self.cid, self.robot, self.settings
         gain, top, dv = s.servo_gain, s.servo_max_velocity, self._dv
         v = []
         for target, state, last in zip(self._targets, p.getJointStates(r, self.joints, physicsClientId=cid), self._v):
             u = gain * (target - state[0])
             u = top if u > top else -top if u < -top else u
-            hi, lo = last + dv, last - dv
-            v.append(hi if u > hi else lo if u < lo else u)
+            if dv > 0.0:  # no acceleration limit: dv 0
+                hi, lo = last + dv, last - dv
+                u = hi if u > hi else lo if u < lo else u
+            v.append(u)
         self._v = v
         p.setJointMotorControlArray(r, self.joints, p.VELOCITY_CONTROL, targetVelocities=v, forces=self.max_torque,
                                     physicsClientId=cid)
