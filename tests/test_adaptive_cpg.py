@@ -72,3 +72,25 @@ def test_learn_cpg_teaches_a_recorded_motion_that_the_controller_plays_back(tmp_
     ctrl = CpgController(CpgWiring(again, catalog()[again.robot.name]), again.template().start)
     for frame in range(0, 120, 7):
         assert np.allclose(ctrl.act(frame, []), [motion[s][frame] for s in motion], atol=0.01)
+
+
+def test_the_learnt_cpg_plays_faster_at_a_speed_factor():
+    """Playback at speed 1.5 is the motion at 1.5 times the rate: at frame f the CPG is where it is
+    at 1.5 f at speed 1 (every frequency scaled, the phases of the start kept)."""
+    from dataclasses import replace
+
+    import numpy as np
+
+    from evofarm.common.cpg_controller import CpgController, CpgWiring
+    from evofarm.common.experiment import load_experiment
+    from evofarm.robots import catalog
+
+    exp = load_experiment("nao-cpg", catalog())
+    robot = catalog()["nao"]
+    plain = CpgController(CpgWiring(exp, robot), np.zeros(0))
+    fast = CpgController(CpgWiring(replace(exp, adaptive_cpg=replace(exp.adaptive_cpg, speed=1.5, fade_in_s=0.0)), robot),
+                         np.zeros(0))
+    unfaded = CpgController(CpgWiring(replace(exp, adaptive_cpg=replace(exp.adaptive_cpg, fade_in_s=0.0)), robot), np.zeros(0))
+    for frame in (2, 10, 40, 100):
+        assert np.allclose(fast.act(frame, []), unfaded.act(int(frame * 1.5), []), atol=1e-9)
+    assert not np.allclose(plain.act(10, []), fast.act(10, []))

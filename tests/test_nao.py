@@ -15,8 +15,11 @@ pytestmark = pytest.mark.sim
 
 
 def test_the_nao_has_22_hinges_weighs_4_61_kg_and_stands_20_s_crouched():
+    from evofarm.common.experiment import load_experiment
+    from evofarm.robots import catalog
+
     model = ROBOTS["nao"]
-    world = RobotWorld(SimulationSection(frame_s=0.02), model)
+    world = RobotWorld(load_experiment("nao-walk", catalog()).simulation, model)  # the NAO's servos
     try:
         n = p.getNumJoints(world.robot, physicsClientId=world.cid)
         mass = sum(p.getDynamicsInfo(world.robot, j, physicsClientId=world.cid)[0] for j in range(-1, n))
