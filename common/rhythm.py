@@ -113,13 +113,15 @@ def evenness(counts: Sequence[int]) -> float:
 
 
 def movement(schedule: Schedule, xy: np.ndarray, goal_m: float = GOAL_M) -> float:
-    """``xy``: (steps + 1, 2) torso positions, step 0 (the start) first."""
+    """``xy``: (steps + 1, 2) torso positions, step 0 (the start) first; an evaluation that ended
+    early has none after its end, and moves no more."""
     scores = []
+    last = len(xy) - 1
     for c in schedule.conditions:
         if c.silent:
             continue
         for s in c.strikes():
-            d = float(np.hypot(*(xy[min(s + c.period, len(xy) - 1)] - xy[s])))
+            d = float(np.hypot(*(xy[min(s + c.period, last)] - xy[min(s, last)])))
             scores.append(1.0 if d >= goal_m else math.sqrt(d / goal_m))
     return sum(scores) / len(scores) if scores else 0.0
 

@@ -68,6 +68,8 @@ def test_moving_the_goal_in_every_interval_gives_movement_1():
     one = Schedule.of([(2.0, 3)])  # three periods of 20 steps
     quarter = np.column_stack([np.arange(61) * 0.25 / 20, np.zeros(61)])
     assert movement(one, quarter) == pytest.approx(0.5), "a quarter of the goal per period: sqrt(1/4)"
+    ended = quarter[:31]  # an evaluation that ended after 30 steps: the third period moves nothing
+    assert movement(one, ended) == pytest.approx((0.5 + math.sqrt(10 * 0.25 / 20) + 0.0) / 3)
 
 
 def test_terms_of_a_trace():
