@@ -9,7 +9,8 @@ taught (all empty), it holds the initial pose (the experiment `learn-cpg` fills)
 ``fade_in_s`` blends the targets from the initial pose into the CPG's. The curvilinear walk
 (Eqs. 13-15: a term on the hip yaw-pitch oscillators, Ro = AccX / R) is ``radius``: the hip
 yaw-pitch pair moves in a turning rhythm of amplitude ``turn_gain / radius`` (the seed's AccX
-taken as a constant), so the path curves more as the radius falls. Nothing evolves: the genome is empty. A target outside its servo's range is clipped.
+taken as a constant), so the path curves more as the radius falls. Nothing evolves: the genome
+is empty. A target outside its servo's range is clipped.
 """
 
 from __future__ import annotations
