@@ -99,6 +99,11 @@ def _wrap(a: np.ndarray) -> np.ndarray:
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
+def _theta(x: np.ndarray, y: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """The seed's Eq. 10 for arrays: sgn(x) arccos(-y / r)."""
+    return np.where(x >= 0.0, 1.0, -1.0) * np.arccos(np.clip(-y / r, -1.0, 1.0))
+
+
 def learn(signals: np.ndarray, dt: float, omega0: np.ndarray, parents: list[int], seconds: float,
           eps: float = EPS, eta: float = ETA) -> dict[str, np.ndarray]:
     """Learns a motion: one pool of adaptive oscillators per signal (a servo's teaching signal),
@@ -129,7 +134,7 @@ def learn(signals: np.ndarray, dt: float, omega0: np.ndarray, parents: list[int]
         teach = signals[step % period]
         r = np.sqrt(x * x + y * y)
         r = np.where(r > 1e-12, r, 1e-12)
-        theta = np.where(x >= 0.0, 1.0, -1.0) * np.arccos(np.clip(-y / r, -1.0, 1.0))
+        theta = _theta(x, y, r)
         unwrapped += _wrap(theta - last)
         last = theta
         F = teach - np.sum(alpha * x, axis=1)
@@ -147,8 +152,7 @@ def learn(signals: np.ndarray, dt: float, omega0: np.ndarray, parents: list[int]
         alpha = alpha + dt * eta * x * F[:, None]
         phi = phi + dt * np.sin(lag)
     # The state at the end (the motion's start again): each oscillator's phase, and its lag.
-    r = np.sqrt(x * x + y * y)
-    theta = np.where(x >= 0.0, 1.0, -1.0) * np.arccos(np.clip(-y / np.maximum(r, 1e-12), -1.0, 1.0))
+    theta = _theta(x, y, np.maximum(np.sqrt(x * x + y * y), 1e-12))
     return {"omega": omega, "alpha": alpha, "phase": theta, "phi": _wrap(phi)}
 
 
