@@ -538,8 +538,12 @@ def merge(base: dict[str, Any], over: dict[str, Any], source: str = "") -> dict[
     the controller's kind, the sections of ``base``'s kind ([gait] of a walking-engine preset)
     are left out: a recording of a gait starts from the gait's preset."""
     out = {k: dict(v) if isinstance(v, dict) else v for k, v in base.items()}
-    old = (base.get("controller") or {}).get("kind", ControllerSection().kind)
-    new = over.get("controller").get("kind", old) if isinstance(over.get("controller"), dict) else old
+    def kind_of(raw: dict[str, Any], default: str) -> str:
+        table = raw.get("controller")
+        return table.get("kind", default) if isinstance(table, dict) else default
+
+    old = kind_of(base, ControllerSection().kind)
+    new = kind_of(over, old)
     if new != old:
         keep = set(CONTROLLERS[new].sections) if new in CONTROLLERS else set()
         for name in set(CONTROLLERS[old].sections if old in CONTROLLERS else ()) - keep:

@@ -43,12 +43,12 @@ def turning(time_s: np.ndarray, xy: np.ndarray, window_s: float = 1.0) -> float 
     step = max(1, int(round(window_s / dt)))
     points = xy[int(round(1.0 / dt))::step]
     d = np.diff(points, axis=0)
-    length = float(np.sum(np.hypot(d[:, 0], d[:, 1])))
-    if len(d) < 2 or length < 0.1:
+    seg = np.hypot(d[:, 0], d[:, 1])
+    if len(d) < 2 or seg.sum() < 0.1:
         return None
     heading = np.unwrap(np.arctan2(d[:, 1], d[:, 0]))
-    mid = np.hypot(d[:, 0], d[:, 1])[1:-1].sum() + 0.5 * (np.hypot(*d[0]) + np.hypot(*d[-1]))
-    return float(np.degrees(heading[-1] - heading[0]) / mid)
+    between = seg.sum() - 0.5 * (seg[0] + seg[-1])  # from the first window's middle to the last's
+    return float(np.degrees(heading[-1] - heading[0]) / between)
 
 
 def analyse(time_s: np.ndarray, xy: np.ndarray, angles_deg: dict[str, np.ndarray]) -> Gait:

@@ -21,6 +21,7 @@ class DrivenServos:
         self.pose = robot.initial_pose(exp.robot.legs, exp.robot.arms)
         self.lo = np.array([robot.servo_range[s][0] for s in self.driven])
         self.hi = np.array([robot.servo_range[s][1] for s in self.driven])
+        self.start_targets = np.array([self.pose[s] for s in self.driven])
 
     def fade_in(self, q: np.ndarray, t: float, seconds: float) -> np.ndarray:
         """The targets moved from the initial pose to ``q`` over the first ``seconds`` (a
@@ -29,10 +30,6 @@ class DrivenServos:
             return q
         start = self.start_targets
         return start + (t / seconds) * (q - start)
-
-    @property
-    def start_targets(self) -> np.ndarray:
-        return np.array([self.pose[s] for s in self.driven])
 
     def clip(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Targets within the servos' ranges, and each as an output in [-1, 1] over its range."""

@@ -6,8 +6,9 @@ Ranges: a in [0, pi] rad, b in [0, 60] rad/s, c in [-pi, pi]. ``[sines] start`` 
 values (`evofarm fit-sines` writes them into an experiment file, which carries them to every
 worker): the start genome (`GenomeTemplate.start`), from which the ES or a population drawn
 around it begins; with ``evolve_frequencies = false`` the frequencies are the start genome's
-(a frequency 0.03 rad/s off moves its sine 0.6 rad in 20 s). ``fade_in_s`` blends the targets from the initial pose into the sines (a gait
-fitted mid-stride starts from a stand). A target outside its servo's range is clipped to it.
+(a frequency 0.03 rad/s off moves its sine 0.6 rad in 20 s). ``fade_in_s`` blends the targets
+from the initial pose into the sines (a gait fitted mid-stride starts from a stand). A target
+outside its servo's range is clipped to it.
 """
 
 from __future__ import annotations

@@ -128,7 +128,8 @@ class RobotWorld:
             p.changeDynamics(self.robot, link, lateralFriction=1.0, frictionAnchor=1, physicsClientId=self.cid)
         for j, force in zip(self.joints, self.max_torque):
             p.changeDynamics(self.robot, j, jointDamping=settings.joint_damping, physicsClientId=self.cid)
-            if not (self._ramped or self._per_frame_law):  # maxVelocity survives later array commands and restores (pybullet-notes.md)
+            # maxVelocity survives later array commands and restores (pybullet-notes.md).
+            if not (self._ramped or self._per_frame_law):
                 p.setJointMotorControl2(
                     self.robot, j, p.POSITION_CONTROL, targetPosition=0.0, force=force,
                     maxVelocity=settings.servo_max_velocity, physicsClientId=self.cid,
