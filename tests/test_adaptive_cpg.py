@@ -94,3 +94,27 @@ def test_the_learnt_cpg_plays_faster_at_a_speed_factor():
     for frame in (2, 10, 40, 100):
         assert np.allclose(fast.act(frame, []), unfaded.act(int(frame * 1.5), []), atol=1e-9)
     assert not np.allclose(plain.act(10, []), fast.act(10, []))
+
+
+def test_learn_cpg_refuses_bad_input_in_one_line(tmp_path):
+    """Another controller kind, a period left out by --skip, a missing trace: exit 2, one line
+    naming what is wrong, no traceback."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    import numpy as np
+
+    from tests.trace_helpers import write_trace
+
+    base = tmp_path / "cpg.toml"
+    base.write_text('preset = "darwin-walk"\n[controller]\nkind = "adaptive-cpg"\ninputs = []\noutputs = ["LegUpperR"]\n')
+    t = np.arange(0, 2, 0.032)
+    trace = write_trace(tmp_path / "walk.csv", t, {"LegUpperR": 0.1 * np.sin(10 * t)})
+    evofarm = str(Path(sys.executable).with_name("evofarm"))
+    for args, needle in ((["--experiment", "darwin-walk"], "--experiment"), (["--experiment", str(base), "--skip", "1.8"], "--skip"),
+                         (["--experiment", str(base)], "TRACE")):
+        given = str(tmp_path / "none.csv") if needle == "TRACE" else str(trace)
+        done = subprocess.run([evofarm, "learn-cpg", given, *args, "--period", "0.6", "--out", str(tmp_path / "o.toml")],
+                              capture_output=True, text=True, timeout=60)
+        assert done.returncode == 2 and done.stderr.count("\n") == 1 and needle in done.stderr, done.stderr
