@@ -499,7 +499,21 @@ def test_two_farms_on_one_router_served_by_one_fleet(procs, tmp_path):
     router.wait_for("router listening")
     a = server(procs, tmp_path, "darwin-e16", "farm-a", port, "--max-evaluations", "100", connect=True, name="a")
     b = server(procs, tmp_path, "darwin-e7", "farm-b", port, "--max-evaluations", "300", connect=True, name="b")
+    # Both farms paused until both workers ask each: on a loaded machine one worker could
+    # otherwise drain farm-a's 100 evaluations before the other has found it.
+    controls = {farm: [EVOFARM, "control", "--connect", endpoint(port), "--farm", farm, "--run-dir", str(tmp_path / farm)]
+                for farm in ("farm-a", "farm-b")}
+    for control in controls.values():
+        assert subprocess.run([*control, "pause"], capture_output=True, timeout=30).returncode == 0
     fleet = workers(procs, tmp_path, port, 2, "--once")
+    probe = Probe(port)
+    try:
+        for farm in controls:
+            probe.wait_status(farm, lambda s: len(s["workers"]) == 2, timeout=60, what=f"both workers asking {farm}")
+    finally:
+        probe.close()
+    for control in controls.values():
+        assert subprocess.run([*control, "resume"], capture_output=True, timeout=30).returncode == 0
     assert a.wait(120) == 0 and b.wait(120) == 0
     assert fleet.wait(60) == 0, fleet.text()[-2000:]
     for farm, n in (("farm-a", 100), ("farm-b", 300)):
