@@ -234,12 +234,15 @@ class DashboardApp(App):
 
     # ---- state -------------------------------------------------------------------------------
 
+    # The link's threads and the timers go on while the app shuts down, after its view is gone:
+    # what they deliver then is dropped (is_running turns false before the screens close).
+
     def on_status_arrived(self, message: StatusArrived) -> None:
-        if self.farm is None or message.status.get("farm") == self.farm:
+        if self.is_running and (self.farm is None or message.status.get("farm") == self.farm):
             self.apply_status(message.status)
 
     def on_workers_page(self, message: WorkersPage) -> None:
-        if message.status.get("farm") == self.farm and self.workers_page:
+        if self.is_running and message.status.get("farm") == self.farm and self.workers_page:
             self.page_status = message.status
             self._show_workers()
 
@@ -264,6 +267,8 @@ class DashboardApp(App):
             self._show_workers()
 
     def on_presence(self, message: Presence) -> None:
+        if not self.is_running:
+            return
         if message.up:
             self._set_connection("connected")
             self.fetch_full()
@@ -271,12 +276,15 @@ class DashboardApp(App):
             self._set_connection("disconnected: the server is gone (waiting for it to come back)")
 
     def _set_connection(self, text: str) -> None:
-        self.query_one("#summary", Summary).connection = text
+        if self.is_running:
+            self.query_one("#summary", Summary).connection = text
 
     def _set_title(self, farm: str) -> None:
         self.sub_title = f"farm {farm}"
 
     def _check_stale(self) -> None:
+        if not self.is_running:
+            return
         summary = self.query_one("#summary", Summary)
         if self.last_feed is None:  # never heard from the farm yet
             if summary.connection.startswith("connecting") and time.monotonic() - self.mounted_at > STALE_S:

@@ -8,7 +8,7 @@ import time
 
 import pytest
 
-from evofarm.server.dashboard.app import DashboardApp
+from evofarm.server.dashboard.app import DashboardApp, Presence, StatusArrived, WorkersPage
 from evofarm.server.dashboard.widgets import CellDetails, FrontPlot, PopulationGrid, PopulationList, Summary, WorkersTable
 from evofarm.server.selection import GridTournament
 
@@ -109,6 +109,27 @@ def test_controls_without_a_farm_link_only_warn():
             await pilot.pause()
             assert not app.screen_stack[-1].__class__.__name__ == "ConfirmStop"
             assert app.is_running
+
+    asyncio.run(scenario())
+
+
+def test_what_the_link_delivers_after_the_view_is_gone_is_dropped():
+    """A farm's state that arrives while the app shuts down (its screens already closed) crashed
+    it with NoMatches '#summary'; the feed's threads cannot know the app is closing."""
+    status = farm_state()
+    app = DashboardApp()
+
+    async def scenario():
+        async with app.run_test(size=(160, 50)) as pilot:
+            app.apply_status(status, now=1.0)
+            await pilot.pause()
+        assert not app.is_running
+        app.on_status_arrived(StatusArrived(dict(status, evaluations=status["evaluations"] + 1)))
+        app.on_workers_page(WorkersPage(status))
+        app.on_presence(Presence(False))
+        app._set_connection("connected")
+        app._check_stale()
+        assert app.status["evaluations"] == status["evaluations"]
 
     asyncio.run(scenario())
 
