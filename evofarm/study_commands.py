@@ -18,6 +18,9 @@ def add_parsers(sub) -> None:
                    help="runs at once (default: the file's, or enough to keep the workers busy)")
     p.add_argument("--listen", action="append", metavar="EP", help="the study's router listens here (default tcp/0.0.0.0:7447)")
     p.add_argument("--connect", action="append", metavar="EP", help="use the router here instead of starting one")
+    p.add_argument("--report", action="store_true",
+                   help="make the finished runs' rows, the tables and the figures again from the run "
+                        "directories, running nothing")
     p.set_defaults(func=cmd_study)
 
 
@@ -32,4 +35,5 @@ def cmd_study(args: argparse.Namespace, out: TextIO) -> int:
         raise ConfigError("--concurrent", args.concurrent, "a whole number >= 1")
     study = load_study(args.study)
     directory = args.dir or Path("runs") / study.name
-    return StudyRun(study, directory, out, args.workers, args.concurrent, args.listen, args.connect).run()
+    supervisor = StudyRun(study, directory, out, args.workers, args.concurrent, args.listen, args.connect)
+    return supervisor.report() if args.report else supervisor.run()

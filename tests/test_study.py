@@ -5,6 +5,7 @@ again, and killed with -9 and started again."""
 from __future__ import annotations
 
 import csv
+import fcntl
 import json
 import os
 import signal
@@ -69,6 +70,12 @@ def test_the_statistics_are_scipys_on_a_hand_made_table():
     assert holm([0.01, 0.04, 0.03]) == pytest.approx([0.03, 0.06, 0.06])
     text = summary_markdown("t", rows, names, ["walks"], 17, groups=(("H5+", ("H5", "H10")),))
     assert "| H5 | 6 | 3/6 [" in text and "17 of 17 runs finished" in text and "| H5+ | 11 | 4/11 [" in text
+    # A further column compared as best fitness is (rows without it left out), and one no row has.
+    rows[0]["distance_m"] = None
+    text = summary_markdown("t", rows, names, ["walks"], 17, compare=("distance_m", "f_r"))
+    u = mannwhitneyu([f / 10 for f, _ in TABLE["H3"][1:]], [f / 10 for f, _ in TABLE["H5"]], alternative="two-sided")
+    assert f"| H3 | H5 | {u.statistic:.1f} | {u.pvalue:.4g} |" in text and "| H3 | 5 | " in text
+    assert "distance_m: median [Q1, Q3]" in text and "(no finished run's row has f_r)" in text
 
 
 @pytest.mark.sim
@@ -98,6 +105,7 @@ def study(args, timeout=600, **kw):
     ("[stop]\nevaluations = 5\n[[experiments]]\npreset = 'nosuch'\n", "nosuch"),
     ("[stop]\nevaluations = 5\n[[experiments]]\npreset = 'darwin-e16'\n[behaviours.w]\nfalls = true\n", "behaviours.w.falls"),
     ("[stop]\nevaluations = 5\n[[experiments]]\npreset = 'darwin-e16'\n[groups]\ng = ['e99']\n", "groups.g"),
+    ("compare = ['f r']\n[stop]\nevaluations = 5\n[[experiments]]\npreset = 'darwin-e16'\n", "compare"),
 ])
 def test_a_mistake_in_a_study_file_is_named_and_nothing_starts(tmp_path, body, field):
     f = tmp_path / "s.toml"
@@ -126,10 +134,23 @@ def test_the_smoke_study_writes_its_tables_and_figures_and_a_second_start_does_n
     for png in ("best_fitness.png", "behaviours.png", "fitness_curves.png"):
         assert (d / png).read_bytes()[:4] == b"\x89PNG"
     assert done.stdout.count("finished: best") == 4 and "[####################] 4/4 runs done" in done.stdout
+    assert all(float(r["start_fitness"]) <= float(r["best_fitness"]) for r in rows)
     before = {p.name: p.stat().st_mtime_ns for p in d.iterdir() if p.is_file()}
     again = study(["studies/smoke.toml", "--workers", "2", "--dir", str(d), "--listen", endpoint(free_port())], cwd=ROOT)
     assert again.returncode == 0 and "all 4 runs ended" in again.stdout
     assert {p.name: p.stat().st_mtime_ns for p in d.iterdir() if p.is_file()} == before
+    # The tables again from the run directories, with two more columns compared: the same rows.
+    f = tmp_path / "smoke.toml"
+    f.write_text('compare = ["alpha", "start_fitness"]\n' + (ROOT / "studies" / "smoke.toml").read_text())
+    report = study([str(f), "--dir", str(d), "--report"])
+    assert report.returncode == 0 and "tables of 4 of 4 runs" in report.stdout, report.stdout + report.stderr
+    assert without_wall_time(read_rows(d)) == without_wall_time(rows)
+    summary = (d / "summary.md").read_text()
+    assert "alpha: median [Q1, Q3]" in summary and "start_fitness: median [Q1, Q3]" in summary
+    with open(d / "study.lock", "a+") as held:  # as a running supervisor holds it
+        fcntl.flock(held, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        busy = study([str(f), "--dir", str(d), "--report"])
+    assert busy.returncode == 1 and "in use by another" in busy.stderr and "Traceback" not in busy.stderr
 
 
 def processes_mentioning(text: str) -> list[int]:

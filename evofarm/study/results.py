@@ -9,13 +9,12 @@ from typing import Any
 
 from .behaviours import Behaviour
 
-COMPONENTS = ("alpha", "beta", "delta", "Delta", "tau", "N", "P", "reason")
-
-
 def run_row(run_dir: Path, experiment: str, seed: int, behaviours: tuple[Behaviour, ...]) -> dict[str, Any]:
     """One row of runs.csv: experiment, seed, tournaments, evaluations, wall time, the best's
-    fitness, components and distance (replayed), and for each behaviour whether the best shows
-    it and the steps and evaluations at which a new best first did."""
+    fitness, the first population's best, the best's components (its fitness' own: alpha ... P
+    for seed 002's, f_r, f_e, f_m for the rhythm's) and distance (replayed), and for each
+    behaviour whether the best shows it and the steps and evaluations at which a new best first
+    did."""
     from evofarm.server.run_reader import best_individual
     from evofarm.server.runner import read_run
     from evofarm.worker.evaluation import Evaluator
@@ -42,13 +41,13 @@ def run_row(run_dir: Path, experiment: str, seed: int, behaviours: tuple[Behavio
     finally:
         ev.close()
     wall = max(run.replayed.elapsed_s, (run.checkpoint or {}).get("elapsed_s", 0.0))
-    components = result.components[0].to_dict()
+    components = {k: v for k, v in result.components[0].to_dict().items() if k != "fitness"}
     row: dict[str, Any] = {
         "experiment": experiment, "seed": seed, "farm": run_dir.name,
         "tournaments": run.strategy.steps, "evaluations": run.strategy.evaluations,
         "wall_time_s": round(wall, 1),
         "best_id": best["id"], "best_fitness": result.fitness, "stored_fitness": best.get("fitness"),
-        **{k: components.get(k) for k in COMPONENTS}, "distance_m": round(gait.distance_m, 4),
+        "start_fitness": start_fitness(run_dir), **components, "distance_m": round(gait.distance_m, 4),
     }
     for b in behaviours:
         at = first[b.name]
@@ -56,6 +55,20 @@ def run_row(run_dir: Path, experiment: str, seed: int, behaviours: tuple[Behavio
         row[f"{b.name}_first_tournament"] = None if at is None else at[0]
         row[f"{b.name}_first_evaluation"] = None if at is None else at[1]
     return row
+
+
+def start_fitness(run_dir: Path) -> float | None:
+    """The best fitness of the first population: the last new best found before the strategy's
+    first step (the grid's first evaluations of its cells, AFPO's generation 0)."""
+    found = None
+    path = run_dir / "bests.jsonl"
+    for line in path.read_text().splitlines() if path.is_file() else ():
+        rec = json.loads(line)
+        if rec.get("at_tournament") != 0:
+            break
+        if rec.get("fitness") is not None:
+            found = float(rec["fitness"])
+    return found
 
 
 def curve(run_dir: Path, end: int) -> list[tuple[int, float]]:

@@ -9,6 +9,7 @@ runs go at once, and the behaviours to count.
     [[experiments]]
     name = "e16"                    # a label for the tables (default: the preset's name)
     preset = "darwin-e16"           # or file = "my.toml", relative to the study file
+    compare = ["f_r"]               # optional: columns of runs.csv tested as best fitness is
     [groups]                        # optional: experiments pooled for the tables and tests
     "H0-H3" = ["e12", "e13", "e14"]
     [behaviours.walks]              # the seed's walking (the default when no behaviour is named)
@@ -30,6 +31,7 @@ from evofarm.common.errors import ConfigError
 from .behaviours import Behaviour, WALKS
 
 LABEL = re.compile(r"^[A-Za-z0-9_.-]{1,24}$")
+COLUMN = re.compile(r"^[A-Za-z_][A-Za-z0-9_]{0,39}$")
 
 
 @dataclass(frozen=True)
@@ -56,6 +58,7 @@ class Study:
     behaviours: tuple[Behaviour, ...] = field(default=(WALKS,))
     groups: tuple[tuple[str, tuple[str, ...]], ...] = ()
     source: str = ""
+    compare: tuple[str, ...] = ()  # further columns of the runs' rows tested between experiments
 
     def runs(self) -> list[RunPlan]:
         """Every run, seed by seed (so a study cut short has each experiment's first seeds)."""
@@ -88,7 +91,8 @@ def load_study(path: str | Path) -> Study:
         raise ConfigError("STUDY", source, "an existing study file (TOML)") from None
     except tomllib.TOMLDecodeError as err:
         raise ConfigError("STUDY", source, f"valid TOML ({err})") from None
-    known = {"name", "description", "replicates", "seeds", "concurrent", "stop", "experiments", "behaviours", "groups"}
+    known = {"name", "description", "replicates", "seeds", "concurrent", "stop", "experiments", "behaviours", "groups",
+             "compare"}
     for key in raw:
         if key not in known:
             raise ConfigError(key, raw[key], f"one of {', '.join(sorted(known))}", source)
@@ -135,5 +139,8 @@ def load_study(path: str | Path) -> Study:
             raise ConfigError(f"groups.{label}", members, f"a list of the study's experiments ({', '.join(sorted(names))})",
                               source)
         groups.append((label, tuple(members)))
+    compare = raw.get("compare", [])
+    if not isinstance(compare, list) or any(not isinstance(c, str) or not COLUMN.match(c) for c in compare):
+        raise ConfigError("compare", compare, "a list of column names of runs.csv (f_r, start_fitness, ...)", source)
     return Study(name, tuple(experiments), tuple(seeds), evaluations, tournaments,
-                 _int(raw, "concurrent", "", source), behaviours, tuple(groups), source)
+                 _int(raw, "concurrent", "", source), behaviours, tuple(groups), source, tuple(dict.fromkeys(compare)))

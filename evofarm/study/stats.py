@@ -1,8 +1,9 @@
 """Provides the study's statistics over its runs' rows: per experiment the runs, each
 behaviour's count with a 95 % Wilson interval, the best fitness' median and quartiles, the best
-distance; between each pair of experiments Mann-Whitney U on best fitness (two-sided, Holm-
-Bonferroni over the pairs) and Fisher's exact test on each behaviour's counts. The tests are
-scipy's; only Holm's step-down adjustment of their p-values is computed here."""
+distance; between each pair of experiments Mann-Whitney U on best fitness and on each further
+column the study compares (two-sided, Holm-Bonferroni over the pairs) and Fisher's exact test on
+each behaviour's counts. The tests are scipy's; only Holm's step-down adjustment of their
+p-values is computed here."""
 
 from __future__ import annotations
 
@@ -50,43 +51,76 @@ def per_experiment(rows: list[dict[str, Any]], experiments: list[str], behaviour
     return out
 
 
-def pairwise(rows: list[dict[str, Any]], experiments: list[str], behaviours: list[str]) -> list[dict[str, Any]]:
-    """Each pair of experiments with at least one run each: U, its p and Holm's adjusted p;
-    Fisher's odds ratio and p for each behaviour."""
-    from scipy.stats import fisher_exact, mannwhitneyu
+def values(rows: list[dict[str, Any]], experiment: str, column: str) -> list[float]:
+    """An experiment's runs' values of a column (runs without one left out)."""
+    return [float(r[column]) for r in rows if r["experiment"] == experiment and r.get(column) not in (None, "")]
 
-    by = {e: [r for r in rows if r["experiment"] == e] for e in experiments}
-    pairs = [(a, b) for a, b in combinations(experiments, 2) if by[a] and by[b]]
+
+def mann_whitney(rows: list[dict[str, Any]], experiments: list[str], column: str = "best_fitness") -> list[dict[str, Any]]:
+    """Each pair of experiments with values of the column: U, its p (two-sided) and the p
+    adjusted by Holm over the pairs."""
+    from scipy.stats import mannwhitneyu
+
+    by = {e: values(rows, e, column) for e in experiments}
     out = []
-    for a, b in pairs:
-        fa = [r["best_fitness"] for r in by[a]]
-        fb = [r["best_fitness"] for r in by[b]]
-        u = mannwhitneyu(fa, fb, alternative="two-sided")
-        entry: dict[str, Any] = {"a": a, "b": b, "U": float(u.statistic), "p": float(u.pvalue)}
-        for beh in behaviours:
-            ka, kb = sum(bool(r[beh]) for r in by[a]), sum(bool(r[beh]) for r in by[b])
-            odds, p = fisher_exact([[ka, len(fa) - ka], [kb, len(fb) - kb]])
-            entry[f"{beh}_odds"], entry[f"{beh}_p"] = float(odds), float(p)
-        out.append(entry)
+    for a, b in combinations(experiments, 2):
+        if by[a] and by[b]:
+            u = mannwhitneyu(by[a], by[b], alternative="two-sided")
+            out.append({"a": a, "b": b, "U": float(u.statistic), "p": float(u.pvalue)})
     for entry, adjusted in zip(out, holm([e["p"] for e in out])):
         entry["p_holm"] = adjusted
     return out
 
 
+def pairwise(rows: list[dict[str, Any]], experiments: list[str], behaviours: list[str]) -> list[dict[str, Any]]:
+    """Each pair of experiments with at least one run each: best fitness' U, its p and Holm's
+    adjusted p; Fisher's odds ratio and p for each behaviour."""
+    from scipy.stats import fisher_exact
+
+    out = mann_whitney(rows, experiments)
+    for entry in out:
+        a, b = ([r for r in rows if r["experiment"] == x] for x in (entry["a"], entry["b"]))
+        for beh in behaviours:
+            ka, kb = sum(bool(r[beh]) for r in a), sum(bool(r[beh]) for r in b)
+            odds, p = fisher_exact([[ka, len(a) - ka], [kb, len(b) - kb]])
+            entry[f"{beh}_odds"], entry[f"{beh}_p"] = float(odds), float(p)
+    return out
+
+
 def summary_markdown(title: str, rows: list[dict[str, Any]], experiments: list[str], behaviours: list[str],
-                     planned: int, groups: tuple[tuple[str, tuple[str, ...]], ...] = ()) -> str:
-    """summary.md: the per-experiment table and the pairwise tests, then the same for the
-    groups of experiments (their runs pooled), if any."""
+                     planned: int, groups: tuple[tuple[str, tuple[str, ...]], ...] = (),
+                     compare: tuple[str, ...] = ()) -> str:
+    """summary.md: the per-experiment table and the pairwise tests, each further column
+    compared as best fitness is, then the same for the groups of experiments (their runs
+    pooled), if any."""
     lines = [f"# Study {title}", "", f"{len(rows)} of {planned} runs finished.", ""]
-    lines += _tables(rows, experiments, behaviours)
+    lines += _tables(rows, experiments, behaviours, compare)
     if groups:
         pooled = [{**r, "experiment": g} for g, members in groups for r in rows if r["experiment"] in members]
         lines += ["", "## Groups", "", "; ".join(f"{g}: {', '.join(m)}" for g, m in groups), ""]
-        lines += _tables(pooled, [g for g, _ in groups], behaviours)
+        lines += _tables(pooled, [g for g, _ in groups], behaviours, compare)
     return "\n".join(lines) + "\n"
 
 
-def _tables(rows: list[dict[str, Any]], experiments: list[str], behaviours: list[str]) -> list[str]:
+def _compared(rows: list[dict[str, Any]], experiments: list[str], column: str) -> list[str]:
+    """A column's median and quartiles per experiment, and its Mann-Whitney tests."""
+    lines = ["", f"{column}: median [Q1, Q3] and max; Mann-Whitney U (two-sided), p adjusted by Holm over the pairs.", ""]
+    if not any(values(rows, e, column) for e in experiments):
+        return lines[:2] + ["", f"(no finished run's row has {column})"]
+    lines += ["| experiment | runs | median [Q1, Q3] | max |", "|---|---|---|---|"]
+    for e in experiments:
+        v = values(rows, e, column)
+        q1, med, q3 = np.percentile(v, [25, 50, 75]) if v else (np.nan,) * 3
+        lines.append(f"| {e} | {len(v)} | {med:.3g} [{q1:.3g}, {q3:.3g}] | {max(v, default=np.nan):.3g} |")
+    pairs = mann_whitney(rows, experiments, column)
+    if pairs:
+        lines += ["", "| a | b | U | p | p (Holm) |", "|---|---|---|---|---|"]
+        lines += [f"| {p['a']} | {p['b']} | {p['U']:.1f} | {p['p']:.4g} | {p['p_holm']:.4g} |" for p in pairs]
+    return lines
+
+
+def _tables(rows: list[dict[str, Any]], experiments: list[str], behaviours: list[str],
+            compare: tuple[str, ...] = ()) -> list[str]:
     lines: list[str] = []
     head = ["experiment", "runs", *[f"{b} (95 % Wilson)" for b in behaviours],
             "best fitness median [Q1, Q3]", "max", "distance median / max (m)"]
@@ -110,4 +144,6 @@ def _tables(rows: list[dict[str, Any]], experiments: list[str], behaviours: list
             cells = [p["a"], p["b"], f"{p['U']:.1f}", f"{p['p']:.4g}", f"{p['p_holm']:.4g}"]
             cells += [f"{p[f'{b}_odds']:.3g}, {p[f'{b}_p']:.4g}" for b in behaviours]
             lines.append("| " + " | ".join(cells) + " |")
+    for column in compare:
+        lines += _compared(rows, experiments, column)
     return lines

@@ -6,6 +6,7 @@ results as each run ends. Its directory holds what it needs to go on after Ctrl-
     <dir>/runs/<farm>/    each run's directory (`evofarm server` resumes an unfinished one)
     <dir>/logs/<farm>.log each server's output; logs/router.log, logs/workers.log
     <dir>/runs.csv, summary.md, best_fitness.png, behaviours.png, fitness_curves.png
+                          (`evofarm study FILE --report` makes them again from the runs)
 
 Every process it starts gets SIGTERM when it dies (PR_SET_PDEATHSIG), so a killed study leaves
 no farm behind; a finished run is never redone, an unfinished one resumes from its directory.
@@ -15,6 +16,7 @@ from __future__ import annotations
 
 import csv
 import ctypes
+import fcntl
 import io
 import json
 import math
@@ -74,6 +76,17 @@ class StudyRun:
         self.ended_at_start = 0
 
     # ---- state ---------------------------------------------------------------------------
+
+    def _hold(self) -> None:
+        """One supervisor (or report) per study directory: two would write one study.json."""
+        self.dir.mkdir(parents=True, exist_ok=True)
+        self.lock = open(self.dir / "study.lock", "a+")
+        try:
+            fcntl.flock(self.lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            self.lock.close()
+            raise EvofarmError(f"the study in {self.dir} is in use by another `evofarm study` (wait for it, "
+                               "or stop it with Ctrl-C)") from None
 
     def _load(self) -> None:
         self.dir.mkdir(parents=True, exist_ok=True)
@@ -219,20 +232,43 @@ class StudyRun:
         behaviours = [b.name for b in self.study.behaviours]
         if rows:
             buf = io.StringIO()
-            writer = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
+            columns = list(dict.fromkeys(k for r in rows for k in r))  # experiments' fitnesses have their own
+            writer = csv.DictWriter(buf, fieldnames=columns, lineterminator="\n")
             writer.writeheader()
             writer.writerows(rows)
             write_atomic(self.dir / "runs.csv", buf.getvalue())
         write_atomic(self.dir / "summary.md",
-                     summary_markdown(self.study.name, rows, experiments, behaviours, len(self.state), self.study.groups))
+                     summary_markdown(self.study.name, rows, experiments, behaviours, len(self.state), self.study.groups,
+                                      self.study.compare))
         curves = {e: [curve(self.dir / "runs" / r["farm"], r["tournaments"]) for r in rows if r["experiment"] == e] for e in experiments}
         write_figures(self.dir, rows, curves, experiments, behaviours, "tournaments")
+
+    def report(self) -> int:
+        """Makes every finished run's row again from its run directory and writes the tables
+        and figures, running nothing (a study file's new `compare`, or a newer evofarm's columns)."""
+        from evofarm.exit_codes import ExitStatus
+
+        if not self.state_path.is_file():
+            raise EvofarmError(f"no study in {self.dir} (no study.json): run it first")
+        self._hold()
+        self._load()
+        finished = [f for f, s in self.state.items() if s["state"] == "finished"]
+        for n, farm in enumerate(finished, 1):
+            plan = self.plans[farm]
+            self.state[farm]["row"] = run_row(self.dir / "runs" / farm, plan.experiment.name, plan.seed,
+                                              self.study.behaviours)
+            self._say(f"row {n}/{len(finished)}: {farm} (best {self.state[farm]['row']['best_fitness']:.4g})")
+        self._save()
+        self.write_results()
+        self._say(f"study {self.study.name}: tables of {len(finished)} of {len(self.state)} runs written in {self.dir}")
+        return ExitStatus.SUCCESS
 
     # ---- the loop ----------------------------------------------------------------------------
 
     def run(self) -> int:
         from evofarm.exit_codes import ExitStatus
 
+        self._hold()
         self._load()
         waiting = [f for f, s in self.state.items() if s["state"] == "waiting"]
         if not waiting:
