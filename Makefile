@@ -19,7 +19,7 @@ run: $(STAMP)
 	$(BIN)/evofarm run darwin-e16
 
 test: $(STAMP)
-	$(BIN)/python -m pytest -q -m "not slow"
+	$(BIN)/python -m pytest -q -m "not slow" --durations=15
 
 clean:
 	rm -rf $(VENV) build *.egg-info
