@@ -1,15 +1,15 @@
 """Provides the study file: experiments, replicates, the stop condition of each run, how many
-runs go at once, and the behaviours to count.
+runs go at once, the columns to compare and the behaviours to count.
 
     name = "smoke"                  # farm names are <name>-<experiment>-s<seed>
     replicates = 2                  # seeds 1..2 (or seeds = [3, 5])
     concurrent = 2                  # runs at once (default: enough to keep the workers busy)
+    compare = ["f_r"]               # optional: columns of runs.csv tested as best fitness is
     [stop]                          # each run's: evaluations and/or tournaments (the strategy's steps)
     evaluations = 150
     [[experiments]]
     name = "e16"                    # a label for the tables (default: the preset's name)
     preset = "darwin-e16"           # or file = "my.toml", relative to the study file
-    compare = ["f_r"]               # optional: columns of runs.csv tested as best fitness is
     [groups]                        # optional: experiments pooled for the tables and tests
     "H0-H3" = ["e12", "e13", "e14"]
     [behaviours.walks]              # the seed's walking (the default when no behaviour is named)

@@ -89,7 +89,6 @@ class StudyRun:
                                "or stop it with Ctrl-C)") from None
 
     def _load(self) -> None:
-        self.dir.mkdir(parents=True, exist_ok=True)
         old = json.loads(self.state_path.read_text()).get("runs", {}) if self.state_path.is_file() else {}
         for farm, plan in self.plans.items():
             entry = old.get(farm, {})
