@@ -128,7 +128,8 @@ def test_the_smoke_study_writes_its_tables_and_figures_and_a_second_start_does_n
     rows = read_rows(d)
     assert sorted((r["experiment"], r["seed"]) for r in rows) == [("e14", "1"), ("e14", "2"), ("e16", "1"), ("e16", "2")]
     assert all(int(r["evaluations"]) >= 80 and float(r["best_fitness"]) == float(r["stored_fitness"]) for r in rows)
-    assert {"walks", "walks_first_tournament", "stands", "distance_m", "alpha", "reason"} <= set(rows[0])
+    assert {"walks", "walks_first_tournament", "stands", "distance_m", "alpha", "reason", "start_fitness"} <= set(rows[0])
+    assert rows[0]["unit"] == "tournaments"
     summary = (d / "summary.md").read_text()
     assert "4 of 4 runs finished" in summary and "Mann-Whitney" in summary and "| e16 | 2 |" in summary
     for png in ("best_fitness.png", "behaviours.png", "fitness_curves.png"):

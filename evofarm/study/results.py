@@ -10,7 +10,8 @@ from typing import Any
 from .behaviours import Behaviour
 
 def run_row(run_dir: Path, experiment: str, seed: int, behaviours: tuple[Behaviour, ...]) -> dict[str, Any]:
-    """One row of runs.csv: experiment, seed, tournaments, evaluations, wall time, the best's
+    """One row of runs.csv: experiment, seed, tournaments (the strategy's steps, and what they
+    are: its unit), evaluations, wall time, the best's
     fitness, the first population's best, the best's components (its fitness' own: alpha ... P
     for seed 002's, f_r, f_e, f_m for the rhythm's) and distance (replayed), and for each
     behaviour whether the best shows it and the steps and evaluations at which a new best first
@@ -44,7 +45,7 @@ def run_row(run_dir: Path, experiment: str, seed: int, behaviours: tuple[Behavio
     components = {k: v for k, v in result.components[0].to_dict().items() if k != "fitness"}
     row: dict[str, Any] = {
         "experiment": experiment, "seed": seed, "farm": run_dir.name,
-        "tournaments": run.strategy.steps, "evaluations": run.strategy.evaluations,
+        "tournaments": run.strategy.steps, "unit": run.strategy.unit, "evaluations": run.strategy.evaluations,
         "wall_time_s": round(wall, 1),
         "best_id": best["id"], "best_fitness": result.fitness, "stored_fitness": best.get("fitness"),
         "start_fitness": start_fitness(run_dir), **components, "distance_m": round(gait.distance_m, 4),

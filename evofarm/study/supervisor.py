@@ -240,7 +240,8 @@ class StudyRun:
                      summary_markdown(self.study.name, rows, experiments, behaviours, len(self.state), self.study.groups,
                                       self.study.compare))
         curves = {e: [curve(self.dir / "runs" / r["farm"], r["tournaments"]) for r in rows if r["experiment"] == e] for e in experiments}
-        write_figures(self.dir, rows, curves, experiments, behaviours, "tournaments")
+        units = {r.get("unit", "tournaments") for r in rows}  # the curves' x axis: what the steps are
+        write_figures(self.dir, rows, curves, experiments, behaviours, units.pop() if len(units) == 1 else "steps")
 
     def report(self) -> int:
         """Makes every finished run's row again from its run directory and writes the tables
