@@ -10,12 +10,11 @@ from typing import Any
 from .behaviours import Behaviour
 
 def run_row(run_dir: Path, experiment: str, seed: int, behaviours: tuple[Behaviour, ...]) -> dict[str, Any]:
-    """One row of runs.csv: experiment, seed, tournaments (the strategy's steps, and what they
-    are: its unit), evaluations, wall time, the best's
-    fitness, the first population's best, the best's components (its fitness' own: alpha ... P
-    for seed 002's, f_r, f_e, f_m for the rhythm's) and distance (replayed), and for each
-    behaviour whether the best shows it and the steps and evaluations at which a new best first
-    did."""
+    """One row of runs.csv: experiment, seed, tournaments (the strategy's steps; `unit` says
+    what they are), evaluations, wall time, the best's fitness, the first population's best,
+    the best's components (its fitness' own: alpha ... P for seed 002's, f_r, f_e, f_m for the
+    rhythm's) and distance (replayed), and for each behaviour whether the best shows it and the
+    steps and evaluations at which a new best first did."""
     from evofarm.server.run_reader import best_individual
     from evofarm.server.runner import read_run
     from evofarm.worker.evaluation import Evaluator
