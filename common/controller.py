@@ -12,7 +12,7 @@ servo's range, ``lo + (o + 1) / 2 * (hi - lo)``. The CPG input neuron is fed wit
 from __future__ import annotations
 
 import math
-from dataclasses import asdict
+from dataclasses import asdict, fields
 from typing import TYPE_CHECKING, Any, Callable, Protocol, Sequence
 
 import numpy as np
@@ -26,6 +26,20 @@ if TYPE_CHECKING:
     from .experiment import Experiment
 
 CPG_RATE = 0.1  # radians per frame
+
+# How a CTRNN reads its genome (controller.tau_unit, output_bias, output_span_deg). They came
+# after genome layouts were first hashed: at their defaults they stay out of a layout's identity,
+# so the genomes of older runs keep theirs.
+CTRNN_SETTINGS = ("tau_unit", "output_bias", "output_span_deg")
+
+
+def controller_identity(section) -> dict[str, Any]:
+    """A controller section as plain data, the CTRNN settings left out where at their defaults."""
+    data = plain(asdict(section))
+    for f in fields(section):
+        if f.name in CTRNN_SETTINGS and data[f.name] == f.default:
+            del data[f.name]
+    return data
 
 
 class Wiring:
@@ -61,11 +75,22 @@ class Wiring:
         self.out_slots = np.array([i for i, n in enumerate(c.outputs) if n != CPG], dtype=np.intp)
         out_lo = np.array([robot.servo_range[n][0] for n in servo_outputs])
         out_hi = np.array([robot.servo_range[n][1] for n in servo_outputs])
-        self.out_half = (out_hi - out_lo) / 2.0
-        self.out_mid = out_lo + self.out_half  # o in [-1, 1] maps to mid + o * half
-        self.p_init = np.full(len(c.outputs), 0.5)  # the cpg output rests at o_sinus = 0
         start = np.array([self.pose[n] for n in servo_outputs])
-        self.p_init[self.out_slots] = (start - out_lo) / (out_hi - out_lo)
+        self.p_init = np.full(len(c.outputs), 0.5)  # the cpg output rests at o_sinus = 0
+        self.bounds = None
+        if c.output_span_deg > 0.0:
+            # o in [-1, 1] moves the servo by up to the span around its initial angle (o = 0),
+            # clipped to the servo's range where the span reaches past it.
+            self.out_half = np.full(len(servo_outputs), math.radians(c.output_span_deg))
+            self.out_mid = start
+            if np.any(start - self.out_half < out_lo) or np.any(start + self.out_half > out_hi):
+                self.bounds = (out_lo, out_hi)
+        else:
+            self.out_half = (out_hi - out_lo) / 2.0
+            self.out_mid = out_lo + self.out_half  # o in [-1, 1] maps to mid + o * half
+            self.p_init[self.out_slots] = (start - out_lo) / (out_hi - out_lo)
+        self.dt = experiment.simulation.frame_s if c.tau_unit == "s" else 1.0  # the Euler step in tau's unit
+        self.centre_crossing = c.output_bias == "centre-crossing"
 
         # Each input neuron's scaling, (s - lo) * scale - 1, is folded into the weights:
         # V x = (V scale) s + V (-lo scale - 1), the last term the network's constant input. The
@@ -104,10 +129,11 @@ class NetworkController:
         w = self.wiring = wiring
         self.pose, self.driven, self.driven_index = w.pose, w.driven, w.driven_index
         self.cpg_out, self.cpg_slot = w.cpg_out, (w.n_readings if w.cpg_in is not None else None)
-        self.network = w.shape.decode(values, w.p_init, fold=w.fold)
+        self.network = w.shape.decode(values, w.p_init, fold=w.fold, dt=w.dt)
         self._readings = self.network.inputs[: w.n_readings]
         self.last_outputs = self.network.outputs()
-        self._targets = self.network.readout(w.out_slots, w.out_half, w.out_mid)
+        self._targets = self.network.readout(w.out_slots, w.out_half, w.out_mid, w.bounds)
+        self._at_rest = w.centre_crossing  # the first readings make the zero state an equilibrium
 
     @property
     def last_inputs(self) -> np.ndarray:
@@ -133,6 +159,9 @@ class NetworkController:
         if self.cpg_slot is not None:
             phase = float(self.last_outputs[self.cpg_out]) if self.cpg_out is not None else 0.0
             self.network.inputs[self.cpg_slot] = math.sin(frame * CPG_RATE + phase)
+        if self._at_rest:
+            self.network.hold()  # centre-crossing: no drive at the first readings
+            self._at_rest = False
         self.last_outputs = self.network.step()
         return self._targets()
 
@@ -254,7 +283,7 @@ class CTRNNKind:
     sections = ()
 
     def layout(self, exp: Experiment) -> dict[str, Any]:
-        return plain(asdict(exp.controller))
+        return controller_identity(exp.controller)
 
     def template(self, exp: Experiment, layout: str) -> GenomeTemplate:
         return exp.shape.template(layout)
@@ -265,6 +294,9 @@ class CTRNNKind:
             raise ConfigError("controller.inputs", [], "a non-empty list of names", source)
         if c.tau[0] <= 0.0:
             raise ConfigError("controller.tau", list(c.tau), "time constants above 0", source)
+        if c.tau_unit == "s" and c.tau[0] < exp.simulation.frame_s:
+            raise ConfigError("controller.tau", list(c.tau), f"time constants of at least one frame "
+                              f"({exp.simulation.frame_s:g} s) with tau_unit = 's'", source)
         if CPG in c.outputs and CPG not in c.inputs:
             raise ConfigError("controller.outputs", "cpg", "'cpg' only with a 'cpg' input (it sets its phase)", source)
 
@@ -283,7 +315,7 @@ class WalkingEngineKind:
     sections = ("gait",)
 
     def layout(self, exp: Experiment) -> dict[str, Any]:
-        return {"controller": plain(asdict(exp.controller)), "gait": plain(asdict(exp.gait))}
+        return {"controller": controller_identity(exp.controller), "gait": plain(asdict(exp.gait))}
 
     def template(self, exp: Experiment, layout: str) -> GenomeTemplate:
         # One locus per gait parameter: an evolved one spans its range, a fixed one is its value.

@@ -2,7 +2,8 @@
 
 Input neurons only scale a sensor value to [-1, 1] and pass it on. Hidden and output neurons
 integrate ``tau_i dy_i/dt = -y_i + sum_j w_ji tanh(y_j + theta_j) + sum_k v_ki I_k`` with one
-explicit Euler step per frame (dt = 1 frame). Every input feeds every hidden and output neuron;
+explicit Euler step per frame (dt = 1 frame: tau in frames; or dt = the frame's period: tau in
+seconds). Every input feeds every hidden and output neuron;
 hidden neurons are fully recurrent (self-connections included) and feed the outputs; outputs feed
 the hidden neurons; outputs are not connected among themselves (nor to themselves).
 
@@ -62,7 +63,8 @@ class CTRNNShape:
         return GenomeTemplate(lo, hi, np.ones(len(lo), dtype=bool), layout)
 
     def decode(self, values: np.ndarray, p_init: np.ndarray,
-               fold: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]] | None = None) -> CTRNN:
+               fold: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]] | None = None,
+               dt: float = 1.0) -> CTRNN:
         """Builds the network of a genome's values.
 
         Args:
@@ -70,6 +72,7 @@ class CTRNNShape:
             p_init: each output's initial value relative to its range, in [0, 1].
             fold: turns the input weights into the weights and constant input term the network
                 uses (a caller folding its scaling of the inputs; see `CTRNN.set_input_weights`).
+            dt: the Euler step in the time constants' unit (1: tau in steps).
         """
         values = np.asarray(values, dtype=np.float64)
         if values.shape != (self.n_loci,):
@@ -96,7 +99,7 @@ class CTRNNShape:
         w[:h, :] = take(n_wh).reshape(h, n)
         w[h:, :h] = take(n_wo).reshape(o, h)
         v, constant = fold(v) if fold is not None else (v, None)
-        return CTRNN(tau=tau, theta=theta, w=w, v=v, n_out=o, constant=constant)
+        return CTRNN(tau=tau if dt == 1.0 else tau / dt, theta=theta, w=w, v=v, n_out=o, constant=constant)
 
 
 def output_bias(p_init: np.ndarray) -> np.ndarray:
@@ -109,7 +112,7 @@ class CTRNN:
     """A decoded network with its state; `step` advances it one frame.
 
     Args:
-        tau: time constants of the hidden then output neurons.
+        tau: time constants of the hidden then output neurons, in steps.
         theta: biases of the hidden then output neurons.
         w: ``w[i, j]`` is the weight from neuron j to neuron i (hidden then output order).
         v: ``v[i, k]`` is the weight from input k to neuron i.
@@ -184,9 +187,10 @@ class CTRNN:
         """Output activations ``tanh(y_i + theta_i)`` in [-1, 1] for the current state."""
         return self._out.copy()
 
-    def readout(self, outputs: np.ndarray, scale: np.ndarray, offset: np.ndarray) -> Callable[[], np.ndarray]:
-        """A function giving ``offset + scale * o[outputs]`` for the current state's outputs o; it
-        returns a buffer the next call overwrites."""
+    def readout(self, outputs: np.ndarray, scale: np.ndarray, offset: np.ndarray,
+                bounds: tuple[np.ndarray, np.ndarray] | None = None) -> Callable[[], np.ndarray]:
+        """A function giving ``offset + scale * o[outputs]`` for the current state's outputs o,
+        clipped to ``bounds`` (lo, hi) if given; it returns a buffer the next call overwrites."""
         at = len(self.theta) - self.n_out + np.asarray(outputs, dtype=np.intp)
         scale, offset = np.asarray(scale, dtype=np.float64), np.asarray(offset, dtype=np.float64)
         firing, out = self._firing, np.empty(len(at))
@@ -196,7 +200,25 @@ class CTRNN:
             np.multiply(out, scale, out=out)
             return np.add(out, offset, out=out)
 
-        return targets
+        if bounds is None:
+            return targets
+        lo, hi = (np.asarray(b, dtype=np.float64) for b in bounds)
+
+        def clipped() -> np.ndarray:
+            np.minimum(targets(), hi, out=out)
+            return np.maximum(out, lo, out=out)
+
+        return clipped
+
+    def hold(self, inputs: np.ndarray | None = None) -> None:
+        """Makes the present state an equilibrium for the given inputs (or those filled in place):
+        the constant input term takes what cancels every neuron's drive, so that a step with the
+        same inputs leaves the state where it is (to rounding)."""
+        if inputs is not None:
+            self.inputs[:] = inputs
+        np.multiply(self._m, self._z, out=self._terms)
+        np.add.reduce(self._terms, 1, None, self._du)
+        self._m[:, self._one] -= self._du
 
     def step(self, inputs: np.ndarray | None = None) -> np.ndarray:
         """Advances one Euler step with the given (already scaled) inputs, or with `inputs` as

@@ -24,14 +24,14 @@ import numpy as np
 
 from .ctrnn import CTRNNShape
 from .errors import ConfigError
-from .controller import CONTROLLERS, WALKING_ENGINE, controller_kind
+from .controller import CONTROLLERS, CTRNN_SETTINGS, WALKING_ENGINE, controller_kind
 from .fitness import fitness_function
 from .genome import GenomeTemplate, layout_id, plain
 from . import hopf, walking_engine as engine
 from .robot_info import CPG, RobotInfo
 
 # h_min and circle-of-death speed per fitness version (seed 002, 3.2.3 and 5.2.2).
-DEFAULT_H_MIN = {"F1": 0.17, "F2": 0.17, "F3": 0.17, "F4": 0.27, "F5": 0.27}
+DEFAULT_H_MIN = {"F1": 0.17, "F2": 0.17, "F3": 0.17, "F4": 0.27, "F5": 0.27, "upright": 0.27, "stepping": 0.27}
 DEFAULT_COD_SPEED = {"F1": 0.0, "F2": 0.0, "F3": 0.05, "F4": 0.05, "F5": 0.05}
 
 # Network inputs and outputs of Table 4.2, with the DARwIn-OP's servo names.
@@ -181,6 +181,15 @@ class ControllerSection:
     tau: tuple[float, float] = spec((1.0, 100.0), interval(), "time-constant range (Table 3.1)")
     bias: tuple[float, float] = spec((-1.0, 1.0), interval(), "hidden-bias range (Table 3.1)")
     weight: tuple[float, float] = spec((-5.0, 5.0), interval(), "weight range (Table 3.1)")
+    tau_unit: str = spec("frame", choice("frame", "s"),
+                         "ctrnn: time constants in frames (dt/tau = 1/tau) or seconds (dt/tau = frame_s/tau)")
+    output_bias: str = spec("logit", choice("logit", "centre-crossing"),
+                            "ctrnn: output biases that put the zero state at the pose ('logit'), or also a constant "
+                            "input that cancels every neuron's drive at the first readings ('centre-crossing': the "
+                            "network starts at rest in the pose)")
+    output_span_deg: float = spec(0.0, number(0.0, 360.0),
+                                  "ctrnn: an output moves its servo at most this far around its initial angle (deg, "
+                                  "within the servo's range); 0 = over the servo's whole range")
 
 
 def _gait_section() -> type:
@@ -204,12 +213,16 @@ GaitSection = _gait_section()
 
 @dataclass(frozen=True)
 class FitnessSection:
-    version: str = spec("F4", text(), "fitness function: F1-F5 (SPEC 4), or a plug-in's (common/fitness.py FITNESSES)")
+    version: str = spec("F4", text(), "fitness function: F1-F5 (SPEC 4), upright, stepping (survival paid per "
+                                      "second), or a plug-in's (common/fitness.py FITNESSES)")
     h_min: float | None = spec(None, optional(number(0.0, 1.0)),
                                "end when the torso origin is below this (m); default by version; 0 = never")
     cod_speed: float | None = spec(None, optional(number(0.0, 1.0)),
                                    "circle-of-death growth (m/s); default by version; 0 = off")
     cod_start_s: float = spec(1.0, number(0.0, 60.0), "circle-of-death checked from this time on (s)")
+    delta: str = spec("formula", choice("formula", "as-run"),
+                      "F1-F4's integrated distance Delta: every frame's step ('formula'), or the seed's code: "
+                      "every half second the step of that frame alone ('as-run', about 1/16)")
     slopes_deg: tuple[float, ...] = spec((0.0,), numbers(-30.0, 30.0), "one evaluation per ground slope (deg)")
     slope_aggregate: str = spec("mean", choice("mean", "min"), "how slope fitnesses combine")
 
@@ -241,9 +254,11 @@ class EvolutionSection:
     selection: str = spec("plus", choice("plus", "comma"), "es: the next parents from parents and offspring, or offspring only")
     tau: float = spec(1.0, number(0.0, 10.0), "es: step sizes change by exp(tau N(0, 1)) per generation")
     initial_sigma: float = spec(1.0, number(0.0, 1e6, lo_open=True), "es: every parameter's first step size")
-    init: str = spec("random", choice("random", "start", "around"),
+    init: str = spec("random", choice("random", "start", "around", "run"),
                      "grid-tournament, es: the first population uniform in the ranges, all at the controller's "
-                     "start genome, or around it (spread)")
+                     "start genome, around it (spread), or another run's last population (init_run)")
+    init_run: str = spec("", text(), "with init = run: the run directory whose last population starts this run "
+                                     "(copied into the new run: its first-population.json)")
     spread: float = spec(0.1, number(0.0, 10.0, lo_open=True),
                          "with init = around: each locus' Gaussian sigma, a fraction of its range")
 
@@ -617,6 +632,11 @@ def _check_consistency(exp: Experiment, catalog: Mapping[str, RobotInfo], source
     except ConfigError as err:
         raise ConfigError(err.field, err.value, err.allowed, source) from None
     kind.check(exp, robot, source)
+    if exp.controller.kind != "ctrnn":
+        for f in fields(ControllerSection):
+            if f.name in CTRNN_SETTINGS and getattr(c, f.name) != f.default:
+                raise ConfigError(f"controller.{f.name}", getattr(c, f.name), "a setting only with controller.kind = 'ctrnn'",
+                                  source)
     for name in _owned() - set(kind.sections):
         if getattr(exp, name) != SECTIONS[name]():
             owners = [k for k, v in CONTROLLERS.items() if name in v.sections]
@@ -626,6 +646,9 @@ def _check_consistency(exp: Experiment, catalog: Mapping[str, RobotInfo], source
         for n in given:
             if n not in allowed:
                 raise ConfigError(f"controller.{key}", n, f"a {robot.name} name: " + ", ".join(allowed), source)
+    if exp.fitness.delta != "formula" and exp.fitness.version not in ("F1", "F2", "F3", "F4"):
+        raise ConfigError("fitness.delta", exp.fitness.delta, "'formula' (Delta as run is F1-F4's; F5 samples its own)",
+                          source)
     e = exp.evolution
     if e.p_small + e.p_medium > 1.0:
         raise ConfigError("evolution.p_medium", e.p_medium, f"at most {1.0 - e.p_small:g} (p_small + p_medium <= 1)", source)

@@ -4,6 +4,9 @@
 
 - ``Delta``: integrated distance on the ground plane, frame by frame (F1-F4); F5 sums it over
   samples taken every half second, each measured from the previous sample (the fix of 5.2.2);
+  "as-run" (``fitness.delta``) sums what the seed's code summed: every half second, the step of
+  that one frame (5.2.2: "taken in intervals of half a second, but measured only to the last
+  frame"), about a sixteenth of the formula's;
 - ``delta = |p_N - p_0| - P * 0.74`` (the seed's penalty constant), ``tau = ln(N)``;
 - ``beta = 1`` when the knees move in each of six equal time pieces by more than 0.25 degrees
   (integrated, both knees together), then ``alpha = max(0, N (300 - (A - 1.5)) / (300 * 640))``
@@ -135,16 +138,20 @@ class Fitness(Protocol):
 
 
 class SeedFitness:
-    """F1-F5 of seed 002 (`score`)."""
+    """F1-F5 of seed 002 (`score`), Delta summed as ``delta`` says ("formula" or "as-run")."""
 
     objectives = ("fitness",)
 
-    def __init__(self, version: str):
-        self.version = version
+    def __init__(self, version: str, delta: str = "formula"):
+        self.version, self.delta = version, delta
+
+    def configured(self, section: Any) -> SeedFitness:
+        """This fitness with an experiment's [fitness] settings."""
+        return self if section.delta == self.delta else SeedFitness(self.version, section.delta)
 
     def __call__(self, record: Record) -> FitnessResult:
         return score(self.version, record.positions, np.degrees(record.angles[:, record.knees]),
-                     record.angles[:, record.driven], record.reason, record.frame_s)
+                     record.angles[:, record.driven], record.reason, record.frame_s, self.delta)
 
 
 @dataclass(frozen=True)
@@ -216,7 +223,63 @@ class DistanceFitness:
         return DistanceResult(float(xy[-1, 0] - xy[0, 0]), float(xy[-1, 1] - xy[0, 1]), len(xy) - 1, record.reason)
 
 
+@dataclass(frozen=True)
+class UprightResult:
+    """A fitness paid per second upright, with distance and steps (`UprightFitness`)."""
+
+    fitness: float
+    upright_s: float
+    distance: float
+    steps: tuple[int, ...]
+    N: int
+    P: int
+    reason: str
+
+    def to_dict(self) -> dict[str, float | int | str]:
+        return {"fitness": self.fitness, "upright_s": self.upright_s, "distance": self.distance,
+                **{f"steps_{k}": n for k, n in enumerate(self.steps)}, "N": self.N, "P": self.P, "reason": self.reason}
+
+    def text(self) -> str:
+        return (f"upright {self.upright_s:.4g} s  distance {self.distance:.4g} m  steps "
+                f"{', '.join(map(str, self.steps)) or '-'}  N {self.N}  P {self.P}")
+
+
+class UprightFitness:
+    """Survival paid per second, with a fall ending the evaluation (the form of the common humanoid
+    benchmarks): ``fitness = upright_s + distance_w * (|p_N - p_0| - P * 0.74) + step_w * steps``.
+    ``upright_s`` is the simulated time before the evaluation ended, ``|p_N - p_0|`` the distance
+    from the start on the ground plane (any direction, as the seed's delta), P the seed's penalty
+    for an early end, and ``steps`` the fewest steps of any foot (`gait.steps`: lifted while the
+    others carry the robot), so that only feet stepping in turn earn it. A still robot earns 1 a
+    second; a lunge of 1 m falling at 2 s, 2 + distance_w * 0.26.
+
+    ``upright``: distance_w 10, step_w 0 (a walk of 4.62 m in 20 s is worth 66, standing 20).
+    ``stepping``: distance_w 0, step_w 1 (standing and stepping in place, the first stage of an
+    incremental evolution: the seed's future work, 6.1)."""
+
+    objectives = ("fitness",)
+
+    def __init__(self, distance_w: float, step_w: float):
+        self.distance_w, self.step_w = distance_w, step_w
+
+    def __call__(self, record: Record) -> UprightResult:
+        from .gait import steps
+
+        xy = np.asarray(record.positions, dtype=np.float64)[:, :2]
+        n = len(xy) - 1
+        penalty = 0 if record.reason == TIME_LIMIT else 1
+        distance = float(np.hypot(*(xy[-1] - xy[0])))
+        feet = steps(record.touch, record.frame_s) if record.touch is not None else ()
+        if self.step_w and not feet:
+            raise ValueError("the stepping fitness needs a robot whose feet report their contacts")
+        upright_s = n * record.frame_s
+        total = upright_s + self.distance_w * (distance - penalty * PENALTY_M) + self.step_w * min(feet, default=0)
+        return UprightResult(total, upright_s, distance, feet, n, penalty, record.reason)
+
+
 FITNESSES: dict[str, Fitness] = {version: SeedFitness(version) for version in WEIGHTS}
+FITNESSES["upright"] = UprightFitness(distance_w=10.0, step_w=0.0)
+FITNESSES["stepping"] = UprightFitness(distance_w=0.0, step_w=1.0)
 FITNESSES["distance"] = DistanceFitness()
 FITNESSES["rhythm"] = RhythmFitness(movement=True)
 FITNESSES["rhythm-no-move"] = RhythmFitness(movement=False)
@@ -231,25 +294,41 @@ def fitness_function(version: str) -> Fitness:
     return plugins.lookup(FITNESSES, "fitness.version", version)
 
 
+def fitness_for(section: Any) -> Fitness:
+    """The fitness an experiment's [fitness] section names, with its settings (a fitness that
+    has any takes them by ``configured(section)``)."""
+    function = fitness_function(section.version)
+    configured = getattr(function, "configured", None)
+    return configured(section) if configured is not None else function
+
+
 def integrated_distance(xy: np.ndarray) -> float:
     """Sum of the frame-to-frame steps on the ground plane (F1-F4)."""
     return float(np.sum(np.hypot(*np.diff(xy, axis=0).T)))
 
 
+def _sample_frames(n: int, frame_s: float, sample_s: float) -> list[int]:
+    """The first frame at or after each multiple of ``sample_s`` seconds, up to frame n."""
+    marks, k = [], 1
+    while (frame := math.ceil(k * sample_s / frame_s - 1e-9)) <= n:
+        marks.append(frame)
+        k += 1
+    return marks
+
+
 def sampled_distance(xy: np.ndarray, frame_s: float, sample_s: float = F5_SAMPLE_S) -> float:
     """Sum of the steps between samples taken every ``sample_s`` seconds, and to the last frame (F5)."""
     n = len(xy) - 1
-    marks = [0]
-    k = 1
-    while True:
-        frame = math.ceil(k * sample_s / frame_s - 1e-9)
-        if frame > n:
-            break
-        marks.append(frame)
-        k += 1
+    marks = [0, *_sample_frames(n, frame_s, sample_s)]
     if marks[-1] != n:
         marks.append(n)
     return integrated_distance(xy[marks])
+
+
+def as_run_distance(xy: np.ndarray, frame_s: float, sample_s: float = F5_SAMPLE_S) -> float:
+    """Delta as the seed's code summed it: every ``sample_s`` seconds, the step of that frame alone."""
+    marks = np.array(_sample_frames(len(xy) - 1, frame_s, sample_s), dtype=np.intp)
+    return float(np.sum(np.hypot(*(xy[marks] - xy[marks - 1]).T))) if len(marks) else 0.0
 
 
 def knee_reward(knees_deg: np.ndarray, driven_rad: np.ndarray, n: int) -> tuple[float, float]:
@@ -275,6 +354,7 @@ def score(
     driven_rad: np.ndarray,
     reason: str,
     frame_s: float,
+    delta_sum: str = "formula",
 ) -> FitnessResult:
     """The fitness of one evaluation.
 
@@ -285,6 +365,7 @@ def score(
         driven_rad: (N + 1, s) network-driven servo angles in radians.
         reason: the termination reason (`TIME_LIMIT`, `FELL` or `COD`).
         frame_s: the frame period (F5's half-second samples).
+        delta_sum: F1-F4's Delta by the "formula" (every frame) or "as-run" (the seed's code).
     """
     w = WEIGHTS[version]
     xy = np.asarray(positions, dtype=np.float64)[:, :2]
@@ -292,7 +373,10 @@ def score(
     if n < 1:
         raise ValueError("a trace needs at least one frame after the start")
     penalty = 0 if reason == TIME_LIMIT else 1
-    Delta = sampled_distance(xy, frame_s) if version == "F5" else integrated_distance(xy)
+    if version == "F5":
+        Delta = sampled_distance(xy, frame_s)
+    else:
+        Delta = as_run_distance(xy, frame_s) if delta_sum == "as-run" else integrated_distance(xy)
     delta = float(np.hypot(*(xy[-1] - xy[0]))) - penalty * PENALTY_M
     tau = math.log(n)
     alpha, beta = knee_reward(np.asarray(knees_deg, float), np.asarray(driven_rad, float), n)

@@ -4,8 +4,9 @@
 driven leg servo keeps moving periodically: the autocorrelation of its angle has a peak of at
 least 0.5 at a lag between 0.25 s and 2.5 s, with an amplitude (standard deviation) of at
 least 2 degrees, over at least 5 s. "Locomotion": oscillating while the robot's position moves
-at least 0.5 m from the start. And how much the path turns (`turning`). Pure numpy over
-recorded arrays.
+at least 0.5 m from the start. And how much the path turns (`turning`), and how the feet
+step (`steps`: lifts of one foot while the other carries the robot). Pure numpy over recorded
+arrays.
 """
 
 from __future__ import annotations
@@ -88,3 +89,30 @@ def analyse(time_s: np.ndarray, xy: np.ndarray, angles_deg: dict[str, np.ndarray
     return Gait(oscillating, oscillating and distance >= MIN_DISTANCE_M, period if oscillating else None,
                 servo if oscillating else None, peak, amp, distance, duration,
                 turning(time_s, xy, period if oscillating else 1.0))
+
+
+MIN_LIFT_S = 0.1
+
+
+def steps(touch: np.ndarray, frame_s: float, min_lift_s: float = MIN_LIFT_S) -> tuple[int, ...]:
+    """Per foot, its steps: the times it leaves the ground for at least ``min_lift_s`` and comes
+    back down while every other foot stays on the ground (a hop or a fall is no step).
+
+    Args:
+        touch: (N + 1, feet) contact per frame, 1 on the ground.
+    """
+    down = np.asarray(touch) > 0.5
+    n_frames, feet = down.shape
+    shortest = max(1, int(round(min_lift_s / frame_s)))
+    counts = []
+    for k in range(feet):
+        up = np.flatnonzero(np.diff(down[:, k].astype(np.int8)) == -1) + 1  # first frame off the ground
+        back = np.flatnonzero(np.diff(down[:, k].astype(np.int8)) == 1) + 1  # first frame down again
+        others = np.delete(down, k, axis=1).all(axis=1)
+        n = 0
+        for start in up:
+            later = back[back > start]
+            if len(later) and later[0] - start >= shortest and others[start : later[0]].all():
+                n += 1
+        counts.append(n)
+    return tuple(counts)

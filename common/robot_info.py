@@ -82,3 +82,6 @@ class RobotModel(Protocol):
     # Optional: touch sensors, (sensor name, link name) pairs: 1 while the link touches the
     # ground, else 0 (read after the IMU; their names are also in ``info.sensors``).
     # touch: tuple[tuple[str, str], ...]
+    # Optional: contacts, (name, link name) pairs: the links whose contact with the ground a
+    # fitness or a trace reads (1 or 0 a frame) on a robot that has no such sensors.
+    # contacts: tuple[tuple[str, str], ...]

@@ -78,6 +78,8 @@ class DarwinOP:
 
     knees = KNEES
     feet = FEET
+    # The soles' contact with the ground, for fitnesses and traces: the robot has no such sensor.
+    contacts = (("contact_FootR", "foot_r"), ("contact_FootL", "foot_l"))
 
     @property
     def info(self) -> RobotInfo:

@@ -38,7 +38,7 @@ def find_individual(run: Rebuilt, ind_id: int) -> dict[str, Any]:
             for oid, _cell, parent, values in rec["offspring"]:
                 if oid == ind_id:
                     return evaluated(template.make(unpack_values(values)), () if parent < 0 else (parent,), rec["n"])
-    initial = fresh_strategy(run.experiment)
+    initial = fresh_strategy(run.experiment, run.first)
     if initial.is_alive(ind_id):
         first = initial.individual(ind_id)
         return evaluated(first.genome, first.parents, first.born)

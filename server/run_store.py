@@ -3,7 +3,8 @@
 ``experiment.toml`` (the experiment as run, seed included), ``stats.csv`` (one progress row every
 grid-size tournaments: tournaments, evaluations, max and mean fitness, wall time), ``best.json``
 (the best individual so far, with its genome), ``bests.jsonl`` (every new best, in order) and
-``events.log`` (one line per event) and ``control.token`` (the run's control token, mode 0600).
+``events.log`` (one line per event), ``control.token`` (the run's control token, mode 0600) and,
+for a run that starts from another's population, ``first-population.json``.
 """
 
 from __future__ import annotations
@@ -17,8 +18,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-from evofarm.common.errors import ConfigError
+from evofarm.common.errors import ConfigError, ValidationError
 from evofarm.common.experiment import Experiment
+from evofarm.common.genome import unpack_values, values_text
 
 from .selection import ProgressRow
 
@@ -28,6 +30,7 @@ PREVIOUS_CHECKPOINT = "checkpoint.prev.json.gz"
 CHECKPOINT_VERSION = 3  # 3: cells as `individual_record`s; 2 (values as text at the top) and 1 (lists) are read
 READABLE_CHECKPOINTS = (1, 2, 3)
 CONTROL_TOKEN = "control.token"
+FIRST_POPULATION = "first-population.json"
 
 
 def write_atomic(path: Path, text: str) -> None:
@@ -65,6 +68,31 @@ class RunStore:
     @property
     def journal_path(self) -> Path:
         return self.path / "journal.bin"
+
+    @property
+    def first_population_file(self) -> Path:
+        return self.path / FIRST_POPULATION
+
+    def write_first_population(self, genomes: list, source: str, source_steps: int) -> None:
+        """Keeps the genomes a run starts from (``evolution.init = "run"``), so that the run
+        directory alone rebuilds the run, whatever becomes of the run they came from."""
+        write_atomic(self.first_population_file, json.dumps({
+            "source": source, "source_steps": source_steps,
+            "genomes": [{"layout": g.layout, "values": values_text(g.values)} for g in genomes]}) + "\n")
+
+    def first_population(self, template) -> list:
+        """The genomes of `write_first_population`, checked against the run's layout.
+
+        Raises:
+            ConfigError: the file is missing or damaged.
+        """
+        path = self.first_population_file
+        try:
+            data = json.loads(path.read_text())
+            return [template.from_wire({"layout": g["layout"], "values": unpack_values(g["values"]).tolist()})
+                    for g in data["genomes"]]
+        except (OSError, ValueError, KeyError, TypeError, ValidationError) as err:
+            raise ConfigError(FIRST_POPULATION, str(path), f"the run's first population, readable ({err})") from None
 
     def last_progress(self) -> int:
         """Steps (tournaments) of the last progress row (0 if none)."""

@@ -69,9 +69,12 @@ def new_run(exp: Experiment, run_dir: Path | None = None, farm: str | None = Non
     if max_tournaments is not None:
         stop = replace(stop, tournaments=max_tournaments)
     exp = replace(exp, evolution=replace(exp.evolution, seed=seed), stop=stop, source=exp.source)
-    strategy = fresh_strategy(exp)  # before anything is written: its settings may be refused
+    first, source_steps = population_of_run(exp) if exp.evolution.init == "run" else (None, 0)
+    strategy = fresh_strategy(exp, first)  # before anything is written: its settings may be refused
     store = RunStore(run_dir)
     store.create(exp)
+    if first is not None:
+        store.write_first_population(first, exp.evolution.init_run, source_steps)
     from .journal import Journal
 
     journal = Journal(store.journal_path)
@@ -103,7 +106,9 @@ def strategy_class(name: str) -> type:
     return plugins.lookup(STRATEGIES, "evolution.strategy", name)
 
 
-def fresh_strategy(exp: Experiment):
+def fresh_strategy(exp: Experiment, first: list | None = None):
+    """The experiment's strategy before its first result; ``first``: the genomes of its first
+    population with ``evolution.init = "run"`` (`population_of_run`, or the run directory's copy)."""
     e = exp.evolution
     cls = strategy_class(e.strategy)
     options = {name: getattr(e, name) for name in getattr(cls, "options", ())}
@@ -111,10 +116,38 @@ def fresh_strategy(exp: Experiment):
         raise ConfigError("evolution.init", e.init, f"random (strategy {e.strategy} draws its own individuals)",
                           exp.source)
     template = exp.template()
-    if e.init != "random" and template.start is None:
+    if e.init in ("start", "around") and template.start is None:
         raise ConfigError("evolution.init", e.init, f"random (controller {exp.controller.kind} has no start genome)",
                           exp.source)
+    if e.init == "run":
+        if first is None:
+            raise ValueError("evolution.init = 'run' needs the first population")
+        options["first"] = first
     return cls(template, mutator_of(exp), e.rows, e.cols, np.random.default_rng(e.seed), **options)
+
+
+def population_of_run(exp: Experiment) -> tuple[list, int]:
+    """The last population of the run ``evolution.init_run`` names, as this experiment's genomes,
+    and the steps that run had made (incremental evolution: a run of a second experiment goes on
+    from the first's population).
+
+    Raises:
+        ConfigError: no such run, a run of another network, or a population of another size.
+    """
+    e = exp.evolution
+    if not e.init_run or not is_run_dir(e.init_run):
+        raise ConfigError("evolution.init_run", e.init_run, "a run directory (with init = 'run')", exp.source)
+    source = read_run(Path(e.init_run))
+    if source.experiment.layout != exp.layout:
+        raise ConfigError("evolution.init_run", e.init_run, "a run of the same network and genome "
+                          "(its [controller] differs from this experiment's)", exp.source)
+    cells = source.strategy.cells()
+    wanted = e.rows * e.cols
+    if len(cells) != wanted:
+        raise ConfigError("evolution.init_run", e.init_run, f"a run of {wanted} individuals like this one "
+                          f"(rows x cols; it has {len(cells)})", exp.source)
+    template = exp.template()
+    return [template.make(ind.genome.values) for ind in cells], source.strategy.steps
 
 
 def check_new_run_dir(run_dir: Path | None) -> None:
@@ -137,6 +170,7 @@ class Rebuilt:
     checkpoint: dict | None
     journal_records: list
     notes: list
+    first: list | None = None  # the first population's genomes of a run that started from another's
 
 
 def load_run_experiment(store: RunStore) -> Experiment:
@@ -171,10 +205,11 @@ def rebuild(store: RunStore, exp: Experiment, journal_records: list, notes: list
         strategy = strategy_class(exp.evolution.strategy).from_state(exp.template(), mutator_of(exp), state["strategy"])
         start, checkpoint_state = state["journal_records"], state
         break
+    first = store.first_population(exp.template()) if exp.evolution.init == "run" else None
     if strategy is None:
-        strategy = fresh_strategy(exp)
+        strategy = fresh_strategy(exp, first)
     done = replay(strategy, journal_records, start)
-    return Rebuilt(exp, strategy, done, checkpoint_state, journal_records, notes)
+    return Rebuilt(exp, strategy, done, checkpoint_state, journal_records, notes, first)
 
 
 def read_run(run_dir: Path) -> Rebuilt:

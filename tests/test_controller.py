@@ -95,3 +95,79 @@ def test_a_servo_input_that_is_not_read_reads_its_initial_angle(robots, rng):
     k = exp.controller.inputs.index(rigid)
     lo, hi = robot.input_range(rigid)
     assert ctrl.last_inputs[k] == pytest.approx((pose[rigid] - lo) * 2 / (hi - lo) - 1)
+
+
+def experiment_with(robots, tmp_path, body):
+    path = tmp_path / "exp.toml"
+    path.write_text(f'preset = "darwin-e16"\n[controller]\n{body}\n')
+    return load_experiment(str(path), robots)
+
+
+def resting_readings(robot, pose):
+    """What a robot standing in its pose reads: its servo angles, gravity, no rotation."""
+    values = {n: pose.get(n, 0.0) for n in robot.servos} | {n: 0.0 for n in robot.sensors}
+    values["accel_z"] = 9.81
+    return [values[n] for n in (*robot.servos, *robot.sensors)]
+
+
+def test_time_constants_in_seconds_step_by_the_frame_over_tau(robots, rng, tmp_path):
+    exp = experiment_with(robots, tmp_path, 'tau_unit = "s"')
+    robot = robots["darwin-op"]
+    values = exp.template().random(rng).values
+    ctrl = NetworkController(Wiring(exp, robot), values)
+    tau = values[: exp.shape.n_neurons]
+    np.testing.assert_allclose(ctrl.network.rate, exp.simulation.frame_s / tau, rtol=1e-15)
+    frames = NetworkController(Wiring(load_experiment("darwin-e16", robots), robot), values)
+    np.testing.assert_array_equal(frames.network.rate, 1.0 / tau)
+    # and the same network as the textbook's with tau in frames of tau / frame_s
+    read = sensor_values(robot, rng, 30)
+    as_frames = exp.shape.decode(values, Wiring(exp, robot).p_init, dt=exp.simulation.frame_s)
+    names = (*robot.servos, *robot.sensors)
+    got = np.array([ctrl.act(f, [read(f, n) for n in names]).copy() for f in range(30)])
+    scaled = values.copy()
+    scaled[: exp.shape.n_neurons] = tau / exp.simulation.frame_s
+    expected = textbook(load_experiment("darwin-e16", robots), robot, scaled, read, 30)
+    np.testing.assert_allclose(got, expected, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(1.0 / as_frames.rate, tau / exp.simulation.frame_s, rtol=1e-15)
+
+
+def test_a_random_networks_first_targets_are_the_pose_only_with_centre_crossing(robots, rng, tmp_path):
+    robot = robots["darwin-op"]
+    centred = experiment_with(robots, tmp_path, 'output_bias = "centre-crossing"')
+    logit = load_experiment("darwin-e16", robots)
+    pose = robot.initial_pose(logit.robot.legs, logit.robot.arms)
+    start = np.array([pose[n] for n in logit.controller.outputs])
+    rest = resting_readings(robot, pose)
+    worst = {"logit": [], "centred": []}
+    for _ in range(20):
+        values = logit.template().random(rng).values
+        for name, exp in (("logit", logit), ("centred", centred)):
+            ctrl = NetworkController(Wiring(exp, robot), values)
+            worst[name].append(np.degrees(np.abs(ctrl.act(0, rest) - start)).max())
+            if name == "centred":  # the resting state is an equilibrium: still readings, still targets
+                for f in range(1, 20):
+                    targets = ctrl.act(f, rest)
+                np.testing.assert_allclose(targets, start, rtol=0, atol=np.radians(1e-6))
+    assert max(worst["centred"]) < 1.0, "every first target within a degree of the pose"
+    assert np.median(worst["logit"]) > 10.0, "without it, the resting drive moves a servo by tens of degrees"
+
+
+def test_an_output_span_moves_each_servo_around_its_pose_within_its_range(robots, rng, tmp_path):
+    robot = robots["darwin-op"]
+    read = sensor_values(robot, rng, 200)
+    names = (*robot.servos, *robot.sensors)
+    for span in (20.0, 90.0):
+        exp = experiment_with(robots, tmp_path, f"output_span_deg = {span}\nweight = [-50.0, 50.0]")
+        pose = robot.initial_pose(exp.robot.legs, exp.robot.arms)
+        start = np.array([pose[n] for n in exp.controller.outputs])
+        lo = np.array([robot.servo_range[n][0] for n in exp.controller.outputs])
+        hi = np.array([robot.servo_range[n][1] for n in exp.controller.outputs])
+        ctrl = NetworkController(Wiring(exp, robot), exp.template().random(rng).values)
+        first = ctrl.act(0, [read(0, n) for n in names]).copy()
+        targets = np.array([ctrl.act(f, [read(f, n) for n in names]).copy() for f in range(1, 200)])
+        expected = np.clip(start + np.radians(span) * ctrl.last_outputs, lo, hi)
+        np.testing.assert_allclose(targets[-1], expected, rtol=0, atol=1e-12)
+        assert np.all(np.abs(targets - start) <= np.radians(span) + 1e-12)
+        assert np.all((targets >= lo) & (targets <= hi))
+        assert np.degrees(np.abs(targets - start)).max() > 0.9 * span or span > 60, "strong weights reach the span"
+        assert np.all(np.abs(first - start) <= np.radians(span) + 1e-12)

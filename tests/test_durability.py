@@ -217,3 +217,35 @@ def test_a_run_of_another_evaluation_version_says_so_on_replay_and_resumes(tmp_p
     resumed = resume_to(run_dir, before + 10)
     assert resumed.returncode == 0, resumed.stderr[-2000:]
     assert len(journal_results(run_dir)) >= before + 10
+
+
+def test_a_run_starts_from_another_runs_last_population_and_keeps_it_when_that_run_is_gone(finished_run, tmp_path):
+    """Incremental evolution: a second experiment (here F5 on E16's network) starts from the
+    first run's last population, cell by cell; the run directory keeps those genomes, so it
+    resumes and replays after the first run is gone; a run of another network is refused."""
+    from evofarm.server.runner import read_run
+
+    source = copy_run(finished_run, tmp_path / "stage-1")
+    stage = tmp_path / "stage-2.toml"
+    stage.write_text(f'preset = "darwin-e16-f5"\n[evolution]\ninit = "run"\ninit_run = "{source}"\n')
+    run_dir = tmp_path / "run"
+    done = run(["run", str(stage), "--workers", "2", "--max-evaluations", "70", "--listen", endpoint(free_port()),
+                "--run-dir", str(run_dir), "--seed", "3"])
+    assert done.returncode == 0, done.stderr[-2000:]
+    last = read_run(source).strategy.cells()
+    second = read_run(run_dir)
+    assert [g.values.tolist() for g in second.first] == [c.genome.values.tolist() for c in last]
+    exported = run(["export", str(run_dir), "--id", "0"])
+    assert exported.returncode == 0, exported.stderr[-2000:]
+    assert json.loads(exported.stdout)["genome"]["values"] == last[0].genome.values.tolist()
+    for f in source.iterdir():
+        f.unlink()
+    source.rmdir()
+    again = resume_to(run_dir, 90)
+    assert again.returncode == 0 and "90 evaluations reached" in again.stdout, again.stderr[-2000:]
+    other = tmp_path / "other.toml"
+    other.write_text(f'preset = "darwin-e17"\n[evolution]\ninit = "run"\ninit_run = "{run_dir}"\n')
+    refused = run(["run", str(other), "--workers", "1", "--run-dir", str(tmp_path / "r3"), "--listen",
+                   endpoint(free_port())])
+    assert refused.returncode == 2 and "evolution.init_run" in refused.stderr and "Traceback" not in refused.stderr
+    assert not (tmp_path / "r3").exists()

@@ -1,5 +1,6 @@
 """Experiments: presets, inheritance, validation and the command line's answers."""
 
+import json
 import os
 import subprocess
 import sys
@@ -15,6 +16,8 @@ from evofarm.common.experiment import load_experiment, preset_names
 from evofarm.robots import catalog
 
 from .farm_helpers import free_port
+
+DATA = Path(__file__).parent / "data"
 
 TABLE_4_1 = {  # E: (I, H, O, arms, cpg, h_min, cod, sloped, fitness)
     1: (16, 5, 10, "bent", False, 0.17, 0.0, False, "F1"),
@@ -118,6 +121,22 @@ def test_hash_and_layout_identity(robots):
     assert len(e16.template()) == e16.shape.n_loci == 385
 
 
+def test_the_ctrnn_settings_at_their_defaults_keep_the_layout_of_runs_made_before_them(robots, tmp_path):
+    # The layout id of E16 as runs wrote it before tau_unit, output_bias and output_span_deg existed.
+    old = json.loads((DATA / "run-v5" / "best.json").read_text())["genome"]["layout"]
+    e16 = load_experiment("darwin-e16", robots)
+    assert e16.layout == old
+    for body in ('tau_unit = "s"', 'output_bias = "centre-crossing"', "output_span_deg = 20.0"):
+        other = load_experiment(write(tmp_path, f'preset = "darwin-e16"\n[controller]\n{body}\n'), robots)
+        assert other.layout != old and other.hash != e16.hash, body
+
+
+def test_the_ctrnn_settings_are_refused_on_another_controller(robots, tmp_path):
+    with pytest.raises(ConfigError) as err:
+        load_experiment(write(tmp_path, 'preset = "darwin-walk"\n[controller]\noutput_span_deg = 20.0\n'), robots)
+    assert err.value.field == "controller.output_span_deg" and "ctrnn" in str(err.value)
+
+
 @pytest.mark.parametrize(
     "body, field, words",
     [
@@ -139,6 +158,12 @@ def test_hash_and_layout_identity(robots):
         ('evolution = 3\n', "evolution", "table"),
         ('preset = "darwin-e99"\n', "preset", "darwin-e16"),
         ('[evolution\nrows = 7\n', "toml", "valid TOML"),
+        ('[fitness]\ndelta = "sampled"\n', "fitness.delta", "'as-run'"),
+        ('[fitness]\nversion = "F5"\ndelta = "as-run"\n', "fitness.delta", "F1-F4's"),
+        ('[controller]\ntau_unit = "ms"\n', "controller.tau_unit", "'s'"),
+        ('[controller]\ntau_unit = "s"\ntau = [0.01, 1]\n', "controller.tau", "at least one frame"),
+        ('[controller]\noutput_bias = "centre"\n', "controller.output_bias", "'centre-crossing'"),
+        ('[controller]\noutput_span_deg = -5\n', "controller.output_span_deg", ">= 0"),
     ],
 )
 def test_bad_files_are_refused_naming_the_field(tmp_path, robots, body, field, words):

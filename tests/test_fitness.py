@@ -129,3 +129,66 @@ def test_termination_criteria():
     assert t.check(640, 1.5, 0.0, 0.30, 0.0, 0.0) == fit.TIME_LIMIT
     no_cod = fit.Termination(h_min=0.0, cod_speed=0.0, cod_start_s=1.0, frame_s=FRAME, frames=640)
     assert no_cod.check(320, 0.0, 0.0, 0.01, 0.0, 0.0) is None
+
+
+def test_delta_as_run_sums_one_frames_step_every_half_second():
+    # 640 frames of 1 cm: the formula's Delta is 6.4 m; the seed's code added the step of frames
+    # 16, 32, 47, 63, ... (the first at or after each half second): 40 of them in 20.48 s.
+    xy = straight_walk(640)
+    formula = fit.score("F4", xy, still(640), still(640, 10), fit.TIME_LIMIT, FRAME)
+    as_run = fit.score("F4", xy, still(640), still(640, 10), fit.TIME_LIMIT, FRAME, "as-run")
+    assert formula.Delta == pytest.approx(6.4)
+    assert as_run.Delta == pytest.approx(40 * 0.01)
+    assert as_run.delta == formula.delta and as_run.tau == formula.tau
+    assert formula.fitness - as_run.fitness == pytest.approx(19.25 * (6.4 - 0.4))
+    # a step between two marks counts for nothing; one on a mark counts in full
+    jump = still(640)
+    jump[300:, 0] = 0.5  # frame 300 is no mark
+    assert fit.as_run_distance(jump, FRAME) == 0.0
+    jump[:, 0], jump[313:, 0] = 0.0, 0.5  # frame 313 = ceil(10 s / 0.032 s) is one
+    assert fit.as_run_distance(jump, FRAME) == pytest.approx(0.5)
+
+
+def test_delta_as_run_is_a_setting_of_the_experiments_fitness(robots, tmp_path):
+    from evofarm.common.experiment import load_experiment
+
+    path = tmp_path / "e.toml"
+    path.write_text('preset = "darwin-e16"\n[fitness]\ndelta = "as-run"\n')
+    exp = load_experiment(str(path), robots)
+    record = fit.Record(np.column_stack([straight_walk(640), np.full(641, 0.3)]), still(640, 20),
+                        np.array([8, 9]), np.arange(10), fit.TIME_LIMIT, FRAME)
+    assert fit.fitness_for(exp.fitness)(record).Delta == pytest.approx(0.4)
+    assert fit.fitness_for(load_experiment("darwin-e16", robots).fitness)(record).Delta == pytest.approx(6.4)
+
+
+def upright_record(n, xy, reason, touch=None):
+    positions = np.column_stack([xy, np.full(n + 1, 0.3)])
+    return fit.Record(positions, still(n, 20), np.array([8, 9]), np.arange(10), reason, FRAME, touch)
+
+
+def test_upright_pays_each_second_up_and_the_distance_from_the_start():
+    walk = fit.FITNESSES["upright"](upright_record(640, straight_walk(640, 0.005), fit.TIME_LIMIT))
+    assert walk.upright_s == pytest.approx(20.48) and walk.distance == pytest.approx(3.2)
+    assert walk.fitness == pytest.approx(20.48 + 10 * 3.2) and walk.P == 0
+    stand = fit.FITNESSES["upright"](upright_record(640, still(640), fit.TIME_LIMIT))
+    assert stand.fitness == pytest.approx(20.48)
+    # a lunge of 1 m that falls at 2 s is worth less than standing: the fall costs the seed's 0.74 m
+    lunge = fit.FITNESSES["upright"](upright_record(62, straight_walk(62, 1 / 62), fit.FELL))
+    assert lunge.fitness == pytest.approx(62 * FRAME + 10 * (1.0 - 0.74)) and lunge.fitness < stand.fitness
+
+
+def test_stepping_pays_the_steps_of_the_foot_that_steps_least():
+    lifts = "1" * 10 + ("0" * 5 + "1" * 10) * 8  # 8 lifts of 0.16 s
+    n = len(lifts) - 1
+    both = contacts_of(lifts, lifts[8:] + "1" * 8)  # the right foot lifts later: never both at once
+    one = contacts_of(lifts, "1" * (n + 1))
+    r = fit.FITNESSES["stepping"](upright_record(n, still(n), fit.TIME_LIMIT, both))
+    assert r.steps == (8, 8) and r.fitness == pytest.approx(n * FRAME + 8)
+    r = fit.FITNESSES["stepping"](upright_record(n, still(n), fit.TIME_LIMIT, one))
+    assert r.steps == (8, 0) and r.fitness == pytest.approx(n * FRAME)
+    with pytest.raises(ValueError, match="contacts"):
+        fit.FITNESSES["stepping"](upright_record(n, still(n), fit.TIME_LIMIT))
+
+
+def contacts_of(*feet):
+    return np.array([[int(c) for c in col] for col in zip(*feet)], dtype=float)

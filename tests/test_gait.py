@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from evofarm.common.gait import analyse
+from evofarm.common.gait import analyse, steps
 
 T = np.arange(641) * 0.032
 
@@ -42,3 +42,22 @@ def test_the_period_is_the_fundamental_not_a_multiple():
     angle = 20 * np.sin(2 * np.pi * T / 0.6) + 6 * np.sin(4 * np.pi * T / 0.6 + 1) + rng.normal(0, 0.5, len(T))
     g = analyse(T, np.zeros((len(T), 2)), {"LegLowerR": angle})
     assert g.oscillating and abs(g.period_s - 0.6) < 0.04
+
+
+def contacts(*feet):
+    """Contact columns from strings of '1' (down) and '0' (lifted), one frame a character."""
+    return np.array([[int(c) for c in col] for col in zip(*feet)], dtype=float)
+
+
+def test_a_step_is_a_lift_of_one_foot_while_the_other_carries_the_robot():
+    frame = 0.032  # 0.1 s is 3 frames
+    left = "1111000011110000111"
+    right = "1111111111111111111"
+    assert steps(contacts(left, right), frame) == (2, 0)
+    # too short a lift (2 frames) is no step; a lift that never comes down is none either
+    assert steps(contacts("11001110001", "11111111111"), frame) == (1, 0)
+    assert steps(contacts("11000", "11111"), frame) == (0, 0)
+    # both feet off the ground together (a hop) counts for neither
+    assert steps(contacts("110000111", "110000111"), frame) == (0, 0)
+    # alternating feet
+    assert steps(contacts("1000111111000111", "1111000111111000"), frame) == (2, 1)

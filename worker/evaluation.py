@@ -89,7 +89,7 @@ class Evaluator:
         self.wiring, self.make_controller = controller_maker(experiment, self.robot, self.world.sensed)
         f, s = experiment.fitness, experiment.simulation
         self.termination = fit.Termination(f.h_min, f.cod_speed, f.cod_start_s, s.frame_s, s.frames)
-        self.fitness = fit.fitness_function(f.version)
+        self.fitness = fit.fitness_for(f)
         self.schedule = getattr(self.wiring, "schedule", None)  # a timed stimulus the fitness reads
 
     @staticmethod
@@ -154,11 +154,15 @@ class Evaluator:
         slots = np.searchsorted(world.movable, ctrl.driven_index)
         direct = np.array_equal(slots, np.arange(len(joint_targets)))  # the network drives every joint
         act, drive, step, sense, check = ctrl.act, world.drive, world.step_frame, world.sense, term.check
+        feet = world.contacts if world.contact_names else None
+        contacts = []
 
         world.start(ctrl.pose, slope)
         o, r = sense(first=True)
         path.append(o)
         readings.append(r)
+        if feet is not None:
+            contacts.append(feet())
         x0, y0 = o[0], o[1]
         if extra is not None:
             extra[0] = np.concatenate([np.zeros(len(exp.controller.inputs)), ctrl.last_outputs])
@@ -175,6 +179,8 @@ class Evaluator:
                 o, r = sense()
                 path.append(o)
                 readings.append(r)
+                if feet is not None:
+                    contacts.append(feet())
                 # A NaN anywhere (a network output, hence a target, or the physics) reaches the
                 # base within the frame (measured); outputs are tanh, so never infinite.
                 if not math.isfinite(o[0] + o[1] + o[2]):
@@ -188,18 +194,21 @@ class Evaluator:
                 if end is not None:
                     reason, n = end, i
                     break
-        result, obs, positions = self.score(path, readings, reason, ctrl.driven_index)
+        feet_down = as_array(contacts, len(world.contact_names)) if feet is not None else None
+        result, obs, positions = self.score(path, readings, reason, ctrl.driven_index, feet_down)
         tr = None
         if extra is not None:
             n_servo = len(world.servos)
-            tr = self._trace(positions, obs[:, :n_servo], np.hstack([obs[:, n_servo:], extra[: n + 1]]))
+            more = [obs[:, n_servo:]] + ([feet_down] if feet_down is not None else []) + [extra[: n + 1]]
+            tr = self._trace(positions, obs[:, :n_servo], np.hstack(more))
         return result, tr
 
-    def score(self, path: list, readings: list, reason: str,
-              driven: np.ndarray) -> tuple[fit.FitnessResult, np.ndarray, np.ndarray]:
+    def score(self, path: list, readings: list, reason: str, driven: np.ndarray,
+              contacts: np.ndarray | None = None) -> tuple[fit.FitnessResult, np.ndarray, np.ndarray]:
         """The fitness of frames as `RobotWorld.sense` read them (positions and readings, frame 0
         first), with their observation rows and positions as arrays; ``driven``: the indices of
-        the servos the controller drove (alpha integrates their movement).
+        the servos the controller drove (alpha integrates their movement); ``contacts``: the
+        feet's contacts per frame on a robot without touch sensors (`RobotWorld.contacts`).
 
         Raises:
             SimulationError: a servo angle went non-finite.
@@ -208,7 +217,7 @@ class Evaluator:
         obs = world.observations(readings)  # per frame: every servo angle, accelerometer, gyroscope, touch
         angles, positions = obs[:, : len(world.servos)], as_array(path, 3)
         at = len(world.servos) + len(IMU)
-        touch = obs[:, at : at + len(world.touch_names)] if world.touch_names else None
+        touch = obs[:, at : at + len(world.touch_names)] if world.touch_names else contacts
         result = self.fitness(fit.Record(positions, angles, world.knees, driven, reason, exp.simulation.frame_s,
                                          touch, self.schedule))
         if not math.isfinite(result.fitness):
@@ -219,7 +228,7 @@ class Evaluator:
         exp, frame_s = self.experiment, self.experiment.simulation.frame_s
         frames = np.arange(len(positions), dtype=np.float64)
         columns = ["frame", "time", "x", "y", "z", *self.world.servos]
-        columns += [*IMU, *self.world.touch_names, *self.world.force_names]
+        columns += [*IMU, *self.world.touch_names, *self.world.force_names, *self.world.contact_names]
         columns += [f"in_{n}" for n in exp.controller.inputs] + [f"out_{n}" for n in exp.controller.outputs]
         rows = np.column_stack([frames, frames * frame_s, positions, np.degrees(angles), extra])
         return Trace(columns, rows)

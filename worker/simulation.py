@@ -106,6 +106,9 @@ class RobotWorld:
         link_index = {p.getJointInfo(self.robot, j, physicsClientId=self.cid)[12].decode(): j for j in range(n_links)}
         self._touch_links = [link_index[link] for _, link in touch]
         self._force_links = [link_index[link] for _, link in force]
+        # Contacts a fitness or a trace reads on a robot without touch sensors (`contacts`).
+        self.contact_names = tuple(name for name, _ in getattr(model, "contacts", ()))
+        self._contact_links = [link_index[link] for _, link in getattr(model, "contacts", ())]
         self.sensed = (*(self.servos[i] for i in self.movable), *IMU, *self.touch_names, *self.force_names)
         # An observation row: every servo angle (rad, model order; rigid ones at their angle), the IMU, the contact sensors.
         extra = len(IMU) + len(touch) + len(force)
@@ -318,6 +321,13 @@ class RobotWorld:
             for link in self._force_links:
                 values.append(sum(c[9] for c in contacts if c[3] == link))
         return origin, values
+
+
+    def contacts(self) -> list[float]:
+        """Whether each of the model's `contact_names` links touches the ground now (1.0 or 0.0):
+        not a reading (the robot has no such sensor), what a fitness and a trace see."""
+        down = {c[3] for c in p.getContactPoints(self.robot, self.plane, physicsClientId=self.cid)}
+        return [1.0 if link in down else 0.0 for link in self._contact_links]
 
 
 def as_array(rows: list, width: int) -> np.ndarray:

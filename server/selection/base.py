@@ -145,14 +145,22 @@ class CellPopulation:
     options: ClassVar[tuple[str, ...]] = ()  # [evolution] settings the constructor takes as keywords
 
     def __init__(self, template: GenomeTemplate, mutator: Mutator, rows: int, cols: int, rng: np.random.Generator,
-                 init: str = "random", spread: float = 0.1, seeded: int | None = None):
+                 init: str = "random", spread: float = 0.1, seeded: int | None = None,
+                 first: Sequence[Genome] | None = None):
         """``init``: the first population uniform in the ranges ("random"), every one at the
-        controller's start genome ("start"), or drawn around it ("around", a Gaussian of
-        ``spread`` times each range); the first ``seeded`` individuals (default: all) so."""
+        controller's start genome ("start"), drawn around it ("around", a Gaussian of ``spread``
+        times each range), or given (``first``, "run": another run's last population, cell by
+        cell); the first ``seeded`` individuals (default: all) so."""
         self.template, self.mutator, self.rng = template, mutator, rng
         self.rows, self.cols = rows, cols
         self._cells = [Individual(i, template.random(rng)) for i in range(rows * cols)]
-        if init != "random":
+        if init == "run":
+            given = list(first or ())
+            if len(given) != len(self._cells[:seeded]):
+                raise ValueError(f"evolution.init = 'run' needs {len(self._cells[:seeded])} genomes, got {len(given)}")
+            for ind, genome in zip(self._cells, given):
+                ind.genome = genome
+        elif init != "random":
             if template.start is None:
                 raise ValueError(f"evolution.init = {init!r} needs a controller with a start genome")
             for ind in self._cells[:seeded]:

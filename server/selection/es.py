@@ -37,10 +37,11 @@ class EvolutionStrategy(CellPopulation):
 
     def __init__(self, template: GenomeTemplate, mutator: Mutator, rows: int, cols: int, rng: np.random.Generator,
                  offspring: int = 100, mix: int = 2, selection: str = "plus", tau: float = 1.0,
-                 initial_sigma: float = 1.0, init: str = "random", spread: float = 0.1):
+                 initial_sigma: float = 1.0, init: str = "random", spread: float = 0.1,
+                 first=None):
         self.mu, self.lam, self.rho = rows * cols, offspring, min(mix, rows * cols)
         self.selection, self.tau = selection, tau
-        super().__init__(template, mutator, self.mu + self.lam, 1, rng, init, spread, seeded=self.mu)
+        super().__init__(template, mutator, self.mu + self.lam, 1, rng, init, spread, seeded=self.mu, first=first)
         n = len(template)
         self._sigma = {ind.id: np.full(n, float(initial_sigma)) for ind in self._cells[: self.mu]}
         children = self._offspring(self._cells[: self.mu])

@@ -24,7 +24,7 @@ class GridTournament(CellPopulation):
 
     Args:
         template: the genome layout; initial genomes are uniform in its ranges (or, with
-            ``init``, at or around its start genome: `CellPopulation`).
+            ``init``, at or around its start genome, or ``first``: `CellPopulation`).
         mutator: makes an offspring genome from a winner's genome.
         rows, cols: grid size (7 x 8 in the seed).
         rng: the only source of randomness.
@@ -36,8 +36,8 @@ class GridTournament(CellPopulation):
     options = ("init", "spread")
 
     def __init__(self, template: GenomeTemplate, mutator: Mutator, rows: int, cols: int, rng: np.random.Generator,
-                 init: str = "random", spread: float = 0.1):
-        super().__init__(template, mutator, rows, cols, rng, init, spread)
+                 init: str = "random", spread: float = 0.1, first=None):
+        super().__init__(template, mutator, rows, cols, rng, init, spread, first=first)
         self.grid = Grid(rows, cols, self._cells)
 
     @property

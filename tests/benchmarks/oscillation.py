@@ -47,7 +47,7 @@ def report(run_dir: Path) -> dict:
     free = Evaluator(replace(exp, fitness=replace(exp.fitness, h_min=0.0, cod_speed=0.0)))
     upright = Evaluator(replace(exp, fitness=replace(exp.fitness, cod_speed=0.0)), world=free.world)
     out = {"run": str(run_dir), "tournaments": run.strategy.tournaments}
-    for name, cells in (("initial", fresh_strategy(exp).grid.cells), ("final", run.strategy.grid.cells)):
+    for name, cells in (("initial", fresh_strategy(exp, run.first).grid.cells), ("final", run.strategy.grid.cells)):
         up = [oscillating(upright, ind.genome.values) for ind in cells]
         out[name] = {"cells": len(cells), "network_oscillates": sum(oscillating(free, ind.genome.values)[1] for ind in cells),
                      "stays_up": sum(full for full, _ in up), "oscillates_while_up": sum(full and osc for full, osc in up)}
