@@ -92,6 +92,8 @@ def test_a_walking_best_counts_as_walking_and_a_lunge_does_not():
     gait = gait_of(e16, lunge)
     assert not WALKS.shown_by(lunge.reason, gait) and gait.distance_m > 0.1
     assert Behaviour("anything").shown_by(lunge.reason, gait)
+    up = Behaviour.from_table("up5", {"min_up_s": 5})
+    assert up.shown_by(result.reason, gait_of(walk, result)) and not up.shown_by(lunge.reason, gait)
 
 
 def study(args, timeout=600, **kw):
