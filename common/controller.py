@@ -6,7 +6,8 @@ The experiment names the input and output neurons (Table 4.2). Each input neuron
 sensor onto [-1, 1] by the sensor's range; each servo output maps ``o`` in [-1, 1] onto the
 servo's range, ``lo + (o + 1) / 2 * (hi - lo)``. The CPG input neuron is fed with
 ``sin(frame * 0.1 + o_sinus)``, where ``o_sinus`` is the 'cpg' output neuron's activation
-(0 when the experiment has no such output), seed 002, section 3.6.2.
+(0 when the experiment has no such output), seed 002, section 3.6.2 (``controller.cpg_rate``
+sets another rate than 0.1 radians a frame).
 """
 
 from __future__ import annotations
@@ -27,10 +28,11 @@ if TYPE_CHECKING:
 
 CPG_RATE = 0.1  # radians per frame
 
-# How a CTRNN reads its genome (controller.tau_unit, output_bias, output_span_deg). They came
+# How a CTRNN reads its genome and runs (controller.tau_unit, output_bias, output_span_deg,
+# cpg_rate). They came
 # after genome layouts were first hashed: at their defaults they stay out of a layout's identity,
 # so the genomes of older runs keep theirs.
-CTRNN_SETTINGS = ("tau_unit", "output_bias", "output_span_deg")
+CTRNN_SETTINGS = ("tau_unit", "output_bias", "output_span_deg", "cpg_rate")
 
 
 def controller_identity(section) -> dict[str, Any]:
@@ -91,6 +93,7 @@ class Wiring:
             self.p_init[self.out_slots] = (start - out_lo) / (out_hi - out_lo)
         self.dt = experiment.simulation.frame_s if c.tau_unit == "s" else 1.0  # the Euler step in tau's unit
         self.centre_crossing = c.output_bias == "centre-crossing"
+        self.cpg_rate = c.cpg_rate
 
         # Each input neuron's scaling, (s - lo) * scale - 1, is folded into the weights:
         # V x = (V scale) s + V (-lo scale - 1), the last term the network's constant input. The
@@ -129,6 +132,7 @@ class NetworkController:
         w = self.wiring = wiring
         self.pose, self.driven, self.driven_index = w.pose, w.driven, w.driven_index
         self.cpg_out, self.cpg_slot = w.cpg_out, (w.n_readings if w.cpg_in is not None else None)
+        self.cpg_rate = w.cpg_rate
         self.network = w.shape.decode(values, w.p_init, fold=w.fold, dt=w.dt)
         self._readings = self.network.inputs[: w.n_readings]
         self.last_outputs = self.network.outputs()
@@ -158,7 +162,7 @@ class NetworkController:
         np.maximum(clipped, w.lo, out=clipped)  # (a positional out warns, per call, in numpy 2)
         if self.cpg_slot is not None:
             phase = float(self.last_outputs[self.cpg_out]) if self.cpg_out is not None else 0.0
-            self.network.inputs[self.cpg_slot] = math.sin(frame * CPG_RATE + phase)
+            self.network.inputs[self.cpg_slot] = math.sin(frame * self.cpg_rate + phase)
         if self._at_rest:
             self.network.hold()  # centre-crossing: no drive at the first readings
             self._at_rest = False

@@ -31,7 +31,8 @@ from . import hopf, walking_engine as engine
 from .robot_info import CPG, RobotInfo
 
 # h_min and circle-of-death speed per fitness version (seed 002, 3.2.3 and 5.2.2).
-DEFAULT_H_MIN = {"F1": 0.17, "F2": 0.17, "F3": 0.17, "F4": 0.27, "F5": 0.27, "upright": 0.27, "stepping": 0.27}
+DEFAULT_H_MIN = {"F1": 0.17, "F2": 0.17, "F3": 0.17, "F4": 0.27, "F5": 0.27, "upright": 0.27, "stepping": 0.27,
+                 "imitation": 0.27}
 DEFAULT_COD_SPEED = {"F1": 0.0, "F2": 0.0, "F3": 0.05, "F4": 0.05, "F5": 0.05}
 
 # Network inputs and outputs of Table 4.2, with the DARwIn-OP's servo names.
@@ -190,6 +191,9 @@ class ControllerSection:
     output_span_deg: float = spec(0.0, number(0.0, 360.0),
                                   "ctrnn: an output moves its servo at most this far around its initial angle (deg, "
                                   "within the servo's range); 0 = over the servo's whole range")
+    cpg_rate: float = spec(0.1, number(0.0, 10.0, lo_open=True),
+                           "ctrnn: the CPG input's phase advance (rad per frame): sin(frame * cpg_rate + o_sinus); "
+                           "0.1 is the seed's (a 2.01 s period)")
 
 
 def _gait_section() -> type:

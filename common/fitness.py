@@ -145,9 +145,10 @@ class SeedFitness:
     def __init__(self, version: str, delta: str = "formula"):
         self.version, self.delta = version, delta
 
-    def configured(self, section: Any) -> SeedFitness:
+    def configured(self, exp: Any, robot: Any) -> SeedFitness:
         """This fitness with an experiment's [fitness] settings."""
-        return self if section.delta == self.delta else SeedFitness(self.version, section.delta)
+        delta = exp.fitness.delta
+        return self if delta == self.delta else SeedFitness(self.version, delta)
 
     def __call__(self, record: Record) -> FitnessResult:
         return score(self.version, record.positions, np.degrees(record.angles[:, record.knees]),
@@ -277,9 +278,111 @@ class UprightFitness:
         return UprightResult(total, upright_s, distance, feet, n, penalty, record.reason)
 
 
+@dataclass(frozen=True)
+class ImitationResult:
+    """How closely an evaluation followed a teacher's joint trajectories (`ImitationFitness`)."""
+
+    fitness: float
+    imitation: float  # the mean per-frame match while up, in [0, 1]
+    upright_s: float
+    distance: float
+    N: int
+    P: int
+    reason: str
+
+    def to_dict(self) -> dict[str, float | int | str]:
+        return asdict(self)
+
+    def text(self) -> str:
+        return (f"imitation {self.imitation:.4g}  upright {self.upright_s:.4g} s  distance {self.distance:.4g} m  "
+                f"N {self.N}  P {self.P}")
+
+
+IMITATION_SIGMA_DEG = 10.0
+
+
+class ImitationFitness:
+    """The walking engine as a teacher: each frame up pays ``exp(-(e / sigma)^2)`` seconds, e the
+    root mean square (over the driven servos) of the servo angles' distance from the ROBOTIS
+    gait's targets for that frame (its default gait, 20 mm steps, played around the experiment's
+    initial pose: the engine's legs start in the walk-ready pose, its shoulders swing around the
+    experiment's arms); plus ``distance_w * (|p_N - p_0| - P * 0.74)`` as `UprightFitness`. A
+    network that follows the gait walks (the fidelity gate: 1.4 m and more with E16's servos);
+    one that stands in the pose scores about a third of one that follows. The teacher's
+    trajectories are made by `configured` for an experiment's servos and frames."""
+
+    objectives = ("fitness",)
+
+    def __init__(self, distance_w: float, sigma_deg: float = IMITATION_SIGMA_DEG, reference: np.ndarray | None = None):
+        self.distance_w, self.sigma = distance_w, math.radians(sigma_deg)
+        self.reference = reference  # (frames, driven servos) the teacher's targets, rad
+
+    def configured(self, exp: Any, robot: Any) -> ImitationFitness:
+        """This fitness with the teacher's trajectories (`teacher_targets`) for an experiment's
+        driven servos, frames and initial pose on a robot (its `RobotInfo`)."""
+        from .robot_info import CPG
+
+        pose = robot.initial_pose(exp.robot.legs, exp.robot.arms)
+        servos = tuple(n for n in exp.controller.outputs if n != CPG)
+        targets = teacher_targets(pose, servos, exp.simulation.frames, exp.simulation.frame_s, robot.name)
+        angles = servo_follow(targets, [pose[n] for n in servos], exp.simulation)
+        return ImitationFitness(self.distance_w, math.degrees(self.sigma), angles)
+
+    def __call__(self, record: Record) -> ImitationResult:
+        if self.reference is None:
+            raise ValueError("the imitation fitness needs the teacher's trajectories (fitness_for with the robot)")
+        xy = np.asarray(record.positions, dtype=np.float64)[:, :2]
+        n = len(xy) - 1
+        angles = np.asarray(record.angles)[1:, record.driven]  # after frame k, the target given before it
+        error = np.sqrt(np.mean((angles - self.reference[:n]) ** 2, axis=1))
+        match = np.exp(-((error / self.sigma) ** 2))
+        penalty = 0 if record.reason == TIME_LIMIT else 1
+        distance = float(np.hypot(*(xy[-1] - xy[0])))
+        total = float(match.sum()) * record.frame_s + self.distance_w * (distance - penalty * PENALTY_M)
+        return ImitationResult(total, float(match.mean()), n * record.frame_s, distance, n, penalty, record.reason)
+
+
+def teacher_targets(pose: dict[str, float], servos: tuple[str, ...], frames: int, frame_s: float,
+                    body_name: str) -> np.ndarray:
+    """The ROBOTIS gait's targets (its default parameters), frame by frame, for ``servos``, each
+    as its angle in ``pose`` plus the engine's move from its own first angle; (frames, servos), rad."""
+    from . import walking_engine
+
+    body = walking_engine.BODIES[body_name]
+    engine = walking_engine.WalkingEngine(walking_engine.GaitParameters(), body)
+    ticks = max(1, int(round(frame_s * 1000.0 / body.tick_ms)))
+    at = [body.joints.index(n) for n in servos]
+    rows = []
+    for _ in range(frames):
+        for _ in range(ticks):
+            angles = engine.tick()
+        rows.append([angles[i] for i in at])
+    start = walking_engine.WalkingEngine(walking_engine.GaitParameters(), body).tick()
+    first = np.array([start[i] for i in at])
+    return np.array(rows) - first + np.array([pose[n] for n in servos])
+
+
+def servo_follow(targets: np.ndarray, start: np.ndarray, settings: Any) -> np.ndarray:
+    """The angles unloaded servos reach after each frame, given a frame's targets before it: the
+    simulation's servo law (`worker.simulation`: velocity = gain x error within the speed and
+    acceleration limits) stepped as the physics steps; (frames, servos)."""
+    dt = settings.frame_s / settings.substeps
+    dv = settings.servo_acceleration * dt if settings.servo_acceleration > 0.0 else math.inf
+    q, v = np.array(start, dtype=np.float64), np.zeros(len(start))
+    out = np.empty_like(np.asarray(targets, dtype=np.float64))
+    for k, target in enumerate(targets):
+        for _ in range(settings.substeps):
+            u = np.clip(settings.servo_gain * (target - q), -settings.servo_max_velocity, settings.servo_max_velocity)
+            v = np.clip(u, v - dv, v + dv)
+            q = q + v * dt
+        out[k] = q
+    return out
+
+
 FITNESSES: dict[str, Fitness] = {version: SeedFitness(version) for version in WEIGHTS}
 FITNESSES["upright"] = UprightFitness(distance_w=10.0, step_w=0.0)
 FITNESSES["stepping"] = UprightFitness(distance_w=0.0, step_w=1.0)
+FITNESSES["imitation"] = ImitationFitness(distance_w=0.0)
 FITNESSES["distance"] = DistanceFitness()
 FITNESSES["rhythm"] = RhythmFitness(movement=True)
 FITNESSES["rhythm-no-move"] = RhythmFitness(movement=False)
@@ -294,12 +397,12 @@ def fitness_function(version: str) -> Fitness:
     return plugins.lookup(FITNESSES, "fitness.version", version)
 
 
-def fitness_for(section: Any) -> Fitness:
-    """The fitness an experiment's [fitness] section names, with its settings (a fitness that
-    has any takes them by ``configured(section)``)."""
-    function = fitness_function(section.version)
+def fitness_for(exp: Any, robot: Any) -> Fitness:
+    """The fitness an experiment names, with its settings (a fitness that has any takes them by
+    ``configured(experiment, robot)``, the robot its `RobotInfo`)."""
+    function = fitness_function(exp.fitness.version)
     configured = getattr(function, "configured", None)
-    return configured(section) if configured is not None else function
+    return configured(exp, robot) if configured is not None else function
 
 
 def integrated_distance(xy: np.ndarray) -> float:

@@ -157,8 +157,9 @@ def test_delta_as_run_is_a_setting_of_the_experiments_fitness(robots, tmp_path):
     exp = load_experiment(str(path), robots)
     record = fit.Record(np.column_stack([straight_walk(640), np.full(641, 0.3)]), still(640, 20),
                         np.array([8, 9]), np.arange(10), fit.TIME_LIMIT, FRAME)
-    assert fit.fitness_for(exp.fitness)(record).Delta == pytest.approx(0.4)
-    assert fit.fitness_for(load_experiment("darwin-e16", robots).fitness)(record).Delta == pytest.approx(6.4)
+    robot = robots["darwin-op"]
+    assert fit.fitness_for(exp, robot)(record).Delta == pytest.approx(0.4)
+    assert fit.fitness_for(load_experiment("darwin-e16", robots), robot)(record).Delta == pytest.approx(6.4)
 
 
 def upright_record(n, xy, reason, touch=None):
@@ -192,3 +193,48 @@ def test_stepping_pays_the_steps_of_the_foot_that_steps_least():
 
 def contacts_of(*feet):
     return np.array([[int(c) for c in col] for col in zip(*feet)], dtype=float)
+
+
+def test_unloaded_servos_follow_a_target_by_the_servo_law():
+    from evofarm.common.experiment import SimulationSection
+
+    s = SimulationSection()  # gain 10, 12.26 rad/s, 55 rad/s^2, 2 sub-steps of 16 ms
+    q = fit.servo_follow(np.full((3, 1), 0.01), [0.0], s)
+    # small errors: the acceleration limit binds first (0.88 rad/s a sub-step), then the P law
+    v1 = min(10 * 0.01, 55 * 0.016)
+    q1 = v1 * 0.016
+    v2 = min(10 * (0.01 - q1), v1 + 55 * 0.016)
+    assert q[0, 0] == pytest.approx(q1 + v2 * 0.016)
+    far = fit.servo_follow(np.full((40, 1), 3.0), [0.0], s)
+    assert np.all(np.diff(far[:, 0]) <= 12.26 * 0.032 + 1e-12) and far[-1, 0] == pytest.approx(3.0, abs=1e-3)
+
+
+@pytest.mark.sim
+def test_the_robotis_gait_played_through_e16s_servos_walks_and_is_the_imitations_best(robots, tmp_path):
+    """The teacher's targets as a keyframed motion of E16's ten servos (straight arms, the others
+    held): it walks, and the imitation fitness scores it near its ceiling; standing in the pose
+    scores under half of that."""
+    from dataclasses import replace
+
+    from evofarm.common.experiment import E16_DRIVEN, experiment_from_dict, load_experiment
+    from evofarm.worker.evaluation import Evaluator
+
+    robot = robots["darwin-op"]
+    pose = robot.initial_pose("walk-ready", "straight")
+    targets = fit.teacher_targets(pose, E16_DRIVEN, 640, FRAME, "darwin-op")
+    played = experiment_from_dict({
+        "robot": {"arms": "straight"}, "controller": {"kind": "keyframes", "inputs": [], "outputs": list(E16_DRIVEN)},
+        "keyframes": {"times": [k * FRAME for k in range(640)], "angles": targets.ravel().tolist()},
+        "fitness": {"version": "imitation"}}, robots)
+    ev = Evaluator(played)
+    result = ev.evaluate(played.template().random(np.random.default_rng(0)).values)
+    ev.close()
+    r = result.components[0]
+    assert r.reason == fit.TIME_LIMIT and r.distance > 1.4
+    assert r.imitation > 0.95 and r.fitness > 0.95 * 640 * FRAME
+    e16 = load_experiment("darwin-e16", robots)
+    imitation = fit.fitness_for(replace(e16, fitness=replace(e16.fitness, version="imitation")), robot)
+    driven = np.array([robot.servos.index(n) for n in E16_DRIVEN])
+    still = np.tile([pose[n] for n in robot.servos], (641, 1))
+    standing = imitation(fit.Record(np.zeros((641, 3)), still, driven[:1], driven, fit.TIME_LIMIT, FRAME))
+    assert standing.imitation < 0.5

@@ -89,7 +89,7 @@ class Evaluator:
         self.wiring, self.make_controller = controller_maker(experiment, self.robot, self.world.sensed)
         f, s = experiment.fitness, experiment.simulation
         self.termination = fit.Termination(f.h_min, f.cod_speed, f.cod_start_s, s.frame_s, s.frames)
-        self.fitness = fit.fitness_for(f)
+        self.fitness = fit.fitness_for(experiment, self.robot)
         self.schedule = getattr(self.wiring, "schedule", None)  # a timed stimulus the fitness reads
 
     @staticmethod
