@@ -306,16 +306,19 @@ class ImitationFitness:
     root mean square (over the driven servos) of the servo angles' distance from the ROBOTIS
     gait's targets for that frame (its default gait, 20 mm steps, played around the experiment's
     initial pose: the engine's legs start in the walk-ready pose, its shoulders swing around the
-    experiment's arms); plus ``distance_w * (|p_N - p_0| - P * 0.74)`` as `UprightFitness`. A
+    experiment's arms); plus ``distance_w * (|p_N - p_0| - P * 0.74)`` as `UprightFitness`
+    (``imitation``: 0; ``imitation-walk``: 10, the teacher's 1.9 m walk worth 39, standing 9). A
     network that follows the gait walks (the fidelity gate: 1.4 m and more with E16's servos);
     one that stands in the pose scores about a third of one that follows. The teacher's
     trajectories are made by `configured` for an experiment's servos and frames."""
 
     objectives = ("fitness",)
 
-    def __init__(self, distance_w: float, sigma_deg: float = IMITATION_SIGMA_DEG, reference: np.ndarray | None = None):
+    def __init__(self, distance_w: float, sigma_deg: float = IMITATION_SIGMA_DEG, reference: np.ndarray | None = None,
+                 per_servo: bool = False):
         self.distance_w, self.sigma = distance_w, math.radians(sigma_deg)
         self.reference = reference  # (frames, driven servos) the teacher's targets, rad
+        self.per_servo = per_servo
 
     def configured(self, exp: Any, robot: Any) -> ImitationFitness:
         """This fitness with the teacher's trajectories (`teacher_targets`) for an experiment's
@@ -326,7 +329,7 @@ class ImitationFitness:
         servos = tuple(n for n in exp.controller.outputs if n != CPG)
         targets = teacher_targets(pose, servos, exp.simulation.frames, exp.simulation.frame_s, robot.name)
         angles = servo_follow(targets, [pose[n] for n in servos], exp.simulation)
-        return ImitationFitness(self.distance_w, math.degrees(self.sigma), angles)
+        return ImitationFitness(self.distance_w, math.degrees(self.sigma), angles, self.per_servo)
 
     def __call__(self, record: Record) -> ImitationResult:
         if self.reference is None:
@@ -334,8 +337,11 @@ class ImitationFitness:
         xy = np.asarray(record.positions, dtype=np.float64)[:, :2]
         n = len(xy) - 1
         angles = np.asarray(record.angles)[1:, record.driven]  # after frame k, the target given before it
-        error = np.sqrt(np.mean((angles - self.reference[:n]) ** 2, axis=1))
-        match = np.exp(-((error / self.sigma) ** 2))
+        if self.per_servo:
+            match = np.exp(-(((angles - self.reference[:n]) / self.sigma) ** 2)).mean(axis=1)
+        else:
+            error = np.sqrt(np.mean((angles - self.reference[:n]) ** 2, axis=1))
+            match = np.exp(-((error / self.sigma) ** 2))
         penalty = 0 if record.reason == TIME_LIMIT else 1
         distance = float(np.hypot(*(xy[-1] - xy[0])))
         total = float(match.sum()) * record.frame_s + self.distance_w * (distance - penalty * PENALTY_M)
@@ -383,6 +389,9 @@ FITNESSES: dict[str, Fitness] = {version: SeedFitness(version) for version in WE
 FITNESSES["upright"] = UprightFitness(distance_w=10.0, step_w=0.0)
 FITNESSES["stepping"] = UprightFitness(distance_w=0.0, step_w=1.0)
 FITNESSES["imitation"] = ImitationFitness(distance_w=0.0)
+FITNESSES["imitation-walk"] = ImitationFitness(distance_w=10.0)
+FITNESSES["imitation-servo"] = ImitationFitness(distance_w=0.0, per_servo=True)
+FITNESSES["imitation-servo-walk"] = ImitationFitness(distance_w=10.0, per_servo=True)
 FITNESSES["distance"] = DistanceFitness()
 FITNESSES["rhythm"] = RhythmFitness(movement=True)
 FITNESSES["rhythm-no-move"] = RhythmFitness(movement=False)

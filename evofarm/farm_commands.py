@@ -10,6 +10,7 @@ import socket
 import sys
 import threading
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any, Callable, TextIO
 
@@ -33,6 +34,8 @@ def add_run_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, help="RNG seed (default: the experiment's, or drawn and stored)")
     p.add_argument("--max-evaluations", type=int, metavar="N", help="stop after N evaluations")
     p.add_argument("--max-tournaments", type=int, metavar="N", help="stop after N tournaments")
+    p.add_argument("--from", dest="from_run", type=Path, metavar="RUN_DIR",
+                   help="start from this run's last population (evolution.init = 'run': incremental evolution)")
 
 
 def add_parsers(sub) -> None:
@@ -88,22 +91,29 @@ def _plan(args: argparse.Namespace):
     or the resumed one). Nothing here takes a port or writes a file: a mistake is said before
     the server opens its session, whatever listens where it would."""
     from evofarm.cli import load
-    from evofarm.server.runner import check_farm_name, check_new_run_dir, is_run_dir, new_run, resume_run, strategy_class
+    from evofarm.server.runner import (check_farm_name, check_new_run_dir, is_run_dir, new_run, population_of_run,
+                                       resume_run, strategy_class)
 
     for name in ("max_evaluations", "max_tournaments", "workers"):
         _positive("--" + name.replace("_", "-"), getattr(args, name, None))
     if args.farm is not None:
         check_farm_name(args.farm)
     if is_run_dir(args.experiment):
-        if args.run_dir is not None or args.seed is not None:
-            raise ConfigError("--run-dir/--seed", args.experiment, "not with a run directory (it resumes as it was)")
+        if args.run_dir is not None or args.seed is not None or args.from_run is not None:
+            raise ConfigError("--run-dir/--seed/--from", args.experiment, "not with a run directory (it resumes as it was)")
         return lambda: resume_run(Path(args.experiment), args.farm, args.max_evaluations, args.max_tournaments)
     if Path(args.experiment).is_dir():
         raise ConfigError("EXPERIMENT", args.experiment, "a preset, a TOML file or a run directory (with experiment.toml)")
     exp = load(args.experiment)
+    if args.from_run is not None:
+        if not is_run_dir(args.from_run):
+            raise ConfigError("--from", str(args.from_run), "a run directory (with experiment.toml)")
+        exp = replace(exp, evolution=replace(exp.evolution, init="run", init_run=str(args.from_run)))
     strategy_class(exp.evolution.strategy)
     check_new_run_dir(args.run_dir)
-    return lambda: new_run(exp, args.run_dir, args.farm, args.seed, args.max_evaluations, args.max_tournaments)
+    first = population_of_run(exp) if exp.evolution.init == "run" else None
+    return lambda: new_run(exp, args.run_dir, args.farm, args.seed, args.max_evaluations, args.max_tournaments,
+                           first=first)
 
 
 class Progress:

@@ -49,11 +49,12 @@ def mutator_of(exp: Experiment) -> ConservativeGaussMutator:
 
 def new_run(exp: Experiment, run_dir: Path | None = None, farm: str | None = None, seed: int | None = None,
             max_evaluations: int | None = None, max_tournaments: int | None = None,
-            now: float | None = None) -> Run:
+            now: float | None = None, first: tuple[list, int] | None = None) -> Run:
     """Creates a run directory and the run's scheduler.
 
     The seed (given, the experiment's, or drawn) and the stop flags are written into the stored
-    experiment, so the run directory alone says how to redo the run.
+    experiment, so the run directory alone says how to redo the run. ``first``: the genomes and
+    steps of `population_of_run` (with ``evolution.init = "run"``), if already read.
     """
     check_new_run_dir(run_dir)
     stem = Path(exp.source).stem if exp.source else "run"
@@ -69,7 +70,9 @@ def new_run(exp: Experiment, run_dir: Path | None = None, farm: str | None = Non
     if max_tournaments is not None:
         stop = replace(stop, tournaments=max_tournaments)
     exp = replace(exp, evolution=replace(exp.evolution, seed=seed), stop=stop, source=exp.source)
-    first, source_steps = population_of_run(exp) if exp.evolution.init == "run" else (None, 0)
+    if first is None and exp.evolution.init == "run":
+        first = population_of_run(exp)
+    first, source_steps = first or (None, 0)
     strategy = fresh_strategy(exp, first)  # before anything is written: its settings may be refused
     store = RunStore(run_dir)
     store.create(exp)

@@ -226,12 +226,11 @@ def test_a_run_starts_from_another_runs_last_population_and_keeps_it_when_that_r
     from evofarm.server.runner import read_run
 
     source = copy_run(finished_run, tmp_path / "stage-1")
-    stage = tmp_path / "stage-2.toml"
-    stage.write_text(f'preset = "darwin-e16-f5"\n[evolution]\ninit = "run"\ninit_run = "{source}"\n')
     run_dir = tmp_path / "run"
-    done = run(["run", str(stage), "--workers", "2", "--max-evaluations", "70", "--listen", endpoint(free_port()),
-                "--run-dir", str(run_dir), "--seed", "3"])
+    done = run(["run", "darwin-e16-f5", "--from", str(source), "--workers", "2", "--max-evaluations", "70",
+                "--listen", endpoint(free_port()), "--run-dir", str(run_dir), "--seed", "3"])
     assert done.returncode == 0, done.stderr[-2000:]
+    assert f'init_run = "{source}"' in (run_dir / "experiment.toml").read_text()
     last = read_run(source).strategy.cells()
     second = read_run(run_dir)
     assert [g.values.tolist() for g in second.first] == [c.genome.values.tolist() for c in last]

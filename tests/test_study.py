@@ -108,6 +108,9 @@ def study(args, timeout=600, **kw):
     ("[stop]\nevaluations = 5\n[[experiments]]\npreset = 'darwin-e16'\n[behaviours.w]\nfalls = true\n", "behaviours.w.falls"),
     ("[stop]\nevaluations = 5\n[[experiments]]\npreset = 'darwin-e16'\n[groups]\ng = ['e99']\n", "groups.g"),
     ("compare = ['f r']\n[stop]\nevaluations = 5\n[[experiments]]\npreset = 'darwin-e16'\n", "compare"),
+    ("[stop]\nevaluations = 5\n[[experiments]]\npreset = 'darwin-e16'\nfrom = 'later'\n", "experiments[0].from"),
+    ("[stop]\nevaluations = 5\n[[experiments]]\npreset = 'darwin-e16'\n[[experiments]]\npreset = 'darwin-e17'\n"
+     "from = 'darwin-e16'\n", "same network"),
 ])
 def test_a_mistake_in_a_study_file_is_named_and_nothing_starts(tmp_path, body, field):
     f = tmp_path / "s.toml"
@@ -154,6 +157,22 @@ def test_the_smoke_study_writes_its_tables_and_figures_and_a_second_start_does_n
         fcntl.flock(held, fcntl.LOCK_EX | fcntl.LOCK_NB)
         busy = study([str(f), "--dir", str(d), "--report"])
     assert busy.returncode == 1 and "in use by another" in busy.stderr and "Traceback" not in busy.stderr
+
+
+@pytest.mark.sim
+def test_a_studys_second_stage_starts_from_the_first_stages_run_of_its_seed(tmp_path):
+    from evofarm.server.runner import read_run
+
+    f = tmp_path / "stages.toml"
+    f.write_text("name = 'st'\n[stop]\nevaluations = 60\n[[experiments]]\nname = 'one'\npreset = 'darwin-e16'\n"
+                 "[[experiments]]\nname = 'two'\npreset = 'darwin-e16-f5'\nfrom = 'one'\n")
+    d = tmp_path / "st"
+    done = study([str(f), "--workers", "2", "--dir", str(d), "--listen", endpoint(free_port())])
+    assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
+    assert done.stdout.index("run st-one-s1 finished") < done.stdout.index("run st-two-s1 started")
+    one, two = read_run(d / "runs" / "st-one-s1"), read_run(d / "runs" / "st-two-s1")
+    assert [g.values.tolist() for g in two.first] == [c.genome.values.tolist() for c in one.strategy.cells()]
+    assert sorted(r["experiment"] for r in read_rows(d)) == ["one", "two"]
 
 
 def processes_mentioning(text: str) -> list[int]:

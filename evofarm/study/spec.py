@@ -10,6 +10,11 @@ runs go at once, the columns to compare and the behaviours to count.
     [[experiments]]
     name = "e16"                    # a label for the tables (default: the preset's name)
     preset = "darwin-e16"           # or file = "my.toml", relative to the study file
+    [[experiments]]
+    name = "e16-f5-after"
+    preset = "darwin-e16-f5"
+    from = "e16"                    # optional: each seed's run starts from e16's last population
+                                    # once that run has finished (incremental evolution)
     [groups]                        # optional: experiments pooled for the tables and tests
     "H0-H3" = ["e12", "e13", "e14"]
     [behaviours.walks]              # the seed's walking (the default when no behaviour is named)
@@ -38,6 +43,7 @@ COLUMN = re.compile(r"^[A-Za-z_][A-Za-z0-9_]{0,39}$")
 class StudyExperiment:
     name: str
     source: str  # a preset name or a TOML file's path
+    after: str | None = None  # the experiment whose run (of the same seed) this one's starts from
 
 
 @dataclass(frozen=True)
@@ -62,7 +68,10 @@ class Study:
 
     def runs(self) -> list[RunPlan]:
         """Every run, seed by seed (so a study cut short has each experiment's first seeds)."""
-        return [RunPlan(e, s, f"{self.name}-{e.name}-s{s}") for s in self.seeds for e in self.experiments]
+        return [RunPlan(e, s, self.farm(e.name, s)) for s in self.seeds for e in self.experiments]
+
+    def farm(self, experiment: str, seed: int) -> str:
+        return f"{self.name}-{experiment}-s{seed}"
 
 
 def _int(raw: dict, key: str, where: str, source: str, minimum: int = 1) -> int | None:
@@ -118,14 +127,22 @@ def load_study(path: str | Path) -> Study:
         raise ConfigError("experiments", items, "one or more [[experiments]] tables", source)
     for i, item in enumerate(items):
         where = f"experiments[{i}]."
-        if not isinstance(item, dict) or set(item) - {"name", "preset", "file"} or ("preset" in item) == ("file" in item):
-            raise ConfigError(f"experiments[{i}]", item, "a table with a preset or a file (and a name)", source)
+        if (not isinstance(item, dict) or set(item) - {"name", "preset", "file", "from"}
+                or ("preset" in item) == ("file" in item)):
+            raise ConfigError(f"experiments[{i}]", item, "a table with a preset or a file (and a name, a from)", source)
         spec = item.get("preset") or str((path.parent / item["file"]).resolve())
         label = item.get("name", item.get("preset") or Path(item["file"]).stem)
         if not isinstance(label, str) or not LABEL.match(label):
             raise ConfigError(where + "name", label, "1-24 letters, digits, '.', '_' or '-'", source)
-        load(spec)  # refuse a bad experiment now
-        experiments.append(StudyExperiment(label, spec))
+        exp = load(spec)  # refuse a bad experiment now
+        after = item.get("from")
+        if after is not None:
+            earlier = {e.name: e for e in experiments}
+            if after not in earlier:
+                raise ConfigError(where + "from", after, "the name of an experiment listed before this one", source)
+            if load(earlier[after].source).layout != exp.layout:
+                raise ConfigError(where + "from", after, "an experiment of the same network and genome", source)
+        experiments.append(StudyExperiment(label, spec, after))
     if len({e.name for e in experiments}) != len(experiments):
         raise ConfigError("experiments", [e.name for e in experiments], "distinct names", source)
     behaviours = tuple(Behaviour.from_table(k, v, source) for k, v in raw.get("behaviours", {}).items()) or (WALKS,)

@@ -138,6 +138,8 @@ class StudyRun:
             args, verb = [str(run_dir), *connect], "resumed"
         else:
             args = [plan.experiment.source, "--farm", farm, "--run-dir", str(run_dir), "--seed", str(plan.seed), *connect]
+            if plan.experiment.after:
+                args += ["--from", str(self.dir / "runs" / self._before(plan))]
             if self.study.evaluations:
                 args += ["--max-evaluations", str(self.study.evaluations)]
             if self.study.tournaments:
@@ -148,6 +150,23 @@ class StudyRun:
         entry["attempts"] += 1
         self._save()
         self._say(f"run {farm} {verb} ({plan.experiment.name}, seed {plan.seed})")
+
+    def _before(self, plan) -> str:
+        """The farm of the run a run starts from (its experiment's ``from``, the same seed)."""
+        return self.study.farm(plan.experiment.after, plan.seed)
+
+    def _ready(self, farm: str) -> bool:
+        """Whether a waiting run can start: the run it starts from, if any, has finished (a run
+        whose first stage failed fails too)."""
+        plan = self.plans[farm]
+        if not plan.experiment.after:
+            return True
+        before = self.state[self._before(plan)]["state"]
+        if before == "failed":
+            self.state[farm]["state"] = "failed"
+            self._say(f"run {farm} not started: the run it starts from failed")
+            self._save()
+        return before == "finished"
 
     def _ended(self, farm: str, code: int) -> None:
         entry, plan = self.state[farm], self.plans[farm]
@@ -290,7 +309,8 @@ class StudyRun:
                 for farm, proc in list(self.procs.items()):
                     if proc.poll() is not None:
                         self._ended(farm, proc.returncode)
-                queue = [f for f in self.plans if self.state[f]["state"] == "waiting"]
+                waiting = [f for f in self.plans if self.state[f]["state"] == "waiting"]
+                queue = [f for f in waiting if self._ready(f)]
                 while queue and len(self.procs) < self.concurrent and self.stop_signal is None:
                     self._start(queue.pop(0), endpoints)
                 if not self.procs and not queue:
