@@ -45,10 +45,11 @@ SPDOG = ["spdog-trot", "spdog-trot-es", "spdog-trot-es-small", "spdog-trot-es-sl
 NAO = ["nao-walk", "nao-keyframes", "nao-sines-ga", "nao-cpg", "nao-cpg-curve"]
 
 
-def test_all_36_presets_are_listed():
+def test_all_presets_are_listed():
     names = preset_names()
     assert sorted(names) == sorted([f"darwin-e{i}" for i in range(1, 18)] + [
-        "darwin-e16-f5", "darwin-e16-random", "darwin-walk", "darwin-walk-evolved", *RHYTHM, *SPDOG, *NAO])
+        "darwin-e16-f5", "darwin-e16-random", "darwin-e16-teacher", "darwin-e16-upright", "darwin-walk", "darwin-walk-evolved", *RHYTHM,
+        *SPDOG, *NAO])
     assert names[0] == "darwin-e1" and names.index("darwin-e16-f5") == names.index("darwin-e16") + 1
 
 
@@ -195,7 +196,7 @@ def test_cli_lists_presets_with_table_columns():
     done = _cli("presets")
     assert done.returncode == 0, done.stderr
     lines = done.stdout.strip().splitlines()
-    assert len(lines) == 36
+    assert len(lines) == len(preset_names())
     e16 = next(line for line in lines if line.startswith("darwin-e16 "))
     for part in ("16/5/10", "straight", "CPG no", "27cm", "0.05m/s", "flat", "F4"):
         assert part in e16

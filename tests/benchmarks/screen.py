@@ -13,6 +13,7 @@ The second half of a screen, 4 seeds x 500 tournaments of each variant, is a stu
 that oscillate, stay up 5 s, shuffle and walk).
 
 Run: .venv/bin/python -m tests.benchmarks.screen EXPERIMENT [EXPERIMENT ...] [--genomes 200] [--seed 1] [--jobs 2]
+     .venv/bin/python -m tests.benchmarks.screen --markdown SCREENS.jsonl   (their table)
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ import statistics
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import replace
 from multiprocessing import get_context
+from pathlib import Path
 
 import numpy as np
 
@@ -96,13 +98,31 @@ def screen(spec: str, genomes: int, seed: int, jobs: int) -> dict:
             "offspring": summary(spec, second, span)}
 
 
+COLUMNS = ("up_5s", "up_20s", "oscillating", "stepping", "shuffling", "median_up_s", "fitness_median", "fitness_max")
+
+
+def markdown(lines: list[dict]) -> str:
+    """The screens' JSON lines as one table: random genomes / their offspring in each cell."""
+    head = "| variant | " + " | ".join(c.replace("_", " ") for c in COLUMNS) + " |"
+    out = [head, "|" + "---|" * (len(COLUMNS) + 1)]
+    for line in lines:
+        name = Path(line["experiment"]).stem
+        cells = [f"{line['random'][c]} / {line['offspring'][c]}" for c in COLUMNS]
+        out.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(out)
+
+
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("experiments", nargs="+", help="preset names or TOML files")
+    parser.add_argument("experiments", nargs="*", help="preset names or TOML files")
     parser.add_argument("--genomes", type=int, default=200)
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--markdown", metavar="JSONL", help="print the table of a file of earlier screens' lines instead")
     args = parser.parse_args(argv)
+    if args.markdown:
+        print(markdown([json.loads(line) for line in Path(args.markdown).read_text().splitlines() if line.strip()]))
+        return
     for spec in args.experiments:
         print(json.dumps(screen(spec, args.genomes, args.seed, args.jobs)), flush=True)
 
