@@ -266,16 +266,20 @@ class UprightFitness:
     def __call__(self, record: Record) -> UprightResult:
         from .gait import steps
 
-        xy = np.asarray(record.positions, dtype=np.float64)[:, :2]
-        n = len(xy) - 1
-        penalty = 0 if record.reason == TIME_LIMIT else 1
-        distance = float(np.hypot(*(xy[-1] - xy[0])))
+        n, penalty, distance = _travel(record)
         feet = steps(record.touch, record.frame_s) if record.touch is not None else ()
         if self.step_w and not feet:
             raise ValueError("the stepping fitness needs a robot whose feet report their contacts")
         upright_s = n * record.frame_s
         total = upright_s + self.distance_w * (distance - penalty * PENALTY_M) + self.step_w * min(feet, default=0)
         return UprightResult(total, upright_s, distance, feet, n, penalty, record.reason)
+
+
+def _travel(record: Record) -> tuple[int, int, float]:
+    """Frames run, the seed's penalty flag P (the evaluation ended early) and the distance from the
+    start on the ground plane (m)."""
+    xy = np.asarray(record.positions, dtype=np.float64)[:, :2]
+    return len(xy) - 1, 0 if record.reason == TIME_LIMIT else 1, float(np.hypot(*(xy[-1] - xy[0])))
 
 
 @dataclass(frozen=True)
@@ -316,8 +320,10 @@ class ImitationFitness:
 
     def __init__(self, distance_w: float, sigma_deg: float = IMITATION_SIGMA_DEG, reference: np.ndarray | None = None,
                  per_servo: bool = False):
+        """``per_servo``: the match is the mean of each servo's own ``exp(-(e_i / sigma)^2)``
+        (imitation-servo, screened) instead of one over their root mean square."""
         self.distance_w, self.sigma = distance_w, math.radians(sigma_deg)
-        self.reference = reference  # (frames, driven servos) the teacher's targets, rad
+        self.reference = reference  # (frames, driven servos) the angles the teacher's targets give, rad
         self.per_servo = per_servo
 
     def configured(self, exp: Any, robot: Any) -> ImitationFitness:
@@ -334,16 +340,13 @@ class ImitationFitness:
     def __call__(self, record: Record) -> ImitationResult:
         if self.reference is None:
             raise ValueError("the imitation fitness needs the teacher's trajectories (fitness_for with the robot)")
-        xy = np.asarray(record.positions, dtype=np.float64)[:, :2]
-        n = len(xy) - 1
+        n, penalty, distance = _travel(record)
         angles = np.asarray(record.angles)[1:, record.driven]  # after frame k, the target given before it
         if self.per_servo:
             match = np.exp(-(((angles - self.reference[:n]) / self.sigma) ** 2)).mean(axis=1)
         else:
             error = np.sqrt(np.mean((angles - self.reference[:n]) ** 2, axis=1))
             match = np.exp(-((error / self.sigma) ** 2))
-        penalty = 0 if record.reason == TIME_LIMIT else 1
-        distance = float(np.hypot(*(xy[-1] - xy[0])))
         total = float(match.sum()) * record.frame_s + self.distance_w * (distance - penalty * PENALTY_M)
         return ImitationResult(total, float(match.mean()), n * record.frame_s, distance, n, penalty, record.reason)
 
