@@ -223,6 +223,12 @@ def test_cli_bad_argument_is_status_2():
     assert done.returncode == 2 and "Traceback" not in done.stderr
 
 
+def test_a_run_from_a_directory_that_holds_no_run_is_refused_in_one_line(tmp_path):
+    done = _cli("run", "darwin-e16", "--from", str(tmp_path), "--run-dir", str(tmp_path / "r"))
+    assert done.returncode == 2 and "--from" in done.stderr and "Traceback" not in done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1 and not (tmp_path / "r").exists()
+
+
 # ---- the walking engine's experiments --------------------------------------------------------
 
 
