@@ -133,6 +133,8 @@ class Result(Protocol):
 
 class Fitness(Protocol):
     objectives: tuple[str, ...]  # the components a multi-objective strategy reads ("fitness" first)
+    # Optional: reads_contacts = True asks the evaluation to record the feet's contacts on a robot
+    # without touch sensors (a query a frame); `Record.touch` then holds them.
 
     def __call__(self, record: Record) -> Result: ...
 
@@ -259,6 +261,7 @@ class UprightFitness:
     incremental evolution: the seed's future work, 6.1)."""
 
     objectives = ("fitness",)
+    reads_contacts = True  # the evaluation records the feet's contacts for it (`Record.touch`)
 
     def __init__(self, distance_w: float, step_w: float):
         self.distance_w, self.step_w = distance_w, step_w

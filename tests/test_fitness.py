@@ -238,3 +238,18 @@ def test_the_robotis_gait_played_through_e16s_servos_walks_and_is_the_imitations
     still = np.tile([pose[n] for n in robot.servos], (641, 1))
     standing = imitation(fit.Record(np.zeros((641, 3)), still, driven[:1], driven, fit.TIME_LIMIT, FRAME))
     assert standing.imitation < 0.5
+
+
+@pytest.mark.sim
+def test_the_feet_contacts_reach_a_fitness_that_reads_them_without_a_trace(robots, tmp_path):
+    from evofarm.common.experiment import load_experiment
+    from evofarm.worker.evaluation import Evaluator
+
+    path = tmp_path / "e.toml"
+    path.write_text('preset = "darwin-e16-upright"\n[fitness]\nversion = "stepping"\n')
+    exp = load_experiment(str(path), robots)
+    ev = Evaluator(exp)
+    result = ev.evaluate(exp.template().random(np.random.default_rng(3)).values)
+    ev.close()
+    r = result.components[0]
+    assert len(r.steps) == 2 and r.fitness == pytest.approx(r.upright_s + min(r.steps))

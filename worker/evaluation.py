@@ -90,6 +90,7 @@ class Evaluator:
         f, s = experiment.fitness, experiment.simulation
         self.termination = fit.Termination(f.h_min, f.cod_speed, f.cod_start_s, s.frame_s, s.frames)
         self.fitness = fit.fitness_for(experiment, self.robot)
+        self.reads_contacts = getattr(self.fitness, "reads_contacts", False)
         self.schedule = getattr(self.wiring, "schedule", None)  # a timed stimulus the fitness reads
 
     @staticmethod
@@ -154,7 +155,8 @@ class Evaluator:
         slots = np.searchsorted(world.movable, ctrl.driven_index)
         direct = np.array_equal(slots, np.arange(len(joint_targets)))  # the network drives every joint
         act, drive, step, sense, check = ctrl.act, world.drive, world.step_frame, world.sense, term.check
-        feet = world.contacts if world.contact_names else None
+        # The feet's contacts cost a query a frame: recorded for a trace or a fitness that reads them.
+        feet = world.contacts if world.contact_names and (trace or self.reads_contacts) else None
         contacts = []
 
         world.start(ctrl.pose, slope)
