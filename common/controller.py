@@ -29,9 +29,8 @@ if TYPE_CHECKING:
 CPG_RATE = 0.1  # radians per frame
 
 # How a CTRNN reads its genome and runs (controller.tau_unit, output_bias, output_span_deg,
-# cpg_rate). They came
-# after genome layouts were first hashed: at their defaults they stay out of a layout's identity,
-# so the genomes of older runs keep theirs.
+# cpg_rate). They came after genome layouts were first hashed: at their defaults they stay out of
+# a layout's identity, so the genomes of older runs keep theirs.
 CTRNN_SETTINGS = ("tau_unit", "output_bias", "output_span_deg", "cpg_rate")
 
 
