@@ -64,7 +64,7 @@ def behaviour(spec: str, values: np.ndarray) -> dict:
             "steps": feet, "fitness": own.evaluate(values).fitness}
 
 
-def summary(name: str, rows: list[dict], frames_s: float) -> dict:
+def summary(rows: list[dict], frames_s: float) -> dict:
     def count(pred) -> int:
         return sum(1 for r in rows if pred(r))
 
@@ -94,8 +94,8 @@ def screen(spec: str, genomes: int, seed: int, jobs: int) -> dict:
         first = list(pool.map(behaviour, [spec] * genomes, [g.values for g in parents], chunksize=4))
         second = list(pool.map(behaviour, [spec] * genomes, [g.values for g in children], chunksize=4))
     span = exp.simulation.frames * exp.simulation.frame_s
-    return {"experiment": spec, "seed": seed, "random": summary(spec, first, span),
-            "offspring": summary(spec, second, span)}
+    return {"experiment": spec, "seed": seed, "random": summary(first, span),
+            "offspring": summary(second, span)}
 
 
 COLUMNS = ("up_5s", "up_20s", "oscillating", "stepping", "shuffling", "median_up_s", "fitness_median", "fitness_max")
