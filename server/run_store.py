@@ -9,6 +9,7 @@ for a run that starts from another's population, ``first-population.json``.
 
 from __future__ import annotations
 
+import base64
 import csv
 import gzip
 import json
@@ -20,7 +21,7 @@ from typing import Any
 
 from evofarm.common.errors import ConfigError, ValidationError
 from evofarm.common.experiment import Experiment
-from evofarm.common.genome import unpack_values, values_text
+from evofarm.common.genome import values_text
 
 from .selection import ProgressRow
 
@@ -89,7 +90,7 @@ class RunStore:
         path = self.first_population_file
         try:
             data = json.loads(path.read_text())
-            return [template.from_wire({"layout": g["layout"], "values": unpack_values(g["values"]).tolist()})
+            return [template.from_wire({"layout": g["layout"], "values": base64.b64decode(g["values"], validate=True)})
                     for g in data["genomes"]]
         except (OSError, ValueError, KeyError, TypeError, ValidationError) as err:
             raise ConfigError(FIRST_POPULATION, str(path), f"the run's first population, readable ({err})") from None
