@@ -25,6 +25,7 @@ import numpy as np
 from .ctrnn import CTRNNShape
 from .errors import ConfigError
 from .controller import CONTROLLERS, CTRNN_SETTINGS, WALKING_ENGINE, controller_kind
+from .descriptors import descriptor
 from .fitness import fitness_function
 from .genome import GenomeTemplate, layout_id, plain
 from . import hopf, walking_engine as engine
@@ -116,6 +117,16 @@ def names(among: tuple[str, ...] | None = None, empty: bool = False) -> Check:
             raise _Bad("a list of names among: " + ", ".join(among))
         if len(set(v)) != len(v):
             raise _Bad("a list of names without repetitions")
+        return tuple(v)
+    return check
+
+
+def counts(lo: int, hi: int) -> Check:
+    """A non-empty list of integers from lo to hi."""
+    def check(v: Any) -> tuple[int, ...]:
+        if (not isinstance(v, (list, tuple)) or not v
+                or not all(isinstance(x, int) and not isinstance(x, bool) and lo <= x <= hi for x in v)):
+            raise _Bad(f"a non-empty list of integers from {lo} to {hi}")
         return tuple(v)
     return check
 
@@ -266,6 +277,12 @@ class EvolutionSection:
                                      "(copied into the new run: its first-population.json)")
     spread: float = spec(0.1, number(0.0, 10.0, lo_open=True),
                          "with init = around: each locus' Gaussian sigma, a fraction of its range")
+    descriptors: tuple[str, ...] = spec((), names(empty=True),
+                                        "behaviour descriptors each result reports (common/descriptors.py): duty-factor, "
+                                        "torso-height, step-frequency, final-offset, upright-time; map-elites files by them")
+    bins: tuple[int, ...] = spec((10,), counts(1, 1000), "map-elites: archive cells per descriptor dimension (one number: each)")
+    min_upright_s: float = spec(0.0, number(0.0, 3600.0),
+                                "map-elites: a result that ended before this time is not filed (a minimal criterion)")
 
 
 @dataclass(frozen=True)
@@ -655,5 +672,13 @@ def _check_consistency(exp: Experiment, catalog: Mapping[str, RobotInfo], source
         raise ConfigError("fitness.delta", exp.fitness.delta, "'formula' (Delta as run is F1-F4's; F5 samples its own)",
                           source)
     e = exp.evolution
+    try:
+        for name in e.descriptors:
+            descriptor(name)
+    except ConfigError as err:
+        raise ConfigError(err.field, err.value, err.allowed, source) from None
+    if e.strategy == "map-elites" and not e.descriptors:
+        raise ConfigError("evolution.descriptors", [], "a list of descriptor names (map-elites files results by them)",
+                          source)
     if e.p_small + e.p_medium > 1.0:
         raise ConfigError("evolution.p_medium", e.p_medium, f"at most {1.0 - e.p_small:g} (p_small + p_medium <= 1)", source)

@@ -126,7 +126,18 @@ def fresh_strategy(exp: Experiment, first: list | None = None):
         if first is None:
             raise ValueError("evolution.init = 'run' needs the first population")
         options["first"] = first
-    return cls(template, mutator_of(exp), e.rows, e.cols, np.random.default_rng(e.seed), **options)
+    made = getattr(cls, "experiment_options", None)  # what a strategy takes of the rest of the experiment
+    if made is not None:
+        try:
+            options.update(made(exp))
+        except ValueError as err:
+            raise ConfigError("evolution.descriptors", list(e.descriptors), str(err), exp.source) from None
+    try:
+        return cls(template, mutator_of(exp), e.rows, e.cols, np.random.default_rng(e.seed), **options)
+    except ValueError as err:
+        if made is None:
+            raise
+        raise ConfigError("evolution", e.strategy, str(err), exp.source) from None
 
 
 def population_of_run(exp: Experiment) -> tuple[list, int]:

@@ -171,10 +171,11 @@ def workers(procs, tmp_path, port, n=1, *extra, name="workers"):
     return p
 
 
-def killed_and_resumed(tmp_path: Path, experiment: Path, generations: int, kill_at_results: int, total: int):
+def killed_and_resumed(tmp_path: Path, experiment: Path, generations: int, kill_at_results: int, total: int,
+                       unit: str = "generations"):
     """Runs an experiment unbroken, and again killed with -9 once its journal holds
     ``kill_at_results`` results and then resumed, both with one worker (results come back in the
-    order they go out) and seed 3, to ``generations`` steps of ``total`` evaluations; returns the
+    order they go out) and seed 3, to ``generations`` steps (the strategy's ``unit``) of ``total`` evaluations; returns the
     two final populations as (id, genome values) lists."""
     from evofarm.server import journal
 
@@ -206,6 +207,6 @@ def killed_and_resumed(tmp_path: Path, experiment: Path, generations: int, kill_
     proc.wait()
     assert kill_at_results <= results(killed) < total, "killed before its end"
     done = run(str(killed))
-    assert f"{generations} generations reached" in done.stdout and "resumed at" in (killed / "events.log").read_text()
+    assert f"{generations} {unit} reached" in done.stdout and "resumed at" in (killed / "events.log").read_text()
     assert results(killed) == total
     return population(killed), population(tmp_path / "unbroken")

@@ -48,7 +48,7 @@ NAO = ["nao-walk", "nao-keyframes", "nao-sines-ga", "nao-cpg", "nao-cpg-curve"]
 def test_all_presets_are_listed():
     names = preset_names()
     assert sorted(names) == sorted([f"darwin-e{i}" for i in range(1, 18)] + [
-        "darwin-e16-f5", "darwin-e16-random", "darwin-e16-teacher", "darwin-e16-upright", "darwin-walk", "darwin-walk-evolved", *RHYTHM,
+        "darwin-e16-f5", "darwin-e16-me", "darwin-e16-random", "darwin-e16-teacher", "darwin-e16-upright", "darwin-walk", "darwin-walk-evolved", *RHYTHM,
         *SPDOG, *NAO])
     assert names[0] == "darwin-e1" and names.index("darwin-e16-f5") == names.index("darwin-e16") + 1
 

@@ -18,6 +18,7 @@ import numpy as np
 
 from evofarm.common import fitness as fit
 from evofarm.common.controller import controller_maker
+from evofarm.common.descriptors import describer_for
 from evofarm.common.experiment import Experiment
 from evofarm.common.robot_info import RobotInfo
 from evofarm import robots
@@ -53,6 +54,7 @@ class Evaluation:
     components: list[fit.Result]
     slopes_deg: tuple[float, ...]
     traces: list[Trace] = field(default_factory=list)
+    descriptors: list[float] | None = None  # the experiment's behaviour descriptors, on the first slope
 
     @property
     def reason(self) -> str:
@@ -64,6 +66,8 @@ class Evaluation:
         """Plain data: the fitness, the first slope's components (flat) and every slope's."""
         first = self.components[0].to_dict()
         out: dict[str, Any] = {**first, "fitness": self.fitness, "reason": self.reason}
+        if self.descriptors is not None:
+            out["descriptors"] = list(self.descriptors)
         if len(self.components) > 1:
             out["slopes"] = [{"slope_deg": s, **c.to_dict()} for s, c in zip(self.slopes_deg, self.components)]
         return out
@@ -90,7 +94,9 @@ class Evaluator:
         f, s = experiment.fitness, experiment.simulation
         self.termination = fit.Termination(f.h_min, f.cod_speed, f.cod_start_s, s.frame_s, s.frames)
         self.fitness = fit.fitness_for(experiment, self.robot)
-        self.reads_contacts = getattr(self.fitness, "reads_contacts", False)
+        self.describer = describer_for(experiment, self.model) if experiment.evolution.descriptors else None
+        self.reads_contacts = getattr(self.fitness, "reads_contacts", False) or bool(
+            self.describer and self.describer.reads_contacts)
         self.schedule = getattr(self.wiring, "schedule", None)  # a timed stimulus the fitness reads
 
     @staticmethod
@@ -126,11 +132,12 @@ class Evaluator:
             SimulationError: the simulation produced non-finite numbers.
         """
         slopes = self.experiment.fitness.slopes_deg
-        results, traces = [], []
+        results, traces, described = [], [], []
         try:
             for slope in slopes:
-                result, tr = self._run(values, slope, trace, progress, push, push_frames)
+                result, descriptors, tr = self._run(values, slope, trace, progress, push, push_frames)
                 results.append(result)
+                described.append(descriptors)
                 if tr is not None:
                     traces.append(tr)
         except Exception:
@@ -140,7 +147,7 @@ class Evaluator:
             self.world = RobotWorld(*self._world_args)
             raise
         total = fit.aggregate(results, self.experiment.fitness.slope_aggregate)
-        return Evaluation(total, results, slopes, traces)
+        return Evaluation(total, results, slopes, traces, described[0])
 
     def _run(self, values, slope, trace, progress, push, push_frames):
         exp, world, term = self.experiment, self.world, self.termination
@@ -197,18 +204,18 @@ class Evaluator:
                     reason, n = end, i
                     break
         feet_down = as_array(contacts, len(world.contact_names)) if feet is not None else None
-        result, obs, positions = self.score(path, readings, reason, ctrl.driven_index, feet_down)
+        result, descriptors, obs, positions = self.score(path, readings, reason, ctrl.driven_index, feet_down)
         tr = None
         if extra is not None:
             n_servo = len(world.servos)
             more = [obs[:, n_servo:]] + ([feet_down] if feet_down is not None else []) + [extra[: n + 1]]
             tr = self._trace(positions, obs[:, :n_servo], np.hstack(more))
-        return result, tr
+        return result, descriptors, tr
 
-    def score(self, path: list, readings: list, reason: str, driven: np.ndarray,
-              contacts: np.ndarray | None = None) -> tuple[fit.FitnessResult, np.ndarray, np.ndarray]:
-        """The fitness of frames as `RobotWorld.sense` read them (positions and readings, frame 0
-        first), with their observation rows and positions as arrays; ``driven``: the indices of
+    def score(self, path: list, readings: list, reason: str, driven: np.ndarray, contacts: np.ndarray | None = None
+              ) -> tuple[fit.FitnessResult, list[float] | None, np.ndarray, np.ndarray]:
+        """The fitness and the behaviour descriptors (None without any) of frames as
+        `RobotWorld.sense` read them (positions and readings, frame 0 first), with their observation rows and positions as arrays; ``driven``: the indices of
         the servos the controller drove (alpha integrates their movement); ``contacts``: the
         feet's contacts per frame on a robot without touch sensors (`RobotWorld.contacts`).
 
@@ -220,11 +227,11 @@ class Evaluator:
         angles, positions = obs[:, : len(world.servos)], as_array(path, 3)
         at = len(world.servos) + len(IMU)
         touch = obs[:, at : at + len(world.touch_names)] if world.touch_names else contacts
-        result = self.fitness(fit.Record(positions, angles, world.knees, driven, reason, exp.simulation.frame_s,
-                                         touch, self.schedule))
+        record = fit.Record(positions, angles, world.knees, driven, reason, exp.simulation.frame_s, touch, self.schedule)
+        result = self.fitness(record)
         if not math.isfinite(result.fitness):
             raise SimulationError("non-finite fitness (a servo angle went non-finite)")
-        return result, obs, positions
+        return result, None if self.describer is None else self.describer(record), obs, positions
 
     def _trace(self, positions, angles, extra) -> Trace:
         exp, frame_s = self.experiment, self.experiment.simulation.frame_s

@@ -4,10 +4,11 @@ from .afpo import AgeFitnessPareto
 from .base import CellPopulation, ProgressRow, Step, Strategy, TellOutcome
 from .es import EvolutionStrategy
 from .grid_tournament import GridTournament
+from .map_elites import MapElites
 from .random_search import RandomSearch
 
 STRATEGIES: dict[str, type] = {"grid-tournament": GridTournament, "random-search": RandomSearch, "afpo": AgeFitnessPareto,
-                               "es": EvolutionStrategy}
+                               "es": EvolutionStrategy, "map-elites": MapElites}
 
-__all__ = ["AgeFitnessPareto", "CellPopulation", "EvolutionStrategy", "GridTournament", "ProgressRow", "RandomSearch", "STRATEGIES", "Step", "Strategy",
+__all__ = ["AgeFitnessPareto", "CellPopulation", "EvolutionStrategy", "GridTournament", "MapElites", "ProgressRow", "RandomSearch", "STRATEGIES", "Step", "Strategy",
            "TellOutcome"]
