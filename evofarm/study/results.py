@@ -38,6 +38,7 @@ def run_row(run_dir: Path, experiment: str, seed: int, behaviours: tuple[Behavio
             for b in behaviours:
                 if first[b.name] is None and b.shown_by(r.reason, g):
                     first[b.name] = (rec["at_tournament"], rec.get("at_evaluation"))
+        archive = _archive_columns(exp, run.strategy, behaviours, ev)
     finally:
         ev.close()
     wall = max(run.replayed.elapsed_s, (run.checkpoint or {}).get("elapsed_s", 0.0))
@@ -51,10 +52,30 @@ def run_row(run_dir: Path, experiment: str, seed: int, behaviours: tuple[Behavio
     }
     for b in behaviours:
         at = first[b.name]
-        row[b.name] = b.shown_by(result.reason, gait)
+        row[b.name] = b.shown_by(result.reason, gait) or bool(archive.get(f"{b.name}_elites"))
         row[f"{b.name}_first_tournament"] = None if at is None else at[0]
         row[f"{b.name}_first_evaluation"] = None if at is None else at[1]
-    return row
+    return {**row, **archive}
+
+
+def _archive_columns(exp: Any, strategy: Any, behaviours: tuple[Behaviour, ...], ev: Any) -> dict[str, Any]:
+    """A quality-diversity run's columns (a strategy with an archive of elites): its coverage and
+    QD-score, and per behaviour how many elites show it, each replayed (a run shows a behaviour
+    when its best or any elite does: the archive is what such a run finds)."""
+    from evofarm.server.population import individual_record
+    from evofarm.worker.replay import gait_of, replay
+
+    elites = getattr(strategy, "elites", None)
+    if elites is None:
+        return {}
+    out: dict[str, Any] = {"elites": len(elites), "coverage": round(strategy.coverage(), 4),
+                           "qd_score": round(strategy.qd_score(), 4), **{f"{b.name}_elites": 0 for b in behaviours}}
+    for elite in elites.values():
+        r = replay(exp, individual_record(elite), ev)
+        g = gait_of(exp, r)
+        for b in behaviours:
+            out[f"{b.name}_elites"] += b.shown_by(r.reason, g)
+    return out
 
 
 def start_fitness(run_dir: Path) -> float | None:
