@@ -322,7 +322,11 @@ STATUS: dict[str, Any] = {
 # The server adds these to the feed and the reply: its session (events are numbered per
 # session), why its journal cannot be written (None while it can), and how the strategy's
 # population is shown ("grid" or "list"; absent from servers before it: a grid).
-STATUS_OPTIONAL = {"server_session": "str", "journal_error": ("?", "str"), "layout": "str"}
+# A strategy with an archive of elites (map-elites) adds it: the best fitness of each cell over the
+# first two descriptor dimensions (None: empty), their names and ranges, and its counts.
+ARCHIVE = {"grid": ("list", ("list", _OPT_NUM)), "dims": ("list", ("tuple", ("str", "num", "num"))),
+           "elites": "int", "cells": "int", "coverage": "num", "qd_score": "num"}
+STATUS_OPTIONAL = {"server_session": "str", "journal_error": ("?", "str"), "layout": "str", "archive": ARCHIVE}
 
 
 def check_status(status: Any) -> None:
@@ -337,6 +341,15 @@ def check_status(status: Any) -> None:
         raise ValidationError(f"status: {len(status['cells'])} cells for a {status['rows']}x{status['cols']} grid")
     if any(not 0 <= i < len(status["cells"]) for i in status["last_window"] or ()):
         raise ValidationError("status.last_window: a cell outside the grid")
+    archive = status.get("archive")
+    if archive is not None:
+        grid = archive["grid"]
+        if not grid or len({len(row) for row in grid}) != 1 or not grid[0] or not 1 <= len(archive["dims"]) <= 2:
+            raise ValidationError("status.archive: a grid of equal rows over one or two dimensions")
+        if any(not (math.isfinite(lo) and math.isfinite(hi) and lo < hi) for _, lo, hi in archive["dims"]):
+            raise ValidationError("status.archive.dims: each range finite, its low end below its high")
+        if any(v is not None and not math.isfinite(v) for row in grid for v in row):
+            raise ValidationError("status.archive.grid: a fitness that is not finite")
 
 
 def _check_spec(where: str, v: Any, spec: Any) -> None:

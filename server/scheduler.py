@@ -505,7 +505,7 @@ class Scheduler:
         stride = max(1, -(-len(self.history) // HISTORY_POINTS))
         history = self.history[::-1][::stride][::-1]  # thinned, always ending at the latest row
         st = self.stop
-        return {
+        out = {
             "farm": farm,
             "experiment": experiment,
             "evaluations": s.evaluations,
@@ -542,3 +542,7 @@ class Scheduler:
             "event_count": self.event_count,
             "counters": dict(self.counters),
         }
+        archive = getattr(s, "archive_view", None)  # a strategy with an archive of elites (map-elites)
+        if archive is not None:
+            out["archive"] = archive()
+        return out

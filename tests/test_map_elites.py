@@ -199,3 +199,20 @@ def test_a_farm_killed_mid_run_resumes_to_the_unbroken_runs_archive(tmp_path):
 
     assert len(elites(tmp_path / "unbroken")) > 5
     assert elites(tmp_path / "killed") == elites(tmp_path / "unbroken")
+
+
+def test_a_farm_status_carries_the_archive_and_a_forged_one_is_refused():
+    from evofarm.common import wire
+
+    from .dashboard.farm_state import farm_state
+
+    def strategy(t, m, rows, cols, rng):
+        return MapElites(t, m, rows, cols, rng, dims=DIMS, bins=(4, 5))
+
+    status = farm_state(strategy=strategy)
+    wire.check_status(status)
+    assert status["archive"]["dims"] == [["a", 0.0, 1.0], ["b", 0.0, 1.0]] and len(status["archive"]["grid"][0]) == 5
+    for forged in ({"grid": [[1.0], [1.0, 2.0]]}, {"grid": [[float("inf")] * 5] * 4}, {"grid": []},
+                   {"dims": [["a", 1.0, 0.0]]}, {"dims": []}, {"coverage": "all"}):
+        with pytest.raises(wire.ValidationError, match="archive"):
+            wire.check_status({**status, "archive": {**status["archive"], **forged}})

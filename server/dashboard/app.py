@@ -26,7 +26,7 @@ from textual.widgets import Button, Footer, Header, Label, OptionList, RichLog
 
 from evofarm.common import wire
 
-from .widgets import CellDetails, FitnessCurves, FrontPlot, PopulationGrid, PopulationList, Summary, WorkersTable
+from .widgets import ArchiveMap, CellDetails, FitnessCurves, FrontPlot, PopulationGrid, PopulationList, Summary, WorkersTable
 
 STALE_S = 3.0  # no feed message for this long (6 periods) means the server is unreachable
 RATE_WINDOW_S = 10.0  # evaluations per second are averaged over this window
@@ -140,6 +140,7 @@ class DashboardApp(App):
             with Vertical(id="left"):
                 yield Summary(id="summary")
                 yield PopulationGrid(id="grid")
+                yield ArchiveMap(id="archive")
                 yield PopulationList(id="population")
                 yield FrontPlot(id="front")
                 yield CellDetails(id="details")
@@ -335,14 +336,17 @@ class DashboardApp(App):
                 self.shown_events.append(text)
                 self.last_event = number
 
-    def _population_view(self, status: dict[str, Any]) -> PopulationGrid | PopulationList:
-        """The grid, or the list for a strategy without one (its `layout`); the other is hidden."""
-        grid, listed = self.query_one("#grid", PopulationGrid), self.query_one("#population", PopulationList)
-        as_list = status.get("layout") == "list"
-        if grid.display == as_list:
-            grid.display, listed.display = not as_list, as_list
-            (listed if as_list else grid).focus()
-        return listed if as_list else grid
+    def _population_view(self, status: dict[str, Any]) -> PopulationGrid | PopulationList | ArchiveMap:
+        """The grid, the list for a strategy without one, or the archive map of a strategy with an
+        archive of elites (its `layout`); the others are hidden."""
+        views = {"grid": self.query_one("#grid", PopulationGrid), "list": self.query_one("#population", PopulationList),
+                 "archive": self.query_one("#archive", ArchiveMap)}
+        shown = views.get(status.get("layout", "grid"), views["grid"])
+        if not shown.display:
+            for view in views.values():
+                view.display = view is shown
+            shown.focus()
+        return shown
 
     def on_population_grid_selected(self, message: PopulationGrid.Selected) -> None:
         self.query_one("#details", CellDetails).show(message.index, self.status)

@@ -171,6 +171,12 @@ class MapElites(CellPopulation):
                 out[r][c] = elite.fitness
         return out
 
+    def archive_view(self) -> dict[str, Any]:
+        """The archive as the farm's status shows it (`wire.ARCHIVE`)."""
+        return {"grid": self.archive_grid(), "dims": [[d.name, d.lo, d.hi] for d in self.dims[:2]],
+                "elites": len(self.elites), "cells": self.cells_total, "coverage": self.coverage(),
+                "qd_score": self.qd_score()}
+
     def view_fields(self, ind: Individual) -> dict[str, Any]:
         d = ind.details.get("descriptors")
         return {"descriptors": d} if isinstance(d, list) else {}

@@ -29,9 +29,11 @@ def farm_state(workers: int = 6, results: int = 400, hosts: int = 3, seed: int =
         if not isinstance(task, Task):
             continue
         fitness = float(-np.sum((task.genome.values - 0.5) ** 2) + 5.0)
+        v = task.genome.values
         s.report({"worker": worker, "host": host, "task_id": task.task_id, "lease": task.token,
                   "outcome": "result", "fitness": fitness, "eval_s": 0.37,
-                  "components": {"alpha": 0.5, "beta": 0.25, "termination": "time"}}, now)
+                  "components": {"alpha": 0.5, "beta": 0.25, "termination": "time", "N": 640,
+                                 "descriptors": [float((v[0] + 1) / 2), float((v[1] + 1) / 2)]}}, now)
         s.seen(worker, host, now).last_pong = now  # it answered a ping (holding nothing now)
     for worker, host in names[: workers // 2]:  # half of them busy
         task = s.request(worker, host, now)

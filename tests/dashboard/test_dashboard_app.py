@@ -9,8 +9,9 @@ import time
 import pytest
 
 from evofarm.server.dashboard.app import DashboardApp, Presence, StatusArrived, WorkersPage
-from evofarm.server.dashboard.widgets import CellDetails, FrontPlot, PopulationGrid, PopulationList, Summary, WorkersTable
-from evofarm.server.selection import GridTournament
+from evofarm.common.descriptors import Dim
+from evofarm.server.dashboard.widgets import ArchiveMap, CellDetails, FrontPlot, PopulationGrid, PopulationList, Summary, WorkersTable
+from evofarm.server.selection import GridTournament, MapElites
 
 from .farm_state import farm_state
 
@@ -96,6 +97,42 @@ def test_a_strategy_without_a_grid_is_shown_as_a_list_best_first_with_its_own_co
             await pilot.pause()
             assert app.query_one(PopulationGrid).display and not listed.display
             assert not app.query_one(FrontPlot).display, "no ages: no plot"
+
+    asyncio.run(scenario())
+
+
+def archive_strategy(template, mutator, rows, cols, rng):
+    return MapElites(template, mutator, rows, cols, rng, dims=[Dim("duty_r", 0.0, 1.0), Dim("duty_l", 0.0, 1.0)],
+                     bins=(8, 6))
+
+
+def test_a_map_elites_farm_is_shown_as_its_archive_with_coverage_and_qd_score():
+    status = farm_state(strategy=archive_strategy)
+    archive = status["archive"]
+    filled = [(r, c, v) for r, row in enumerate(archive["grid"]) for c, v in enumerate(row) if v is not None]
+    assert status["layout"] == "archive" and len(archive["grid"]) == 8 and len(archive["grid"][0]) == 6
+    assert 3 <= len(filled) == archive["elites"] < 48 and archive["cells"] == 48
+
+    async def scenario():
+        app = DashboardApp()
+        async with app.run_test(size=(160, 50)) as pilot:
+            app.apply_status(status, now=10.0)
+            await pilot.pause()
+            shown_map = app.query_one(ArchiveMap)
+            assert shown_map.display and not app.query_one(PopulationGrid).display
+            assert not app.query_one(PopulationList).display
+            lines = str(app.query_one("#archive-map").render()).splitlines()
+            assert lines[0].startswith("↑ duty_r 0 to 1") and lines[-1].startswith("→ duty_l 0 to 1")
+            r, c, v = max(filled, key=lambda f: f[2])
+            assert lines[1 + 7 - r][5 * c: 5 * c + 5].strip() == f"{v:.2f}", "the first dimension upwards"
+            er, ec = next((r, c) for r in range(8) for c in range(6) if archive["grid"][r][c] is None)
+            assert lines[1 + 7 - er][5 * ec: 5 * ec + 5] == " " * 5, "an empty cell is blank"
+            counts = str(app.query_one("#archive-counts").render())
+            assert f"elites {len(filled)} of 48 cells" in counts and f"{status['best']['fitness']:.4g}" in counts
+            assert f"coverage {100 * len(filled) / 48:.1f} %" in str(app.query_one("#coverage-label").render())
+            app.apply_status(farm_state(), now=12.0)  # a grid strategy's farm: the grid again
+            await pilot.pause()
+            assert app.query_one(PopulationGrid).display and not shown_map.display
 
     asyncio.run(scenario())
 

@@ -33,8 +33,12 @@ def cell_label(cell: dict[str, Any]) -> str:
         return "  ·· "
     if state == "failed":
         return "fail "
-    f = cell["fitness"]
-    for digits in (2, 1, 0):  # as many decimals as five characters allow
+    return fitness_label(cell["fitness"])
+
+
+def fitness_label(f: float) -> str:
+    """A fitness in five characters, with as many decimals as fit."""
+    for digits in (2, 1, 0):
         text = f"{f:5.{digits}f}"
         if len(text) <= 5:
             return text
