@@ -19,6 +19,7 @@ def add_parsers(sub) -> None:
     which = p.add_mutually_exclusive_group()
     which.add_argument("--id", type=int, help="the individual's id")
     which.add_argument("--best", action="store_true", help="the best individual (the default)")
+    which.add_argument("--cell", metavar="I,J", help="the elite in this archive cell (a map-elites run)")
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")
     p.add_argument("--trace", type=Path, metavar="FILE.csv", help="write the per-frame trace as CSV")
     p.add_argument("--gif", type=Path, metavar="FILE", help="render the walk headless as an animated GIF")
@@ -62,6 +63,7 @@ def add_parsers(sub) -> None:
     which.add_argument("--best", action="store_true", help="the best individual (the default)")
     which.add_argument("--id", type=int, help="one individual by id")
     which.add_argument("--population", action="store_true", help="the whole grid")
+    which.add_argument("--archive", action="store_true", help="a map-elites run's archive, as CSV")
     p.add_argument("--out", type=Path, metavar="FILE", help="write there instead of standard output")
     p.set_defaults(func=cmd_export)
 
@@ -71,11 +73,13 @@ def add_parsers(sub) -> None:
     p.set_defaults(func=cmd_plot)
 
 
-def _individual(run_dir: Path, ind_id: int | None):
-    from evofarm.server.run_reader import best_individual, find_individual
+def _individual(run_dir: Path, ind_id: int | None, cell: str | None = None):
+    from evofarm.server.run_reader import best_individual, elite_at, find_individual
     from evofarm.server.runner import read_run
 
     run = read_run(run_dir)
+    if cell is not None:
+        return run, elite_at(run, cell)
     record = best_individual(run_dir, run) if ind_id is None else find_individual(run, ind_id)
     return run, record
 
@@ -89,7 +93,7 @@ def cmd_replay(args: argparse.Namespace, out: TextIO) -> int:
     from evofarm.worker.render import render_gif, replay_gui
     from evofarm.worker.replay import gait_of
 
-    run, record = _individual(args.run_dir, args.id)
+    run, record = _individual(args.run_dir, args.id, args.cell)
     exp = run.experiment
     values = exp.template().from_wire(record["genome"]).values
     if args.gui:
@@ -305,15 +309,27 @@ def cmd_record_keyframes(args: argparse.Namespace, out: TextIO) -> int:
 # ---- export ----------------------------------------------------------------------------------------
 
 
+def _csv(columns: list[str], rows: list[list[Any]]) -> str:
+    import csv
+    import io
+
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(columns)
+    writer.writerows([repr(v) if isinstance(v, float) else v for v in row] for row in rows)
+    return buf.getvalue()
+
+
 def cmd_export(args: argparse.Namespace, out: TextIO) -> int:
-    from evofarm.server.run_reader import population
+    from evofarm.server.run_reader import archive_rows, population
     from evofarm.server.runner import read_run
 
-    if args.population:
-        data = population(read_run(args.run_dir))
+    if args.archive:
+        text = _csv(*archive_rows(read_run(args.run_dir)))
+    elif args.population:
+        text = json.dumps(population(read_run(args.run_dir)), indent=1) + "\n"
     else:
-        data = _individual(args.run_dir, args.id)[1]
-    text = json.dumps(data, indent=1) + "\n"
+        text = json.dumps(_individual(args.run_dir, args.id)[1], indent=1) + "\n"
     if args.out:
         args.out.write_text(text)
         out.write(f"wrote {args.out}\n")
@@ -403,9 +419,44 @@ def cmd_plot(args: argparse.Namespace, out: TextIO) -> int:
     axes[-1, 0].set_xlabel("time (s)")
     axes[0, 0].set_title(f"individual {record['id']}: servo angles (deg), the last 3 s")
     written.append(_save(fig, outdir / "best_gait.png", plt))
+    if getattr(run.strategy, "elites", None) is not None:
+        written += _plot_archive(run, args.run_dir.name, outdir, plt)
     for path in written:
         out.write(f"wrote {path}\n")
     return ExitStatus.SUCCESS
+
+
+def _plot_archive(run, name: str, outdir: Path, plt) -> list[Path]:
+    """A map-elites run's archive as a heatmap over its first two dimensions (empty cells blank),
+    and its coverage and QD-score against evaluations."""
+    import numpy as np
+
+    from evofarm.server.run_reader import archive_curve
+
+    archive = run.strategy
+    grid = np.array([[np.nan if v is None else v for v in row] for row in archive.archive_grid()], dtype=float)
+    dims = archive.dims
+    fig, ax = plt.subplots(figsize=(6, 5))
+    extent = [dims[1].lo, dims[1].hi, dims[0].lo, dims[0].hi] if len(dims) > 1 else [0, 1, dims[0].lo, dims[0].hi]
+    image = ax.imshow(grid, origin="lower", aspect="auto", extent=extent, cmap="viridis")
+    fig.colorbar(image, ax=ax, label="best fitness in the cell")
+    ax.set_ylabel(dims[0].name)
+    ax.set_xlabel(dims[1].name if len(dims) > 1 else "")
+    more = f", best over {', '.join(d.name for d in dims[2:])}" if len(dims) > 2 else ""
+    ax.set_title(f"{name}: {len(archive.elites)} elites of {archive.cells_total} cells{more}")
+    paths = [_save(fig, outdir / "archive.png", plt)]
+    curve = archive_curve(run)
+    fig, axes = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+    axes[0].plot([c[0] for c in curve], [100 * c[1] for c in curve])
+    axes[0].set_ylabel("coverage (%)")
+    axes[1].plot([c[0] for c in curve], [c[2] for c in curve])
+    axes[1].set_ylabel("QD-score")
+    axes[1].set_xlabel("evaluations")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    axes[0].set_title(f"{name}: the archive's coverage and QD-score")
+    paths.append(_save(fig, outdir / "archive_curves.png", plt))
+    return paths
 
 
 def _save(fig, path: Path, plt) -> Path:

@@ -65,3 +65,67 @@ def population(run: Rebuilt) -> dict[str, Any]:
                       "genome": ind.genome.to_plain()})
     return {"rows": s.rows, "cols": s.cols, "tournaments": s.steps, "unit": s.unit, "evaluations": s.evaluations,
             "cells": cells}
+
+
+def archive_of(run: Rebuilt, option: str = "--cell") -> Any:
+    """The run's strategy, if it keeps an archive of elites (map-elites).
+
+    Raises:
+        ConfigError: the run's strategy has no archive.
+    """
+    if getattr(run.strategy, "elites", None) is None:
+        raise ConfigError(option, run.experiment.evolution.strategy, "a run of a strategy with an archive (map-elites)")
+    return run.strategy
+
+
+def elite_at(run: Rebuilt, cell: str) -> dict[str, Any]:
+    """The record of the elite in an archive cell given as "I,J[,K]" (one index a dimension).
+
+    Raises:
+        ConfigError: not a run with an archive, not a cell of it, or an empty cell.
+    """
+    archive = archive_of(run)
+    shape = "x".join(map(str, archive.bins))
+    try:
+        coords = tuple(int(part) for part in cell.split(","))
+    except ValueError:
+        coords = ()
+    if len(coords) != len(archive.bins) or not all(0 <= c < b for c, b in zip(coords, archive.bins)):
+        raise ConfigError("--cell", cell, f"{len(archive.bins)} indices separated by commas, inside the archive's {shape}")
+    for at, elite in archive.elite_cells():
+        if at == coords:
+            return individual_record(elite)
+    raise ConfigError("--cell", cell, f"a cell that holds an elite ({len(archive.elites)} of the {shape} do)")
+
+
+def archive_rows(run: Rebuilt) -> tuple[list[str], list[list[Any]]]:
+    """The archive as a table: each elite's cell, id, fitness, descriptors and genome values."""
+    archive = archive_of(run, "--archive")
+    n = len(run.experiment.template())
+    columns = [*(f"index_{k}" for k in range(len(archive.bins))), "id", "fitness",
+               *(d.name for d in archive.dims), *(f"solution_{k}" for k in range(n))]
+    rows = [[*at, elite.id, elite.fitness, *elite.details["descriptors"], *elite.genome.values.tolist()]
+            for at, elite in archive.elite_cells()]
+    return columns, rows
+
+
+def archive_curve(run: Rebuilt) -> list[tuple[int, float, float]]:
+    """(evaluations, coverage, QD-score) after each result that changed the archive, from the
+    journal's insertion steps."""
+    archive = archive_of(run, "plot")
+    fitness_of: dict[int, float] = {}
+    held: dict[int, float] = {}  # archive cell -> its elite's fitness
+    evaluations, qd, out = 0, 0.0, []
+    for rec in run.journal_records:
+        k = records.kind(rec)
+        if k in ("result", "failed"):
+            evaluations += 1
+            if k == "result":
+                r = records.Result.read(rec)
+                fitness_of[r.individual] = r.fitness
+        elif k == archive.step_kind and rec.get("status"):
+            cell, f = rec["archive_cell"], fitness_of[rec["individual"]]
+            qd += f - held.get(cell, 0.0)
+            held[cell] = f
+            out.append((evaluations, len(held) / archive.cells_total, qd))
+    return out

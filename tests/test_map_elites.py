@@ -6,9 +6,12 @@ the same."""
 
 from __future__ import annotations
 
+import csv
 import gzip
+import io
 import json
 import math
+import subprocess
 
 import numpy as np
 import pytest
@@ -199,6 +202,28 @@ def test_a_farm_killed_mid_run_resumes_to_the_unbroken_runs_archive(tmp_path):
 
     assert len(elites(tmp_path / "unbroken")) > 5
     assert elites(tmp_path / "killed") == elites(tmp_path / "unbroken")
+
+    # What a user reads of the archive: the CSV, any elite replayed by its cell, the heatmap.
+    from .farm_helpers import EVOFARM
+
+    def cli(*args):
+        done = subprocess.run([EVOFARM, *args], capture_output=True, text=True, timeout=300, stdin=subprocess.DEVNULL)
+        return done.returncode, done.stdout, done.stderr
+
+    run_dir = str(tmp_path / "unbroken")
+    rc, text, _ = cli("export", run_dir, "--archive")
+    table = list(csv.DictReader(io.StringIO(text)))
+    assert rc == 0 and len(table) == len(elites(tmp_path / "unbroken"))
+    row = max(table, key=lambda r: float(r["fitness"]))
+    rc, text, _ = cli("replay", run_dir, "--cell", f"{row['index_0']},{row['index_1']},{row['index_2']}", "--json")
+    replayed = json.loads(text)
+    assert rc == 0 and replayed["id"] == int(row["id"]) and replayed["fitness"] == float(row["fitness"])
+    assert replayed["descriptors"] == [float(row[k]) for k in ("duty_contact_FootR", "duty_contact_FootL", "step_hz")]
+    rc, _, err = cli("replay", run_dir, "--cell", "0,0")
+    assert rc == 2 and "--cell" in err and "3 indices" in err and "Traceback" not in err
+    rc, text, _ = cli("plot", run_dir, "--out", str(tmp_path / "plots"))
+    assert rc == 0 and (tmp_path / "plots" / "archive.png").stat().st_size > 5000
+    assert (tmp_path / "plots" / "archive_curves.png").is_file()
 
 
 def test_a_farm_status_carries_the_archive_and_a_forged_one_is_refused():
