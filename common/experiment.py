@@ -281,6 +281,7 @@ class EvolutionSection:
                                         "behaviour descriptors each result reports (common/descriptors.py): duty-factor, "
                                         "torso-height, step-frequency, final-offset, upright-time; map-elites files by them")
     bins: tuple[int, ...] = spec((10,), counts(1, 1000), "map-elites: archive cells per descriptor dimension (one number: each)")
+    cvt_cells: int = spec(1000, integer(2, 100_000), "map-elites over more than 3 descriptor dimensions: the CVT archive's cells")
     min_upright_s: float = spec(0.0, number(0.0, 3600.0),
                                 "map-elites: a result that ended before this time is not filed (a minimal criterion)")
 

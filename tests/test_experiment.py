@@ -41,7 +41,7 @@ TABLE_4_1 = {  # E: (I, H, O, arms, cpg, h_min, cod, sloped, fitness)
 
 
 RHYTHM = ["rhythm-radial-1dof", "rhythm-radial-1dof-random", "rhythm-radial-2dof", "rhythm-bilateral-2dof", "rhythm-1dof-no-move", "rhythm-1dof-pareto"]
-SPDOG = ["spdog-trot", "spdog-trot-es", "spdog-trot-es-small", "spdog-trot-es-slippery"]
+SPDOG = ["spdog-trot", "spdog-trot-es", "spdog-trot-es-small", "spdog-trot-es-slippery", "spdog-me"]
 NAO = ["nao-walk", "nao-keyframes", "nao-sines-ga", "nao-cpg", "nao-cpg-curve"]
 
 

@@ -137,6 +137,30 @@ def test_children_come_from_elites_and_a_checkpoint_resumes_to_the_unbroken_runs
     assert resumed.archive_grid() == unbroken.archive_grid() and resumed.progress() == unbroken.progress()
 
 
+def test_a_cvt_archive_over_four_dimensions_resumes_to_the_unbroken_runs_archive():
+    dims = [Dim(n, 0.0, 1.0) for n in "abcd"]
+
+    def make():
+        return MapElites(T, ConservativeGaussMutator(), 2, 3, np.random.default_rng(6), dims=dims, cvt_cells=40)
+
+    def sweep4(s, results):
+        for _ in range(results):
+            ind = s.ask()
+            v = (ind.genome.values + 1) / 2
+            tell(s, ind, float(-np.sum(v ** 2)), [float(x) for x in v])
+
+    unbroken, half = make(), make()
+    assert np.array_equal(unbroken.archive.centroids, half.archive.centroids), "the seed decides the cells"
+    sweep4(unbroken, 200)
+    sweep4(half, 77)
+    resumed = MapElites.from_state(T, ConservativeGaussMutator(), json.loads(json.dumps(half.state_dict())))
+    sweep4(resumed, 123)
+    assert len(unbroken.elites) > 5 and all(len(c) == 1 for c, _ in unbroken.elite_cells())
+    assert [(c, e.id) for c, e in resumed.elite_cells()] == [(c, e.id) for c, e in unbroken.elite_cells()]
+    grid = unbroken.archive_grid()
+    assert len(grid) == len(grid[0]) == 10 and max(v for row in grid for v in row if v is not None) == unbroken.best.fitness
+
+
 def test_experiments_that_cannot_make_an_archive_are_refused_by_field(tmp_path):
     from evofarm.server.runner import fresh_strategy
 
@@ -153,8 +177,8 @@ def test_experiments_that_cannot_make_an_archive_are_refused_by_field(tmp_path):
         exp('descriptors = ["upright-time"]\nbins = [0]\n')
     with pytest.raises(ConfigError, match="2 numbers for 3 descriptor dimensions"):
         fresh_strategy(exp('descriptors = ["duty-factor", "upright-time"]\nbins = [4, 4]\n'))
-    with pytest.raises(ConfigError, match="at most 3 dimensions"):
-        fresh_strategy(exp('descriptors = ["duty-factor", "final-offset"]\n'))
+    cvt = fresh_strategy(exp('descriptors = ["duty-factor", "final-offset"]\ncvt_cells = 50\n'))
+    assert cvt.cvt and cvt.bins == [50] and len(cvt.dims) == 4, "more than 3 dimensions: a CVT archive"
     made = fresh_strategy(exp('descriptors = ["duty-factor", "upright-time"]\nmin_upright_s = 3.0\n'))
     assert [d.name for d in made.dims] == ["duty_contact_FootR", "duty_contact_FootL", "upright_s"]
     assert made.min_frames == 94 and made.bins == [10, 10, 10]

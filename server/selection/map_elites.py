@@ -8,7 +8,9 @@ workers are busy at once; each result is filed in the archive at once (its descr
 cell, its fitness decides against the cell's elite), and its slot gets the next candidate: the
 child of an elite chosen uniformly by the seeded RNG (the experiment's mutation operator), or a
 random genome while the archive is empty. Each result is an *insertion* step, journaled with its
-outcome, so a replay files every result again the same. The archive is ribs' `GridArchive`.
+outcome, so a replay files every result again the same. The archive is ribs' `GridArchive` over
+at most 3 descriptor dimensions, and its `CVTArchive` over more (``cvt_cells`` centroids drawn by
+k-means from the seeded RNG and kept in the checkpoints, so a resumed run files as before).
 
 A result is not filed when it failed, its descriptors are not a vector of the archive's
 dimensions inside their ranges (they come from the wire), or it ended before ``min_upright_s``
@@ -31,11 +33,22 @@ from .base import CellPopulation, Mutator, Offspring, ProgressRow, Step, TellOut
 NOT_FILED, IMPROVED, NEW = 0, 1, 2  # ribs' add statuses; NOT_FILED also for a result the archive never sees
 
 
-def _archive(template: GenomeTemplate, dims: Sequence[Dim], bins: Sequence[int]):
-    from ribs.archives import GridArchive  # numba compiles on import: only a map-elites run pays it
+GRID_DIMS = 3  # more descriptor dimensions than this: a CVT archive (a grid would be too sparse)
+MAP_BINS = 10  # a CVT archive is shown over its first two dimensions in this many bins each
 
-    return GridArchive(solution_dim=len(template), dims=list(bins), ranges=[(d.lo, d.hi) for d in dims],
-                       extra_fields={"ident": ((), np.int64)})
+
+def _archive(template: GenomeTemplate, dims: Sequence[Dim], bins: Sequence[int], centroids: Any = None):
+    """ribs' archive: a grid of ``bins``, or with more than `GRID_DIMS` dimensions a CVT archive
+    of ``centroids`` (an array, or a seed to draw ``bins[0]`` of them with)."""
+    from ribs import archives  # numba compiles on import: only a map-elites run pays it
+
+    ranges, extra = [(d.lo, d.hi) for d in dims], {"ident": ((), np.int64)}
+    if len(dims) <= GRID_DIMS:
+        return archives.GridArchive(solution_dim=len(template), dims=list(bins), ranges=ranges, extra_fields=extra)
+    if isinstance(centroids, np.ndarray):
+        return archives.CVTArchive(solution_dim=len(template), centroids=centroids, ranges=ranges, extra_fields=extra)
+    return archives.CVTArchive(solution_dim=len(template), centroids=int(bins[0]), ranges=ranges, extra_fields=extra,
+                               seed=int(centroids), samples=20_000)
 
 
 class MapElites(CellPopulation):
@@ -44,29 +57,31 @@ class MapElites(CellPopulation):
     Args:
         dims: the descriptors' dimensions (`descriptors.Describer.dims`).
         bins: cells per dimension (one number: the same for every dimension).
+        cvt_cells: the CVT archive's cells, with more than `GRID_DIMS` dimensions.
         min_frames: results that ended before this frame are not filed (0: all are).
     """
 
     unit = "insertions"
     step_kind = "insertion"
     layout = "archive"
-    options = ("bins",)
+    options = ("bins", "cvt_cells")
 
     def __init__(self, template: GenomeTemplate, mutator: Mutator, rows: int, cols: int, rng: np.random.Generator,
-                 dims: Sequence[Dim] = (), bins: Sequence[int] = (10,), min_frames: int = 0):
+                 dims: Sequence[Dim] = (), bins: Sequence[int] = (10,), cvt_cells: int = 1000, min_frames: int = 0):
         if not dims:
             raise ValueError("map-elites needs behaviour descriptors (evolution.descriptors)")
-        if len(bins) not in (1, len(dims)):
+        if len(dims) <= GRID_DIMS and len(bins) not in (1, len(dims)):
             raise ValueError(f"evolution.bins has {len(bins)} numbers for {len(dims)} descriptor dimensions "
                              f"({', '.join(d.name for d in dims)}): give one, or one a dimension")
-        if len(dims) > 3:
-            raise ValueError(f"a grid archive of {len(dims)} dimensions ({', '.join(d.name for d in dims)}) "
-                             "is too sparse: name descriptors of at most 3 dimensions")
         super().__init__(template, mutator, rows, cols, rng)
         self.dims = list(dims)
-        self.bins = [int(b) for b in (bins if len(bins) == len(dims) else list(bins) * len(dims))]
+        if len(dims) > GRID_DIMS:
+            self.bins = [int(cvt_cells)]
+        else:
+            self.bins = [int(b) for b in (bins if len(bins) == len(dims) else list(bins) * len(dims))]
         self.min_frames = int(min_frames)
-        self.archive = _archive(template, self.dims, self.bins)
+        # The CVT's k-means draws from a seed of the run's RNG, so the same seed gives the same cells.
+        self.archive = _archive(template, self.dims, self.bins, int(rng.integers(2**31)) if self.cvt else None)
         self.elites: dict[int, Individual] = {}  # by id: the archive's occupants
         self.unfiled = 0  # results that never reached the archive (failed, bad descriptors, minimal criterion)
 
@@ -135,6 +150,10 @@ class MapElites(CellPopulation):
     # ---- reporting -------------------------------------------------------------------------
 
     @property
+    def cvt(self) -> bool:
+        return len(self.dims) > GRID_DIMS
+
+    @property
     def cells_total(self) -> int:
         return int(np.prod(self.bins))
 
@@ -152,21 +171,29 @@ class MapElites(CellPopulation):
                            float(np.mean(values)) if values else None)
 
     def elite_cells(self) -> list[tuple[tuple[int, ...], Individual]]:
-        """Every elite with its archive cell's grid coordinates (one per dimension), by cell."""
+        """Every elite with its archive cell's coordinates (a grid's: one per dimension; a CVT's:
+        its centroid's number), by cell."""
         if not self.elites:
             return []
         data = self.archive.data()
-        grid = self.archive.int_to_grid_index(data["index"])
+        grid = data["index"][:, None] if self.cvt else self.archive.int_to_grid_index(data["index"])
         return sorted(((tuple(int(i) for i in g), self.elites[int(k)]) for g, k in zip(grid, data["ident"])),
                       key=lambda pair: pair[0])
 
     def archive_grid(self) -> list[list[float | None]]:
         """The archive over its first two dimensions (rows: the first, columns: the second; one
-        column with one dimension), each cell the best fitness over the other dimension."""
-        rows, cols = self.bins[0], self.bins[1] if len(self.bins) > 1 else 1
+        column with one dimension), each cell the best fitness over the other dimensions (a CVT
+        archive's elites binned by their descriptors, `MAP_BINS` a dimension)."""
+        rows, cols = (MAP_BINS, MAP_BINS) if self.cvt else (self.bins[0], self.bins[1] if len(self.bins) > 1 else 1)
         out: list[list[float | None]] = [[None] * cols for _ in range(rows)]
         for coords, elite in self.elite_cells():
-            r, c = coords[0], coords[1] if len(coords) > 1 else 0
+            if self.cvt:
+                d0, d1 = self.dims[0], self.dims[1]
+                v0, v1 = elite.details["descriptors"][:2]
+                r = min(rows - 1, int((v0 - d0.lo) / (d0.hi - d0.lo) * rows))
+                c = min(cols - 1, int((v1 - d1.lo) / (d1.hi - d1.lo) * cols))
+            else:
+                r, c = coords[0], coords[1] if len(coords) > 1 else 0
             if out[r][c] is None or elite.fitness > out[r][c]:
                 out[r][c] = elite.fitness
         return out
@@ -185,13 +212,15 @@ class MapElites(CellPopulation):
 
     def _extra_state(self) -> dict[str, Any]:
         return {"dims": [[d.name, d.lo, d.hi] for d in self.dims], "bins": self.bins, "min_frames": self.min_frames,
-                "unfiled": self.unfiled, "elites": [individual_record(e, compact=True) for _, e in self.elite_cells()]}
+                "unfiled": self.unfiled, "elites": [individual_record(e, compact=True) for _, e in self.elite_cells()],
+                **({"centroids": self.archive.centroids.tolist()} if self.cvt else {})}
 
     def _restore_extra(self, state: dict[str, Any]) -> None:
         self.dims = [Dim(str(n), float(lo), float(hi)) for n, lo, hi in state["dims"]]
         self.bins = [int(b) for b in state["bins"]]
         self.min_frames, self.unfiled = int(state["min_frames"]), int(state["unfiled"])
-        self.archive = _archive(self.template, self.dims, self.bins)
+        self.archive = _archive(self.template, self.dims, self.bins,
+                                np.array(state["centroids"], dtype=np.float64) if self.cvt else None)
         self.elites = {}
         for rec in state["elites"]:  # each in a cell of its own: the order they are added in does not matter
             elite = individual_from_record(self.template, rec)
