@@ -485,7 +485,8 @@ def cmd_synthetic(args) -> None:
 
 
 def simulated_workers(port: int, farms: str | list[str], n: int, seconds: float, eval_ms: float, out,
-                      durations: list[float] | None = None, seed: int | None = None, prefetch: int = 0) -> None:
+                      durations: list[float] | None = None, seed: int | None = None, prefetch: int = 0,
+                      descriptors: int = 0) -> None:
     """n simulated workers sharing one session, driven by one thread (threads blocking in
     their own queries cost this 2-core machine more than the server they load): each one asks
     its farm (worker i serves ``farms[i % len(farms)]``), evaluates (returns at once, waits
@@ -497,7 +498,8 @@ def simulated_workers(port: int, farms: str | list[str], n: int, seconds: float,
     at once, reports asking for tasks, those the farm had none for) on ``out``. A dispatch
     latency is a report asking for tasks sent -> its tasks received; a report the farm has
     none for (its grid has nothing more to hand out) is counted apart: its worker waits for
-    work, not for the dispatch."""
+    work, not for the dispatch. With ``descriptors`` each result carries that many behaviour
+    descriptors in [0, 1) and a random fitness (for a map-elites farm's archive to file)."""
     import heapq
     import queue
     import random
@@ -556,7 +558,7 @@ def simulated_workers(port: int, farms: str | list[str], n: int, seconds: float,
             want = max(0, hold(i) - len(ready[i]) - owed)
             count, held = count + len(done[i]), held - len(done[i])
             g = query(i, f"evofarm/{farm_of[i]}/result", wire.encode("report", worker=ids[i], host="bench", next=want,
-                      results=[{"task_id": t["task_id"], "lease": t["lease"], "outcome": "result", "fitness": 1.0}
+                      results=[{"task_id": t["task_id"], "lease": t["lease"], "outcome": "result", **result()}
                                for t in done[i]]), want)
             if want:
                 sent[g], asking = time.perf_counter(), asking + 1
@@ -574,6 +576,11 @@ def simulated_workers(port: int, farms: str | list[str], n: int, seconds: float,
         elif not done[i] and not asked[i]:
             query(i, f"evofarm/{farm_of[i]}/task", wire.encode("get_task", worker=ids[i], host="bench", wait_s=1.0,
                                                                count=hold(i)), hold(i))
+
+    def result() -> dict:
+        if not descriptors:
+            return {"fitness": 1.0}
+        return {"fitness": rng.random(), "components": {"N": 640, "descriptors": [rng.random() for _ in range(descriptors)]}}
 
     rng, evaluating = random.Random(os.getpid() if seed is None else seed), []  # (when done, worker, task): a heap
     held_s, most, last = 0.0, 0, time.perf_counter()

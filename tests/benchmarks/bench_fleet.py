@@ -20,6 +20,8 @@ here first (a 640-frame darwin-e16 evaluation, standing), the time a worker of t
 would take.
 
 Run: .venv/bin/python -m tests.benchmarks.bench_fleet one-farm|study [--run RUN_DIR] [--seconds S]
+     .venv/bin/python -m tests.benchmarks.bench_fleet one-farm --experiment tests/benchmarks/map-elites-fleet.toml \
+         --descriptors 3 --workers 64 256   (one map-elites farm of 1,024 candidates: a fleet the grid cannot use)
      .venv/bin/python -m tests.benchmarks.bench_fleet record --run RUN_DIR   (rewrites the recording)
 """
 
@@ -92,15 +94,15 @@ def cmd_record(args) -> None:
     print(f"{FRAMES}: {len(frames)} evaluations, mean {statistics.mean(frames):.1f} frames")
 
 
-def start_server(tmp: Path, farm: str, port: int, router: bool) -> subprocess.Popen:
+def start_server(tmp: Path, farm: str, port: int, router: bool, experiment: str = "darwin-e16") -> subprocess.Popen:
     where = ["--listen", f"tcp/127.0.0.1:{port}"] if router else ["--connect", f"tcp/127.0.0.1:{port}"]
-    return subprocess.Popen([EVOFARM, "server", "darwin-e16", *where, "--run-dir", str(tmp / farm), "--farm", farm,
+    return subprocess.Popen([EVOFARM, "server", experiment, *where, "--run-dir", str(tmp / farm), "--farm", farm,
                              "--seed", "1"], stdout=subprocess.DEVNULL, stderr=open(tmp / f"{farm}.err", "w"),
                             start_new_session=True)
 
 
 def drive(port: int, farms: list[str], workers: int, seconds: float, durations: list[float], processes: int,
-          prefetch: int) -> dict:
+          prefetch: int, descriptors: int = 0) -> dict:
     """Runs ``workers`` simulated workers in ``processes`` processes; their totals."""
     ctx = mp.get_context("spawn")
     out = ctx.Queue()
@@ -109,7 +111,7 @@ def drive(port: int, farms: list[str], workers: int, seconds: float, durations: 
     starts = [sum(per[:k]) for k in range(processes)]
     procs = [ctx.Process(target=simulated_workers,
                          args=(port, [farms[(s + i) % len(farms)] for i in range(len(farms))], n, seconds, 0.0, out,
-                               durations, 1000 + k, prefetch))
+                               durations, 1000 + k, prefetch, descriptors))
              for k, (n, s) in enumerate(zip(per, starts)) if n]
     for p in procs:
         p.start()
@@ -141,10 +143,11 @@ def cmd_one_farm(args) -> None:
     for workers in args.workers:
         tmp = Path(tempfile.mkdtemp(prefix="bench-fleet-"))
         port = free_port()
-        server = start_server(tmp, "fleet", port, router=True)
+        server = start_server(tmp, "fleet", port, router=True, experiment=args.experiment)
         try:
-            time.sleep(2.0)
-            got = drive(port, ["fleet"], workers, args.seconds, durations, min(4, workers), args.prefetch)
+            time.sleep(6.0 if args.descriptors else 2.0)  # ribs' import takes seconds
+            got = drive(port, ["fleet"], workers, args.seconds, durations, min(4, workers), args.prefetch,
+                        args.descriptors)
         finally:
             stop_all([server], tmp)
         rate = got["results"] / args.seconds
@@ -201,6 +204,10 @@ def main(argv=None) -> None:
         p.add_argument("--prefetch", type=int, default=1, help="tasks a worker holds beyond its batch (the worker's own default)")
         p.set_defaults(func=func)
     sub.choices["one-farm"].add_argument("--workers", type=int, nargs="+", default=[2, 8, 16, 32, 64])
+    sub.choices["one-farm"].add_argument("--experiment", default="darwin-e16",
+                                         help="the farm's experiment (map-elites: give --descriptors too)")
+    sub.choices["one-farm"].add_argument("--descriptors", type=int, default=0,
+                                         help="each simulated result carries this many descriptors in [0, 1)")
     sub.choices["study"].add_argument("--farms", type=int, default=20)
     sub.choices["study"].add_argument("--workers", type=int, default=500)
     sub.choices["study"].add_argument("--processes", type=int, default=4)
