@@ -369,6 +369,10 @@ def _format_status(s: dict[str, Any]) -> str:
         f"in flight {s['in_flight']}  best {best_text}",
         f"workers ({len(s['workers'])}):",
     ]
+    archive = s.get("archive")
+    if archive is not None:
+        lines.insert(2, f"archive: {archive['elites']} elites of {archive['cells']} cells (coverage "
+                        f"{100 * archive['coverage']:.1f} %)  QD-score {archive['qd_score']:.4g}")
     if s.get("journal_error"):
         lines.insert(1, f"JOURNAL CANNOT BE WRITTEN: {s['journal_error']} (no work handed out, nothing acknowledged)")
     for w in s["workers"]:

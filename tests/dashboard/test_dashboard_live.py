@@ -202,3 +202,36 @@ def test_a_fleet_larger_than_a_status_is_paged_by_status_and_the_dashboard(tmp_p
     finally:
         del tokens
         fleet.close()
+
+
+def test_a_live_map_elites_farm_shows_its_archive_in_the_dashboard_and_the_status(tmp_path, procs):
+    import json
+    import subprocess
+
+    from evofarm.server.dashboard.widgets import ArchiveMap
+
+    from ..farm_helpers import EVOFARM
+
+    port = free_port()
+    exp = experiment_file(tmp_path, "me", 'preset = "darwin-e16-me"\n[evolution]\nmin_upright_s = 0.0\n')
+    server(procs, tmp_path, exp, "qd", port)
+    workers(procs, tmp_path, port, 1)
+    app = dashboard(port, "qd")
+
+    async def scenario():
+        async with app.run_test(size=(160, 50)) as pilot:
+            await until(pilot, lambda: app.status and (app.status.get("archive") or {}).get("elites", 0) >= 3, 90,
+                        "an archive of three elites")
+            shown = app.query_one(ArchiveMap)
+            await until(pilot, lambda: "elites" in str(app.query_one("#archive-counts").render()), 10, "counts")
+            assert shown.display and not app.query_one(PopulationGrid).display
+            assert "duty_contact_FootR" in str(app.query_one("#archive-map").render())
+            await pilot.press("q")
+
+    asyncio.run(scenario())
+    done = subprocess.run([EVOFARM, "status", "--connect", endpoint(port), "--farm", "qd"], capture_output=True,
+                          text=True, timeout=60, stdin=subprocess.DEVNULL)
+    assert done.returncode == 0 and "archive: " in done.stdout and "of 800 cells" in done.stdout, done.stdout
+    done = subprocess.run([EVOFARM, "status", "--connect", endpoint(port), "--farm", "qd", "--json"],
+                          capture_output=True, text=True, timeout=60, stdin=subprocess.DEVNULL)
+    assert json.loads(done.stdout)["archive"]["cells"] == 800
