@@ -32,6 +32,14 @@ STALE_S = 3.0  # no feed message for this long (6 periods) means the server is u
 RATE_WINDOW_S = 10.0  # evaluations per second are averaged over this window
 
 
+def clock(wall: float) -> str:
+    """A server's wall time as the local HH:MM:SS ("--:--:--" for one no clock can show)."""
+    try:
+        return time.strftime("%H:%M:%S", time.localtime(wall))
+    except (OverflowError, OSError, ValueError):
+        return "--:--:--"
+
+
 class StatusArrived(Message):
     def __init__(self, status: dict[str, Any]) -> None:
         super().__init__()
@@ -86,7 +94,7 @@ class FarmPicker(ModalScreen[str]):
     def compose(self) -> ComposeResult:
         with Vertical(id="dialog"):
             yield Label("Several farms share this router; choose one (Enter):")
-            yield OptionList(*self.farms, id="farms")
+            yield OptionList(*(Text(f) for f in self.farms), id="farms")  # names from the router: text, not markup
 
     def on_option_list_option_selected(self, event: OptionList.OptionSelected) -> None:
         self.dismiss(self.farms[event.option_index])
@@ -332,7 +340,7 @@ class DashboardApp(App):
             self.fetch_full()  # the feed skipped some: ask for them
         for number, wall, text in events:
             if number > self.last_event:
-                log.write(Text(f"{time.strftime('%H:%M:%S', time.localtime(wall))} {text}"))
+                log.write(Text(f"{clock(wall)} {text}"))
                 self.shown_events.append(text)
                 self.last_event = number
 

@@ -84,7 +84,7 @@ def test_a_strategy_without_a_grid_is_shown_as_a_list_best_first_with_its_own_co
             assert listed.row_count == 56
             assert [str(c.label) for c in listed.ordered_columns][-1] == "rank"
             assert listed.get_row_at(0)[0] == str(ranked[0]["id"]), "the fittest first"
-            assert listed.get_row_at(0)[3:] == [str(ranked[0]["id"] % 7), str(ranked[0]["id"] % 3 + 1)]
+            assert [str(v) for v in listed.get_row_at(0)[3:]] == [str(ranked[0]["id"] % 7), str(ranked[0]["id"] % 3 + 1)]
             front = str(app.query_one(FrontPlot).render())
             assert app.query_one(FrontPlot).display and "●" in front and "·" in front and "age (tournaments)" in front
             await pilot.press("down")

@@ -235,3 +235,57 @@ def test_a_live_map_elites_farm_shows_its_archive_in_the_dashboard_and_the_statu
     done = subprocess.run([EVOFARM, "status", "--connect", endpoint(port), "--farm", "qd", "--json"],
                           capture_output=True, text=True, timeout=60, stdin=subprocess.DEVNULL)
     assert json.loads(done.stdout)["archive"]["cells"] == 800
+
+
+def test_markup_in_a_host_name_and_forged_states_that_pass_the_check_crash_no_dashboard(tmp_path, procs):
+    """A registered client whose host is ``[/]`` crashed every open dashboard (the workers table
+    parsed it as markup), and so did states that pass `wire.check_status`: markup in ``unit``, a
+    best without a fitness, an event time of 1e308 or -1e18, cells at +-1e308. Each now arrives
+    for real (a rogue client's task request, rogue puts on the state feed) and is shown as text."""
+    import zenoh
+
+    from evofarm.common import wire
+
+    from ..farm_helpers import Probe
+
+    port = free_port()
+    exp = experiment_file(tmp_path, "slow", SLOW.format(timeout=5))
+    server(procs, tmp_path, exp, "dash", port)
+    workers(procs, tmp_path, port, 1)
+    probe = Probe(port)
+    probe.register("dash", "rogue-1")
+    probe.raw_get("evofarm/dash/task", wire.encode("get_task", worker="rogue-1", host="[/]", wait_s=0.0, count=1))
+    app = dashboard(port, "dash")
+    rogue = zenoh.open(make_config("client", [endpoint(port)]))
+
+    async def scenario():
+        async with app.run_test(size=(160, 50)) as pilot:
+            await until(pilot, lambda: app.status and any(w["host"] == "[/]" for w in app.status["workers"]), 60,
+                        "the rogue's row")
+            await pilot.pause(0.5)
+            assert app.is_running
+            table = app.query_one(WorkersTable)
+            assert any(str(table.get_row_at(r)[0]) == "[/]" for r in range(table.row_count)), "shown as text"
+            good = dict(app.status)
+            cells = [dict(c) for c in good["cells"]]
+            cells[0]["fitness"], cells[1]["fitness"] = 1e308, -1e308
+            forged = [{**good, "unit": "[/]"}, {**good, "best": {"id": 1, "fitness": None}},
+                      {**good, "events": [[10**6, 1e308, "late"]], "event_count": 10**6},
+                      {**good, "events": [[10**6 + 1, -1e18, "early"]], "event_count": 10**6 + 1},
+                      {**good, "cells": cells}]
+            for status in forged:
+                wire.check_status(status)  # each passes the check a dashboard makes
+                rogue.put("evofarm/dash/state", wire.encode("status", status=status))
+                await pilot.pause(0.3)
+            seen = app.updates
+            await until(pilot, lambda: app.updates > seen + 2, 20, "the real feed going on")
+            assert app.is_running
+            assert any(text in ("late", "early") for text in app.shown_events), "the forged events were shown"
+            await pilot.press("q")
+
+    try:
+        asyncio.run(scenario())
+    finally:
+        rogue.close()
+        probe.close()
+    assert not app.is_running

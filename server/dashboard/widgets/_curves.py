@@ -7,6 +7,7 @@ from typing import Any
 
 from textual.app import ComposeResult
 from textual.containers import Vertical
+from rich.text import Text
 from textual.widgets import Label, Sparkline
 
 
@@ -36,8 +37,8 @@ class FitnessCurves(Vertical):
         self.query_one("#mean", Sparkline).data = means
         self.query_one("#rate", Sparkline).data = list(rates)
         # Fixed-size labels: new text needs a redraw, not a layout pass.
-        self.query_one("#max-label", Label).update(
-            f"max fitness over {last_t} {status['unit']}: {maxs[-1]:.3f}" if maxs else "max fitness: no progress row yet",
+        self.query_one("#max-label", Label).update(Text(  # the unit comes with the state: text, not markup
+            f"max fitness over {last_t} {status['unit']}: {maxs[-1]:.3f}" if maxs else "max fitness: no progress row yet"),
             layout=False)
         self.query_one("#mean-label", Label).update(
             f"mean fitness: {means[-1]:.3f}" if means else "mean fitness", layout=False)

@@ -3,6 +3,7 @@ in-evaluation cells marked, the latest tournament window outlined, one cell sele
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 from rich.style import Style
@@ -19,9 +20,12 @@ RAMP = ["#30123b", "#4145ab", "#4675ed", "#39a2fc", "#1bcfd4", "#24eca6", "#61fc
 
 
 def fitness_colour(value: float, low: float, high: float) -> str:
-    if high <= low:
-        return RAMP[len(RAMP) // 2]
-    k = int((value - low) / (high - low) * (len(RAMP) - 1) + 0.5)
+    # Halves: the span of two finite extremes (+-1e308) overflows, its halves do not.
+    span = high / 2 - low / 2
+    share = (value / 2 - low / 2) / span if span > 0 else 0.5
+    if not math.isfinite(share):
+        share = 0.5
+    k = int(share * (len(RAMP) - 1) + 0.5)
     return RAMP[max(0, min(len(RAMP) - 1, k))]
 
 

@@ -19,8 +19,9 @@ def ranked(cells: list[dict[str, Any]]) -> list[int]:
     return sorted(range(len(cells)), key=lambda i: (cells[i]["fitness"] is None, -(cells[i]["fitness"] or 0.0), i))
 
 
-def shown(value: Any) -> str:
-    return "-" if value is None else f"{value:.4g}" if isinstance(value, float) else str(value)
+def shown(value: Any) -> Text:
+    """A cell as text, never markup (a strategy's columns come with the farm's state)."""
+    return Text("-" if value is None else f"{value:.4g}" if isinstance(value, float) else str(value))
 
 
 class PopulationList(DataTable):
@@ -47,7 +48,7 @@ class PopulationList(DataTable):
         self.clear(columns=columns != self._columns)
         if columns != self._columns:
             for name in columns:
-                self.add_column(name, key=name)
+                self.add_column(Text(name), key=name)
             self._columns = columns
         steps, order = status["tournaments"], ranked(cells)
         if not 0 <= keep < len(cells):

@@ -83,7 +83,8 @@ class Summary(Static):
         lost = sum(1 for w in workers if w["state"] == "lost")
         text.append(f"{s['unit']} {s['tournaments']}   evaluations {s['evaluations']}   "
                     f"eval/s {self._rate:.1f}\n")
-        text.append(f"best {best.get('fitness', float('nan')):.4g} (id {best.get('id', '-')})   " if best else "best -   ")
+        fitness = best.get("fitness")
+        text.append(f"best {fitness:.4g} (id {best.get('id', '-')})   " if fitness is not None else "best -   ")
         text.append(f"pending {s['pending']}   in flight {s['in_flight']}\n")
         text.append(f"workers {live} live, {lost} lost, {len(workers)} known   "
                     f"elapsed {fmt_duration(s['elapsed_s'])}\n")

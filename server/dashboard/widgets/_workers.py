@@ -19,8 +19,9 @@ def worker_row(w: dict[str, Any], drained: set[str]) -> tuple:
     host = w["host"] + (" (drained)" if w["host"] in drained else "")
     pong = w.get("last_pong_s")
     mean = w.get("mean_eval_s")
+    # Names come from clients: shown as text (a string cell would be parsed as markup).
     return (
-        host, w["id"], Text(w["state"], style=STATE_STYLE.get(w["state"], "")),
+        Text(host), Text(w["id"]), Text(w["state"], style=STATE_STYLE.get(w["state"], "")),
         "-" if w.get("task_id") is None else str(w["task_id"]), str(w.get("frame") or 0),
         "-" if pong is None else f"{pong:.1f}", str(w["evaluations"]), "-" if mean is None else f"{mean:.2f}",
     )
