@@ -39,6 +39,30 @@ ITEMS: dict[str, dict[str, tuple[str, bool]]] = {
     },
     "acks": {"task_id": ("int", True), "status": ("str", True)},
 }
+# What one result may carry, so that no result can make the farm's sums overflow or its status
+# outgrow the wire cap: |fitness| at most FITNESS_LIMIT (no fitness here comes near), an
+# evaluation time up to EVAL_S_LIMIT, components of at most COMPONENTS_BYTES encoded.
+FITNESS_LIMIT = 1e12
+EVAL_S_LIMIT = 1e6
+COMPONENTS_BYTES = 4096
+
+
+def result_problem(result: dict[str, Any]) -> str | None:
+    """What is wrong with a reported result's values (its shape is checked with its message), or
+    None: a fitness out of `FITNESS_LIMIT`, an evaluation time out of [0, `EVAL_S_LIMIT`],
+    components bigger than `COMPONENTS_BYTES`."""
+    fitness = result.get("fitness")
+    if fitness is not None and abs(fitness) > FITNESS_LIMIT:
+        return f"fitness {fitness:.4g} is beyond +-{FITNESS_LIMIT:g}"
+    eval_s = result.get("eval_s")
+    if eval_s is not None and not 0.0 <= eval_s <= EVAL_S_LIMIT:
+        return f"eval_s {eval_s:.4g} is outside [0, {EVAL_S_LIMIT:g}]"
+    components = result.get("components")
+    if components and len(msgpack.packb(components, use_bin_type=True)) > COMPONENTS_BYTES:
+        return f"components of more than {COMPONENTS_BYTES} bytes"
+    return None
+
+
 SCHEMAS: dict[str, dict[str, tuple[str, bool]]] = {
     # worker -> server, on evofarm/<farm>/task
     "get_task": {"worker": ("name", True), "host": ("name", True), "wait_s": ("num", False),

@@ -29,11 +29,16 @@ from collections import Counter, deque
 from dataclasses import dataclass, field, replace
 from typing import Any
 
+import msgpack
+
+from evofarm.common import wire
 from evofarm.common.wire import STATUS_WORKERS, pong_proof
 
 from . import records
 from .selection import ProgressRow, Step, Strategy, TellOutcome
 from .stop import StopCondition
+
+STATUS_DETAILS_BYTES = 256 * 1024  # the cells' details a status carries at most (the rest: None)
 
 WORKER_EXPIRE_S = 60.0  # a worker holding nothing and not heard of this long leaves the status
 EVENT_BURST = 5  # lines of one kind a client can cause at will, shown per minute (then summarised)
@@ -337,8 +342,14 @@ class Scheduler:
             reason = msg.get("reason", "unknown")
             self.event(now, f"evaluation of individual {lease.individual} failed on {worker}: {reason}")
             return self._attempt_failed(lease, reason, now)
-        if "fitness" not in msg:
+        problem = "no fitness" if "fitness" not in msg else wire.result_problem(msg)
+        if problem is not None:
             self.counters["invalid_messages"] += 1
+            if problem != "no fitness":
+                self.counters["refused_results"] += 1
+                if self.counters["refused_results"] in (1, 10, 100, 1000, 10_000):  # a flood is a few lines
+                    self.event(now, f"result for individual {lease.individual} from {worker} refused: {problem} "
+                                    f"({self.counters['refused_results']} so far)")
             self.strategy.requeue(lease.individual)
             return ReportOutcome("unknown")
         info.evaluations += 1
@@ -493,11 +504,14 @@ class Scheduler:
         leased = {lease.individual for lease in self.leases.values()}
         states = s.cell_states()
         cells = []
+        budget = STATUS_DETAILS_BYTES  # however many cells, their details stay within the wire cap
         for ind, state in zip(s.cells(), states):
             if state == "out":
                 state = "evaluating" if ind.id in leased else "pending"
+            size = len(msgpack.packb(ind.details, use_bin_type=True)) if ind.details else 0
+            budget -= size
             cell = {"id": ind.id, "state": state, "fitness": ind.fitness, "parents": list(ind.parents),
-                    "born": ind.born, "details": ind.details}
+                    "born": ind.born, "details": ind.details if budget >= 0 else None}
             view = s.view_fields(ind)
             if view:
                 cell["view"] = view

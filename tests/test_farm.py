@@ -858,3 +858,43 @@ def test_a_flood_of_forged_reports_writes_a_few_lines_not_one_per_result(procs, 
     assert events.count("forged report") <= 5 and len(events) < 20_000, len(events)
     grown = srv.text()[before:]
     assert grown.count("invalid task message ignored") <= 5 and len(grown) < 20_000, len(grown)
+
+
+def test_absurd_results_and_huge_components_are_refused_and_the_status_keeps_answering(procs, tmp_path):
+    """Two results of fitness 1.7e308 made the mean overflow and the status never answered again
+    (even after a restart); an eval_s of 1.7e308 did the same; two results carrying 900 KB of
+    components made a 1.8 MB status that no client could get. Each is now refused at the wire,
+    counted, and its individual handed out again; a real worker then finishes the run."""
+    port = free_port()
+    srv = server(procs, tmp_path, "darwin-e16", "absurd", port, "--max-evaluations", "80")
+    probe = Probe(port)
+
+    def ask(kind, **fields):
+        return [wire.decode(r) for r in probe.raw_get(f"evofarm/absurd/{'task' if kind == 'get_task' else 'result'}",
+                                                       wire.encode(kind, worker="rogue", host="h", **fields))]
+
+    try:
+        probe.register("absurd", "rogue")
+        for round_ in range(2):
+            (got,) = ask("get_task", count=3, wait_s=0.0)
+            t0, t1, t2 = got["tasks"]
+            results = [{"task_id": t0["task_id"], "lease": t0["lease"], "outcome": "result", "fitness": 1.7e308},
+                       {"task_id": t1["task_id"], "lease": t1["lease"], "outcome": "result", "fitness": 1.0,
+                        "eval_s": 1.7e308},
+                       {"task_id": t2["task_id"], "lease": t2["lease"], "outcome": "result", "fitness": 1.0,
+                        "components": {f"c{k}": 1.0 for k in range(50_000)}}]  # 500 KB in small items
+            for result in results:
+                (ack,) = ask("report", results=[result])
+                assert ack["type"] == "ack" and ack["acks"][0]["status"] == "unknown"
+        status = probe.status("absurd")
+        assert status is not None, "the status answers"
+        assert status["evaluations"] == 0 and status["in_flight"] == 0 and status["counters"]["refused_results"] == 6
+        assert status["pending"] == 56, "every refused individual is handed out again"
+        workers(procs, tmp_path, port, 1)
+        assert srv.wait(120) == 0
+    finally:
+        probe.close()
+    text = srv.text()
+    assert "refused: fitness 1.7e+308 is beyond" in text and "Traceback" not in text
+    stats = (tmp_path / "absurd" / "stats.csv").read_text()
+    assert "e+308" not in stats and "inf" not in stats
