@@ -115,6 +115,8 @@ class Endpoints:
 
     def _on_status(self, query: zenoh.Query, now: float) -> None:
         msg = wire.decode(self._payload(query), "get_status")
+        if msg.get("workers_from", 0) < 0 or msg.get("events_after", 0) < 0:
+            raise ValidationError("get_status: workers_from and events_after count from 0")
         self._reply(query, "status", status=self.status(now, msg.get("events_after", 0), msg.get("workers_from", 0)))
 
     def _serve_waiting(self, now: float, deadlines: bool = False) -> None:

@@ -190,7 +190,8 @@ class Scheduler:
             if worker not in self.registered:
                 return None
             info = self.workers[worker] = WorkerInfo(worker, host, now, now)
-            self.event(now, f"worker {worker} joined from {host}")
+            # Any registered client picks a fresh name at will: held to a few lines a minute.
+            self.event(now, f"worker {worker} joined from {host}", kind="worker joined")
         elif info.state in ("lost", "gone"):
             info.state = "idle"
             self.event(now, f"worker {worker} is back")

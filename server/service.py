@@ -225,9 +225,10 @@ class FarmService(Endpoints, Control, Durable, Liveness, Feed):
                 log.warning("invalid %s message ignored: %s", kind, err)
             if is_query:
                 self._reply(item, "error", error=str(err))
-        except Exception:  # a bug, not a message's fault: log it, keep serving
+        except Exception:  # a bug, not a message's fault: log it (a few times a minute), keep serving
             self.scheduler.counters["handler_errors"] += 1
-            log.exception("error while handling a %s message", kind)
+            if self._invalid_said.allow(f"error {kind}", now):
+                log.exception("error while handling a %s message", kind)
         finally:
             if is_query and not keep:
                 item.drop()  # finish the query (replied or not)

@@ -898,3 +898,33 @@ def test_absurd_results_and_huge_components_are_refused_and_the_status_keeps_ans
     assert "refused: fitness 1.7e+308 is beyond" in text and "Traceback" not in text
     stats = (tmp_path / "absurd" / "stats.csv").read_text()
     assert "e+308" not in stats and "inf" not in stats
+
+
+def test_status_queries_out_of_range_and_a_crowd_of_fresh_names_write_a_few_lines(procs, tmp_path):
+    """get_status with workers_from -1 got no reply and wrote a full traceback each time (35x
+    log amplification); each newly registered name wrote a "joined" line, uncapped. Now the
+    query gets an error reply and the log a line or two; joins are held to a few a minute."""
+    port = free_port()
+    srv = server(procs, tmp_path, "darwin-e16", "noisy", port)
+    probe = Probe(port)
+    try:
+        for _ in range(40):
+            (reply,) = probe.raw_get("evofarm/noisy/status", wire.encode("get_status", workers_from=-1))
+            got = wire.decode(reply)
+            assert got["type"] == "error" and "workers_from" in got["error"]
+        for k in range(60):
+            name = f"fresh-{k}"
+            probe.tokens.append(probe.session.liveliness().declare_token(f"evofarm/noisy/alive/{name}"))
+        time.sleep(1.0)
+        for k in range(60):
+            probe.raw_get("evofarm/noisy/task", wire.encode("get_task", worker=f"fresh-{k}", host="h", wait_s=0.0))
+        status = probe.status("noisy")
+        assert status["workers_total"] == 60
+    finally:
+        probe.close()
+    srv.signal(signal.SIGINT)
+    srv.wait(60)
+    text = srv.text()
+    assert "Traceback" not in text
+    assert text.count("workers_from") <= 5, "40 refused queries: a few lines a minute"
+    assert text.count("joined from") <= 6, "a crowd of fresh names: a few lines a minute"
