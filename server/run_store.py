@@ -49,6 +49,28 @@ class RunStore:
 
     def __init__(self, path: Path):
         self.path = Path(path)
+        self._lock_fd: int | None = None
+
+    def lock(self) -> None:
+        """Holds the directory for this process until it exits: a second server on the same run
+        would append to the same journal, and the run could never be resumed again.
+
+        Raises:
+            ConfigError: another process holds it (its pid is in the lock file).
+        """
+        import fcntl
+
+        fd = os.open(self.path / "lock", os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.read(fd, 32).decode(errors="replace").strip() or "?"
+            os.close(fd)
+            raise ConfigError("RUN_DIR", str(self.path),
+                              f"a run directory no other server is running on (process {holder} is)") from None
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()}\n".encode())
+        self._lock_fd = fd
 
     @property
     def experiment_file(self) -> Path:

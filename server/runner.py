@@ -76,6 +76,7 @@ def new_run(exp: Experiment, run_dir: Path | None = None, farm: str | None = Non
     strategy = fresh_strategy(exp, first)  # before anything is written: its settings may be refused
     store = RunStore(run_dir)
     store.create(exp)
+    store.lock()
     if first is not None:
         store.write_first_population(first, exp.evolution.init_run, source_steps)
     from .journal import Journal
@@ -275,6 +276,7 @@ def resume_run(run_dir: Path, farm: str | None = None, max_evaluations: int | No
 
     store = RunStore(run_dir)
     exp = load_run_experiment(store)
+    store.lock()  # before the journal is opened: a second server must not repair or append to it
     stop = exp.stop
     if max_evaluations is not None:
         stop = replace(stop, evaluations=max_evaluations)

@@ -248,3 +248,26 @@ def test_a_run_starts_from_another_runs_last_population_and_keeps_it_when_that_r
                    endpoint(free_port())])
     assert refused.returncode == 2 and "evolution.init_run" in refused.stderr and "Traceback" not in refused.stderr
     assert not (tmp_path / "r3").exists()
+
+
+def test_a_second_server_on_a_run_directory_is_refused_and_a_killed_ones_lock_dies_with_it(procs, tmp_path):
+    """Two servers on one directory both ran and both appended to the journal, and the run could
+    never be resumed again. Now the second is refused with a line that names the first's process;
+    a server killed with -9 leaves no lock behind."""
+    from .farm_helpers import Proc, endpoint, free_port, server
+
+    port = free_port()
+    first = server(procs, tmp_path, "darwin-e16", "locked", port)
+    run_dir = tmp_path / "locked"
+    before = (run_dir / "journal.bin").read_bytes()
+    second = Proc(["server", str(run_dir), "--listen", endpoint(free_port())], tmp_path, "second")
+    procs.append(second)
+    assert second.wait(60) == 2
+    assert f"no other server is running on (process {first.pid} is)" in second.text()
+    assert "Traceback" not in second.text()
+    assert (run_dir / "journal.bin").read_bytes() == before, "the second server touched nothing"
+    assert first.proc.poll() is None
+    first.kill()
+    again = Proc(["server", str(run_dir), "--listen", endpoint(free_port()), "--max-evaluations", "1"], tmp_path, "again")
+    procs.append(again)
+    again.wait_for("resumed", 60)
