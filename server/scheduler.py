@@ -168,6 +168,7 @@ class Scheduler:
     next_task_id: int = 1
     journal_out: list[Any] = field(default_factory=list)  # records for the journal, in order (see take_journal)
     _attempts: Counter = field(default_factory=Counter)
+    _unproven: dict[str, set[int]] = field(default_factory=dict)  # individuals a worker lost before any result
     _tried_on: dict[int, set[str]] = field(default_factory=dict)
     _done_tasks: set[int] = field(default_factory=set)
     _revoked: set[int] = field(default_factory=set)
@@ -371,20 +372,27 @@ class Scheduler:
         return ReportOutcome("applied", tell, self.finished)
 
     def _attempt_failed(self, lease: Lease, reason: str, now: float) -> ReportOutcome:
-        ind = lease.individual
-        self._attempts[ind] += 1
-        self._tried_on.setdefault(ind, set()).add(lease.worker)
-        if self._attempts[ind] >= self.max_attempts:
-            tell = self.strategy.tell_failed(ind, reason)
-            self._journal(records.Failed(ind, reason), tell, now)
-            self._clear_attempts(ind)
-            self.counters["marked_failed"] += 1
-            self.event(now, f"individual {ind} marked failed after {self.max_attempts} attempts ({reason})")
-            self.check_stop(now)
-            return ReportOutcome("failed", tell, self.finished)
-        self.strategy.requeue(ind)
+        failed = self._count_attempt(lease.individual, lease.worker, reason, now)
+        if failed is not None:
+            return failed
+        self.strategy.requeue(lease.individual)
         self.counters["retries"] += 1
         return ReportOutcome("retry")
+
+    def _count_attempt(self, ind: int, worker: str, reason: str, now: float) -> ReportOutcome | None:
+        """One more attempt of an individual; after ``max_attempts`` it is marked failed (the
+        outcome), else None."""
+        self._attempts[ind] += 1
+        self._tried_on.setdefault(ind, set()).add(worker)
+        if self._attempts[ind] < self.max_attempts:
+            return None
+        tell = self.strategy.tell_failed(ind, reason)
+        self._journal(records.Failed(ind, reason), tell, now)
+        self._clear_attempts(ind)
+        self.counters["marked_failed"] += 1
+        self.event(now, f"individual {ind} marked failed after {self.max_attempts} attempts ({reason})")
+        self.check_stop(now)
+        return ReportOutcome("failed", tell, self.finished)
 
     def _journal(self, record: records.Result | records.Failed, tell: TellOutcome, now: float) -> None:
         """Queues what one tell did: the result, then each step with its offspring (and
@@ -457,6 +465,7 @@ class Scheduler:
             if not self._held.get(worker) and now - max(info.last_seen, info.last_pong or info.last_seen) > WORKER_EXPIRE_S:
                 del self.workers[worker]
                 self._held.pop(worker, None)
+                self._unproven.pop(worker, None)
         return lost
 
     def worker_gone(self, worker: str, now: float) -> None:
@@ -479,11 +488,21 @@ class Scheduler:
         self.counters["lost_leases"] += 1
         self.event(now, f"worker {lease.worker} lost ({why}); individual {lease.individual} requeued",
                    kind=None if lease.ponged else "unconfirmed lease lost")
-        if lease.ponged or session_closed:
+        # A loss is an attempt when the worker answered a ping on the lease (or its session closed
+        # mid-evaluation) and it has returned results, or it lost this individual before: a client
+        # that evaluates nothing (a token declared and dropped at once, a fresh name each time)
+        # fails no individual, and one that never returns a result tries each individual once
+        # while others can (a genome that kills its only worker still ends, a death later).
+        confirmed = lease.ponged or session_closed
+        unproven = self._unproven.setdefault(lease.worker, set()) if info is not None and not info.evaluations else None
+        if confirmed and (unproven is None or lease.individual in unproven):
             self._attempt_failed(lease, f"worker lost: {why}", now)
-        else:  # never answered a ping: no sign it evaluated anything, so no attempt
-            self.counters["unconfirmed_losses"] += 1
-            self.strategy.requeue(lease.individual)
+            return
+        self.counters["unconfirmed_losses"] += 1
+        self.strategy.requeue(lease.individual)
+        if confirmed:
+            unproven.add(lease.individual)
+            self._tried_on.setdefault(lease.individual, set()).add(lease.worker)  # others get it first
 
     # ---- reading ---------------------------------------------------------------------------
 

@@ -928,3 +928,31 @@ def test_status_queries_out_of_range_and_a_crowd_of_fresh_names_write_a_few_line
     assert "Traceback" not in text
     assert text.count("workers_from") <= 5, "40 refused queries: a few lines a minute"
     assert text.count("joined from") <= 6, "a crowd of fresh names: a few lines a minute"
+
+
+def test_a_client_that_takes_tasks_and_drops_its_token_under_fresh_names_fails_no_individual(procs, tmp_path):
+    """Declare a liveliness token, take tasks, undeclare it at once, a fresh name each round:
+    16 individuals were marked failed in 15 s with nothing evaluated. Now each is only handed
+    out again."""
+    port = free_port()
+    srv = server(procs, tmp_path, "darwin-e16", "churn", port, "--max-evaluations", "60")
+    probe = Probe(port)
+    try:
+        for k in range(12):
+            name = f"churn-{k}"
+            token = probe.session.liveliness().declare_token(f"evofarm/churn/alive/{name}")
+            time.sleep(0.3)
+            (got,) = [wire.decode(r) for r in probe.raw_get(
+                "evofarm/churn/task", wire.encode("get_task", worker=name, host="h", wait_s=0.0, count=4))]
+            assert got["type"] == "tasks" and got["tasks"]
+            token.undeclare()
+            time.sleep(0.3)
+        status = probe.wait_status("churn", lambda s: s["in_flight"] == 0, timeout=30, what="every lease revoked")
+        counters = status["counters"]
+        assert counters.get("marked_failed", 0) == 0 and counters["unconfirmed_losses"] >= 12 * 4 - 4
+        assert counters["lost_leases"] >= 12 * 4 - 4
+        workers(procs, tmp_path, port, 1)
+        assert srv.wait(120) == 0
+    finally:
+        probe.close()
+    assert "marked failed" not in (tmp_path / "churn" / "events.log").read_text()

@@ -307,8 +307,9 @@ def test_only_registered_workers_get_leases_or_entries_and_entries_leave_after_a
 
 
 def test_a_lease_that_times_out_before_its_first_pong_is_no_attempt_but_a_closed_session_is():
-    """Clients that take tasks and go silent must not fail individuals (26 did); a genome whose
-    workers die before their first pong must still end after max_attempts (SPEC 5)."""
+    """Clients that take tasks and go silent, or drop their session, must not fail individuals (26
+    did, then 16 in 15 s with fresh names); a genome whose workers die on it must still end after
+    max_attempts, once they are back and evaluate something else."""
     s = make(max_attempts=3, timeout=20.0)
     first = s.request("a", "h", 0.0)
     s.expire(25.0)
@@ -316,13 +317,19 @@ def test_a_lease_that_times_out_before_its_first_pong_is_no_attempt_but_a_closed
         assert s.request("a", "h", 30.0 * k).individual == first.individual
         s.expire(30.0 * k + 25.0)
     assert s.counters["unconfirmed_losses"] == 5 and s.counters["marked_failed"] == 0
-    for k in range(3):  # its workers die: each death is an attempt, pong or not
+    for k in range(3):  # its workers die on it: no attempt while they have returned nothing
         worker = f"dies-{k}"
         s.register(worker, 200.0 + k)
         t = s.request(worker, "h", 200.0 + k)
         assert t.individual == first.individual
         s.worker_gone(worker, 200.5 + k)
-    assert s.counters["marked_failed"] == 1
+    assert s.counters["marked_failed"] == 0, "a client that takes tasks and drops its session fails nothing"
+    for k in range(3):  # one of them, restarted (its name again), dies on it each time: attempts now
+        s.register("dies-0", 210.0 + k)
+        t = s.request("dies-0", "h", 210.0 + k)
+        assert t.individual == first.individual
+        s.worker_gone("dies-0", 210.5 + k)
+    assert s.counters["marked_failed"] == 1 and s.strategy.individual(first.individual).failed
     silent = [text for _, text in s.events if "lost (no pong" in text]
     assert len(silent) == 5  # shown a few a minute: a flood of them is summarised
 
