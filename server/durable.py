@@ -134,8 +134,9 @@ class Durable:
         events = self.scheduler.events
         texts = [text for _, text in events[self._events_seen:]]
         self._events_seen = len(events)
+        warnings = self.scheduler.warnings
         for text in texts:
-            log.info("%s", text)
+            (log.warning if text in warnings else log.info)("%s", text)
         texts = self._unwritten_events + texts
         if texts and not self._write("events.log", self.store.event, *texts):  # one open for them all
             self._unwritten_events = texts[-EVENTS_KEPT:]  # written with the next ones

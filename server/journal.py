@@ -3,8 +3,9 @@
 A record is ``length (4 bytes, big-endian) | crc32 of the payload (4 bytes) | payload`` with a
 msgpack map as payload. Records are appended and fsynced before the results they hold are
 acknowledged; several results may share one fsync. Reading stops at the first record whose
-length or checksum is wrong (a power cut mid-write, garbage appended): that tail is reported
-in one line and cut off, and the run goes on from the last good record.
+length or checksum is wrong (a power cut mid-write, garbage appended, a flipped byte): that
+tail is copied aside (``journal.bin.damaged-N``) before it is cut off, reported in one line, and
+the run goes on from the last good record.
 """
 
 from __future__ import annotations
@@ -98,8 +99,9 @@ class Journal:
         self.records_on_open = found.records
         self.repaired = None
         if found.problem is not None:
-            self.repaired = (f"journal {self.path}: {found.problem}; cut off {found.bad_tail} byte(s) after "
-                             f"{len(found.records)} good record(s)")
+            kept = self._keep_damaged(found.good_bytes)
+            self.repaired = (f"journal {self.path}: {found.problem}; kept {len(found.records)} good record(s) "
+                             f"(bytes 0-{found.good_bytes}); the {found.bad_tail} byte(s) after them moved to {kept}")
             with open(self.path, "r+b") as f:
                 f.truncate(found.good_bytes)
                 f.flush()
@@ -118,6 +120,19 @@ class Journal:
         self.on_durable = None
         self._window = 0.0  # see start_syncing
         self._urgent = False  # a sync() waits: write now
+
+    def _keep_damaged(self, good_bytes: int) -> Path:
+        """Copies the journal's bytes after ``good_bytes`` to a new ``<journal>.damaged-N`` (fsynced
+        before the journal is cut): nothing is thrown away, a person can look at it."""
+        n = 1
+        while (aside := self.path.with_name(f"{self.path.name}.damaged-{n}")).exists():
+            n += 1
+        with open(self.path, "rb") as src, open(aside, "wb") as dst:
+            src.seek(good_bytes)
+            dst.write(src.read())
+            dst.flush()
+            os.fsync(dst.fileno())
+        return aside
 
     def append(self, record: dict[str, Any]) -> int:
         """Buffers a record; returns its sequence number (durable once `durable` reaches it)."""

@@ -214,10 +214,16 @@ def rebuild(store: RunStore, exp: Experiment, journal_records: list, notes: list
         if state is None:
             notes.append(f"checkpoint {name} is unreadable ({problem}); using an older one")
             continue
-        if state["journal_records"] > len(journal_records):
-            notes.append(f"checkpoint {name} is newer than the journal; using an older one")
+        try:
+            if state["journal_records"] > len(journal_records):
+                notes.append(f"checkpoint {name} holds {state['journal_records']} journal records, the journal "
+                             f"{len(journal_records)}; using an older one")
+                continue
+            strategy = strategy_class(exp.evolution.strategy).from_state(exp.template(), mutator_of(exp),
+                                                                         state["strategy"])
+        except (KeyError, TypeError, ValueError, IndexError, AttributeError) as err:  # valid JSON, not a whole state
+            notes.append(f"checkpoint {name} is damaged ({type(err).__name__}: {err}); using an older one")
             continue
-        strategy = strategy_class(exp.evolution.strategy).from_state(exp.template(), mutator_of(exp), state["strategy"])
         start, checkpoint_state = state["journal_records"], state
         break
     first = store.first_population(exp.template()) if exp.evolution.init == "run" else None
@@ -264,6 +270,26 @@ def settings_note(exp: Experiment) -> str | None:
     return "simulated with settings other than today's defaults: " + ", ".join(other)
 
 
+def _check_journal_kept(store: RunStore) -> None:
+    """Refuses to resume a run whose journal is missing or empty while checkpoints say it held
+    records: starting again from nothing under the run's name would bury them.
+
+    Raises:
+        ConfigError: the journal is gone or empty and a checkpoint counts records in it.
+    """
+    path = store.journal_path
+    if path.exists() and path.stat().st_size > 0:
+        return
+    held = [(name, state["journal_records"]) for name, state, _ in store.checkpoints()
+            if isinstance(state, dict) and isinstance(state.get("journal_records"), int) and state["journal_records"]]
+    if held:
+        name, n = held[0]
+        what = "missing" if not path.exists() else "empty"
+        raise ConfigError("RUN_DIR", str(store.path),
+                          f"a run whose journal holds its records: journal.bin is {what}, {name} counts {n} "
+                          "(restore journal.bin from a backup, or start a new run)")
+
+
 def resume_run(run_dir: Path, farm: str | None = None, max_evaluations: int | None = None,
                max_tournaments: int | None = None, now: float | None = None) -> Run:
     """Rebuilds a run from its directory and prepares it to go on.
@@ -277,6 +303,7 @@ def resume_run(run_dir: Path, farm: str | None = None, max_evaluations: int | No
     store = RunStore(run_dir)
     exp = load_run_experiment(store)
     store.lock()  # before the journal is opened: a second server must not repair or append to it
+    _check_journal_kept(store)
     stop = exp.stop
     if max_evaluations is not None:
         stop = replace(stop, evaluations=max_evaluations)
@@ -292,6 +319,7 @@ def resume_run(run_dir: Path, farm: str | None = None, max_evaluations: int | No
     farm = check_farm_name(farm or (named[-1] if named else Path(run_dir).resolve().name))
     state = rebuild(store, exp, journal.records_on_open, [journal.repaired] if journal.repaired else [])
     strategy, done, checkpoint_state = state.strategy, state.replayed, state.checkpoint
+    damage = list(state.notes)  # a journal cut, checkpoints passed over: said at WARNING
     for step in done.unjournaled:
         journal.append(step.record())
     strategy.requeue_all()
@@ -300,6 +328,7 @@ def resume_run(run_dir: Path, farm: str | None = None, max_evaluations: int | No
     journal.append(records.RunStart(epoch, elapsed, versions.EVALUATION, farm).record())
     journal.sync()
     scheduler = _scheduler(exp, strategy, now, elapsed_before=elapsed, epoch=epoch)
+    scheduler.warnings.update(damage)
     scheduler.check_stop(scheduler.started)  # a run resumed past its stop condition ends at once
     if checkpoint_state:
         scheduler.counters.update(checkpoint_state.get("counters", {}))

@@ -167,6 +167,7 @@ class Scheduler:
     event_count: int = 0
     next_task_id: int = 1
     journal_out: list[Any] = field(default_factory=list)  # records for the journal, in order (see take_journal)
+    warnings: set[str] = field(default_factory=set)  # events the log says at WARNING (damage found on resume)
     _attempts: Counter = field(default_factory=Counter)
     _unproven: dict[str, set[int]] = field(default_factory=dict)  # individuals a worker lost before any result
     _tried_on: dict[int, set[str]] = field(default_factory=dict)

@@ -66,13 +66,64 @@ def test_a_damaged_journal_tail_is_reported_cut_off_and_the_run_goes_on(finished
             f.write(os.urandom(777))
         else:
             f.truncate(size - 13)  # mid-record: a power cut during a write
+    tail = path.read_bytes()[journal_mod.read(path).good_bytes:]
     done = resume_to(run_dir, 400)
     assert done.returncode == 0, done.stderr[-2000:]
-    lines = [line for line in done.stderr.splitlines() if "cut off" in line]
-    assert len(lines) == 1, done.stderr[-2000:]
+    lines = [line for line in done.stderr.splitlines() if "moved to" in line]
+    assert len(lines) == 1 and " WARNING " in lines[0], done.stderr[-2000:]
     assert "Traceback" not in done.stderr
     assert "400 evaluations reached" in done.stdout
     assert journal_mod.read(path).problem is None
+    assert (run_dir / "journal.bin.damaged-1").read_bytes() == tail, "the cut bytes are kept aside"
+
+
+def test_a_flipped_byte_mid_journal_keeps_the_tail_aside_and_the_newest_checkpoint_says_why_it_is_passed(
+        finished_run, tmp_path):
+    """One flipped byte in the middle cut everything after it in place (1,053 of 2,130 results
+    gone, said at INFO, no copy kept). Now the tail is kept in journal.bin.damaged-1, and the
+    resume says at WARNING how many records it kept and why the checkpoint is passed over."""
+    run_dir = copy_run(finished_run, tmp_path / "run")
+    path = run_dir / "journal.bin"
+    data = bytearray(path.read_bytes())
+    middle = len(data) // 2
+    data[middle] ^= 0x40
+    path.write_bytes(bytes(data))
+    kept = journal_mod.read(path)
+    assert kept.problem and kept.good_bytes <= middle
+    done = resume_to(run_dir, 400)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert (run_dir / "journal.bin.damaged-1").read_bytes() == bytes(data[kept.good_bytes:])
+    warned = [line for line in done.stderr.splitlines() if " WARNING " in line]
+    assert any(f"kept {len(kept.records)} good record(s)" in line for line in warned), done.stderr[-2000:]
+    assert any("checkpoint checkpoint.json.gz holds" in line for line in warned), done.stderr[-2000:]
+    assert "400 evaluations reached" in done.stdout and "Traceback" not in done.stderr
+
+
+def test_a_deleted_or_emptied_journal_with_checkpoints_is_refused_not_restarted_at_zero(finished_run, tmp_path):
+    for how in ("deleted", "emptied"):
+        run_dir = copy_run(finished_run, tmp_path / how)
+        if how == "deleted":
+            (run_dir / "journal.bin").unlink()
+        else:
+            (run_dir / "journal.bin").write_bytes(b"")
+        done = resume_to(run_dir, 400)
+        assert done.returncode == 2, done.stderr[-2000:]
+        assert f"journal.bin is {'missing' if how == 'deleted' else 'empty'}" in done.stderr
+        assert "Traceback" not in done.stderr
+
+
+def test_a_checkpoint_that_lacks_a_field_falls_back_to_an_older_one(finished_run, tmp_path):
+    import gzip
+
+    run_dir = copy_run(finished_run, tmp_path / "run")
+    newest = run_dir / "checkpoint.json.gz"
+    state = json.loads(gzip.decompress(newest.read_bytes()))
+    del state["strategy"]["cells"]
+    newest.write_bytes(gzip.compress(json.dumps(state).encode()))
+    done = resume_to(run_dir, 400)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "checkpoint checkpoint.json.gz is damaged (KeyError" in done.stderr and "Traceback" not in done.stderr
+    assert "400 evaluations reached" in done.stdout
 
 
 def test_a_corrupt_newest_checkpoint_falls_back_and_the_run_goes_on(finished_run, tmp_path):
