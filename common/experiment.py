@@ -372,6 +372,11 @@ class StopSection:
 class FarmSection:
     ping_interval_s: float = spec(2.0, number(0.05, 60.0), "the server pings lease holders this often (s)")
     pong_timeout_s: float = spec(20.0, number(0.1, 3600.0), "a lease holder silent this long is lost (s)")
+    lease_factor: float = spec(20.0, number(1.0, 1e6), "a task evaluated longer than this many times the farm's "
+                                                       "recent 95th-percentile evaluation is revoked")
+    lease_min_s: float = spec(10.0, number(0.1, 1e6), "the shortest life a task's evaluation is given (s); "
+                                                       "before any result: lease_factor times this")
+    lease_max_s: float = spec(3600.0, number(0.1, 1e7), "the longest life a task's evaluation is given (s)")
     long_poll_s: float = spec(5.0, number(0.0, 60.0), "a task query waits this long for work (s)")
 
 

@@ -95,6 +95,7 @@ def _scheduler(exp: Experiment, strategy, now: float | None, elapsed_before: flo
         StopCondition(s.tournaments, s.evaluations, s.wall_time_s, s.fitness),
         max_attempts=e.max_attempts,
         pong_timeout_s=exp.farm.pong_timeout_s,
+        lease_life=(exp.farm.lease_factor, exp.farm.lease_min_s, exp.farm.lease_max_s),
         started=time.monotonic() if now is None else now,
         elapsed_before=elapsed_before,
         next_task_id=epoch * TASK_IDS_PER_EPOCH + 1,

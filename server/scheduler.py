@@ -38,6 +38,8 @@ from . import records
 from .selection import ProgressRow, Step, Strategy, TellOutcome
 from .stop import StopCondition
 
+RECENT_EVALUATIONS = 200  # results whose evaluation times decide a lease's life
+THROTTLE_FIRST_S, THROTTLE_MAX_S = 30.0, 3600.0  # no tasks after an overrun: 30 s, doubling
 STATUS_DETAILS_BYTES = 256 * 1024  # the cells' details a status carries at most (the rest: None)
 
 WORKER_EXPIRE_S = 60.0  # a worker holding nothing and not heard of this long leaves the status
@@ -100,6 +102,7 @@ class Lease:
     last_pong: float
     frame: int = 0
     ponged: bool = False  # its holder has answered a ping since it was issued
+    current_since: float | None = None  # when its holder began evaluating it (its earlier ones done)
 
 
 @dataclass
@@ -114,6 +117,8 @@ class WorkerInfo:
     eval_s_total: float = 0.0
     task_id: int | None = None
     frame: int = 0
+    overruns: int = 0  # times its evaluation outlived the lease's life (`Scheduler.lease_life_s`)
+    throttled_until: float = 0.0  # no tasks for it before this
 
     @property
     def mean_eval_s(self) -> float | None:
@@ -144,6 +149,7 @@ class Scheduler:
         stop: the run's stop condition.
         max_attempts: evaluation attempts before an individual is marked failed.
         pong_timeout_s: silence after which a lease holder is lost.
+        lease_life: (factor, min_s, max_s) of an evaluation's life (`lease_life_s`).
         started: the clock reading at the start (wall time for the stop condition).
     """
 
@@ -151,6 +157,7 @@ class Scheduler:
     stop: StopCondition
     max_attempts: int = 3
     pong_timeout_s: float = 20.0
+    lease_life: tuple[float, float, float] = (20.0, 10.0, 3600.0)
     started: float = 0.0
     elapsed_before: float = 0.0  # wall time of earlier sessions of this run (resume)
     counters: Counter = field(default_factory=Counter)
@@ -167,7 +174,8 @@ class Scheduler:
     event_count: int = 0
     next_task_id: int = 1
     journal_out: list[Any] = field(default_factory=list)  # records for the journal, in order (see take_journal)
-    warnings: set[str] = field(default_factory=set)  # events the log says at WARNING (damage found on resume)
+    warnings: set[str] = field(default_factory=set)
+    _recent_eval_s: deque = field(default_factory=lambda: deque(maxlen=RECENT_EVALUATIONS))  # events the log says at WARNING (damage found on resume)
     _attempts: Counter = field(default_factory=Counter)
     _unproven: dict[str, set[int]] = field(default_factory=dict)  # individuals a worker lost before any result
     _tried_on: dict[int, set[str]] = field(default_factory=dict)
@@ -243,7 +251,7 @@ class Scheduler:
         if worker not in self.registered:
             return "unregistered"
         info = self.seen(worker, host, now)
-        if self.paused or info.host in self.drained or self._all_needed_out():
+        if self.paused or info.host in self.drained or self._all_needed_out() or info.throttled_until > now:
             return "none"
         ind = self._ask_for(worker)
         if ind is None:
@@ -254,6 +262,7 @@ class Scheduler:
         self._held.setdefault(worker, {})[task.task_id] = None
         if info.task_id is None:  # otherwise this one waits behind what it is evaluating
             info.state, info.task_id, info.frame = "evaluating", task.task_id, 0
+            self.leases[task.task_id].current_since = now
         self.counters["tasks_issued"] += 1
         return task
 
@@ -331,6 +340,7 @@ class Scheduler:
         elif info.task_id == task_id:  # it evaluates what it holds in the order given: the oldest next
             info.task_id = next(iter(held))  # task ids only grow: the first is the oldest
             info.frame = 0
+            self.leases[info.task_id].current_since = now
         if self.finished:
             self.counters["after_finish"] += 1
             return ReportOutcome("finished")  # the run is over: its numbers stay what they were
@@ -357,6 +367,8 @@ class Scheduler:
             return ReportOutcome("unknown")
         info.evaluations += 1
         info.eval_s_total += float(msg.get("eval_s", 0.0))
+        if "eval_s" in msg:
+            self._recent_eval_s.append(float(msg["eval_s"]))
         best_before = self.best_fitness
         tell = self.strategy.tell(lease.individual, float(msg["fitness"]), msg.get("components"))
         self._journal(records.Result(lease.individual, float(msg["fitness"]), msg.get("components") or {}, worker),
@@ -462,12 +474,44 @@ class Scheduler:
         lost = [lease for lease in self.leases.values() if now - lease.last_pong > self.pong_timeout_s]
         for lease in lost:
             self._revoke(lease, now, f"no pong for {now - lease.last_pong:.0f} s")
+        life = self.lease_life_s()
+        overran = [lease for lease in self.leases.values()
+                   if lease.current_since is not None and now - lease.current_since > life]
+        for lease in overran:
+            lost += self._overran(lease, life, now)
         for worker, info in list(self.workers.items()):
             if not self._held.get(worker) and now - max(info.last_seen, info.last_pong or info.last_seen) > WORKER_EXPIRE_S:
                 del self.workers[worker]
                 self._held.pop(worker, None)
                 self._unproven.pop(worker, None)
         return lost
+
+    def lease_life_s(self) -> float:
+        """How long one evaluation may take: ``factor`` times the 95th percentile of the farm's
+        recent evaluation times, within [min_s, max_s] (before any result: factor times min_s): a
+        worker that answers every ping and never reports (a slowloris) holds its tasks no longer."""
+        factor, least, most = self.lease_life
+        recent = sorted(self._recent_eval_s)
+        if not recent:
+            return min(most, factor * least)
+        return min(most, max(least, factor * recent[int(0.95 * (len(recent) - 1))]))
+
+    def _overran(self, lease: Lease, life: float, now: float) -> list[Lease]:
+        """A worker's evaluation outlived its life: every lease it holds is revoked, and it gets no
+        task for a while, twice as long each time (a worker whose leases keep expiring is throttled)."""
+        worker = lease.worker
+        info = self.workers.get(worker)
+        held = [self.leases[t] for t in self._held.get(worker, ()) if t in self.leases]
+        if info is not None:
+            info.overruns += 1
+            info.throttled_until = now + min(THROTTLE_MAX_S, THROTTLE_FIRST_S * 2 ** (info.overruns - 1))
+        self.counters["overrun_leases"] += len(held)
+        self.event(now, f"worker {worker} evaluated task {lease.task_id} for {now - lease.current_since:.0f} s "
+                        f"(the farm's evaluations: under {life:.1f} s); its {len(held)} task(s) handed on, no new "
+                        f"ones for {(info.throttled_until - now) if info else 0:.0f} s", kind="lease overran")
+        for one in held:
+            self._revoke(one, now, f"evaluation overran {life:.1f} s")
+        return held
 
     def worker_gone(self, worker: str, now: float) -> None:
         """The worker's session closed (its liveliness token went away)."""

@@ -956,3 +956,63 @@ def test_a_client_that_takes_tasks_and_drops_its_token_under_fresh_names_fails_n
     finally:
         probe.close()
     assert "marked failed" not in (tmp_path / "churn" / "events.log").read_text()
+
+
+class Sitter:
+    """A slowloris: registers, takes tasks, answers every ping with its leases' proofs (so it is
+    never lost) and never reports."""
+
+    def __init__(self, probe: "Probe", farm: str, name: str):
+        from evofarm.common import keys
+
+        self.probe, self.farm, self.name, self.proofs, self.taken = probe, farm, name, {}, 0
+        self.pinger = probe.session.declare_queryable(keys.ping(farm, name), self._on_ping)
+        probe.tokens.append(probe.session.liveliness().declare_token(f"evofarm/{farm}/alive/{name}"))
+
+    def _on_ping(self, query) -> None:
+        try:
+            proof = self.proofs.get(wire.decode(query.payload.to_bytes(), "ping")["token"])
+            if proof is not None:
+                query.reply(query.key_expr, wire.encode("pong", worker=self.name, host="sitter", frame=1,
+                                                        farm=self.farm, proof=proof))
+        finally:
+            query.drop()
+
+    def take(self) -> None:
+        for raw in self.probe.raw_get(f"evofarm/{self.farm}/task",
+                                      wire.encode("get_task", worker=self.name, host="sitter", wait_s=0.0, count=8)):
+            got = wire.decode(raw)
+            for task in got.get("tasks", ()):
+                self.proofs[wire.ping_token(task["lease"])] = wire.pong_proof(task["lease"])
+                self.taken += 1
+
+
+def test_sitters_that_answer_every_ping_and_never_report_lose_their_tasks_and_are_throttled(procs, tmp_path):
+    """Four sitters took a farm from 42 to 0.26 evaluations/s: leases had no maximum life. Now a
+    task evaluated longer than 20x the farm's recent evaluations (at least lease_min_s) is handed
+    on and its worker throttled, and the real worker's run goes on."""
+    port = free_port()
+    exp = experiment_file(tmp_path, "sit", """
+        preset = "darwin-e16"
+        [farm]
+        ping_interval_s = 0.5
+        lease_min_s = 2.0
+    """)
+    srv = server(procs, tmp_path, exp, "sit", port, "--max-evaluations", "400")
+    probe = Probe(port)
+    try:
+        sitters = [Sitter(probe, "sit", f"sitter-{k}") for k in range(4)]
+        time.sleep(0.5)
+        workers(procs, tmp_path, port, 1)
+        deadline = time.monotonic() + 90
+        while srv.proc.poll() is None and time.monotonic() < deadline:
+            for s in sitters:
+                s.take()
+            time.sleep(0.5)
+        assert srv.wait(30) == 0, "the run finished with the sitters at it"
+        assert sum(s.taken for s in sitters) > 0
+    finally:
+        probe.close()
+    events = (tmp_path / "sit" / "events.log").read_text()
+    assert "task(s) handed on, no new ones for 30 s" in events
+    assert "marked failed" not in events

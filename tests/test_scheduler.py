@@ -358,3 +358,36 @@ def test_the_status_carries_a_page_of_workers():
     rest = s.status(1.0, "f", "e", workers_from=STATUS_WORKERS)
     assert [w["id"] for w in rest["workers"]] == [f"w{i:04d}" for i in range(STATUS_WORKERS, STATUS_WORKERS + 20)]
     wire.check_status(rest)
+
+
+def test_a_sitter_that_answers_every_ping_and_never_reports_loses_its_tasks_and_is_throttled():
+    """Leases had no maximum life: four sitters that answer every ping and never report took a
+    farm from 42 to 0.26 evaluations/s. A task evaluated longer than 20x the farm's recent
+    95th percentile (at least 10 s) is revoked with the rest its worker holds, and that worker
+    gets no task for 30 s, twice as long at each overrun."""
+    t = GenomeTemplate(np.full(4, -1.0), np.full(4, 1.0), np.ones(4, bool), "t")
+    s = Scheduler(GridTournament(t, ConservativeGaussMutator(), 4, 4, np.random.default_rng(0)), StopCondition(),
+                  pong_timeout_s=20.0, started=0.0)
+    for worker in "ab":
+        s.register(worker, 0.0)
+    assert s.lease_life_s() == 200.0, "no result yet: 20 x the 10 s floor"
+    sit = s.request("a", "h", 0.0)
+    now = 0.0
+    for k in range(30):  # an honest worker's results: 0.2 s each
+        t = s.request("b", "h", now)
+        now += 0.2
+        s.report({"worker": "b", "host": "h", "task_id": t.task_id, "lease": t.token, "outcome": "result",
+                  "fitness": float(k), "eval_s": 0.2}, now)
+    assert s.lease_life_s() == 10.0, "20 x 0.2 s is under the 10 s floor"
+    for t in (5.0, 9.0):
+        pong(s, "a", sit, 100, t)
+        assert s.expire(t) == []
+    pong(s, "a", sit, 100, 10.5)
+    assert [lease.task_id for lease in s.expire(10.5)] == [sit.task_id]
+    assert s.counters["overrun_leases"] == 1 and s.workers["a"].overruns == 1
+    assert s.request("a", "h", 40.0) == "none" and s.request("a", "h", 41.0) != "none", "throttled for 30 s"
+    assert s.counters.get("marked_failed", 0) == 0, "a worker with no result loses each individual once for free"
+    again = s.leases[max(s.leases)]
+    pong(s, "a", again, 1, 45.0)
+    s.expire(51.5)
+    assert s.workers["a"].overruns == 2 and s.workers["a"].throttled_until == 51.5 + 60.0
