@@ -19,6 +19,7 @@ dimensions inside their ranges (they come from the wire), or it ended before ``m
 
 from __future__ import annotations
 
+import bisect
 import math
 from typing import Any, Sequence
 
@@ -83,6 +84,8 @@ class MapElites(CellPopulation):
         # The CVT's k-means draws from a seed of the run's RNG, so the same seed gives the same cells.
         self.archive = _archive(template, self.dims, self.bins, int(rng.integers(2**31)) if self.cvt else None)
         self.elites: dict[int, Individual] = {}  # by id: the archive's occupants
+        self._occupant: dict[int, int] = {}  # archive cell -> its elite's id
+        self._ids: list[int] = []  # the elites' ids, sorted: a parent is drawn from them by index
         self.unfiled = 0  # results that never reached the archive (failed, bad descriptors, minimal criterion)
 
     @staticmethod
@@ -101,7 +104,7 @@ class MapElites(CellPopulation):
         cell = self._cell_of[ind.id]
         self.steps += 1
         if self.elites:
-            ids = sorted(self.elites)
+            ids = self._ids
             parent = self.elites[ids[int(self.rng.integers(len(ids)))] if len(ids) > 1 else ids[0]]
             genomes, drawn = self.mutator.draw([parent.genome], self.rng)
             self._unmade += drawn
@@ -125,15 +128,18 @@ class MapElites(CellPopulation):
         return self._add(ind, measures)
 
     def _add(self, ind: Individual, measures: list[float]) -> tuple[int, int]:
-        index = int(self.archive.index_of(np.array([measures]))[0])
-        occupied, before = self.archive.retrieve(np.array([measures]))
-        info = self.archive.add(ind.genome.values[None, :], np.array([ind.fitness]), np.array([measures]),
-                                ident=np.array([ind.id]))
+        point = np.array([measures])
+        index = int(self.archive.index_of(point)[0])
+        info = self.archive.add(ind.genome.values[None, :], np.array([ind.fitness]), point, ident=np.array([ind.id]))
         status = int(info["status"][0])
         if status != NOT_FILED:
-            if occupied[0]:
-                self.elites.pop(int(before["ident"][0]), None)
+            old = self._occupant.get(index)
+            if old is not None:
+                del self.elites[old]
+                del self._ids[bisect.bisect_left(self._ids, old)]
+            self._occupant[index] = ind.id
             self.elites[ind.id] = ind
+            bisect.insort(self._ids, ind.id)
         return status, index
 
     def check_descriptors(self, values: Any) -> list[float] | None:
@@ -221,7 +227,7 @@ class MapElites(CellPopulation):
         self.min_frames, self.unfiled = int(state["min_frames"]), int(state["unfiled"])
         self.archive = _archive(self.template, self.dims, self.bins,
                                 np.array(state["centroids"], dtype=np.float64) if self.cvt else None)
-        self.elites = {}
+        self.elites, self._occupant, self._ids = {}, {}, []
         for rec in state["elites"]:  # each in a cell of its own: the order they are added in does not matter
             elite = individual_from_record(self.template, rec)
             self._add(elite, [float(v) for v in elite.details["descriptors"]])
