@@ -378,6 +378,8 @@ class FarmSection:
                                                        "before any result: lease_factor times this")
     lease_max_s: float = spec(3600.0, number(0.1, 1e7), "the longest life a task's evaluation is given (s)")
     long_poll_s: float = spec(5.0, number(0.0, 60.0), "a task query waits this long for work (s)")
+    checkpoint_s: float = spec(300.0, number(1.0, 1e6), "a checkpoint at least this often while the run makes "
+                                                        "steps (s), besides every 10 x the grid's cells")
 
 
 @dataclass(frozen=True)

@@ -181,7 +181,8 @@ def _serve(args: argparse.Namespace, out: TextIO, mode: str, listen, connect, sp
     f = run.experiment.farm
     token = run.store.control_token()
     service = FarmService(session, run.farm, run.experiment, run.scheduler, run.store, run.journal,
-                          ServiceSettings(ping_interval_s=f.ping_interval_s, long_poll_s=f.long_poll_s),
+                          ServiceSettings(ping_interval_s=f.ping_interval_s, long_poll_s=f.long_poll_s,
+                                          checkpoint_max_s=f.checkpoint_s),
                           control_token=token)
     for note in run.notes or []:
         run.scheduler.event(time.monotonic(), note)

@@ -38,8 +38,9 @@ class Durable:
                 else:
                     still.append((seq, query, fields))
             self.deferred = still
-        if (self.scheduler.strategy.steps - self._last_checkpoint >= self._checkpoint_every
-                and now - self._last_checkpoint_at >= self.settings.checkpoint_min_s):
+        made, since = self.scheduler.strategy.steps - self._last_checkpoint, now - self._last_checkpoint_at
+        if made and (made >= self._checkpoint_every and since >= self.settings.checkpoint_min_s
+                     or since >= self.settings.checkpoint_max_s):
             self.checkpoint(now)
         self._checkpoint_landed(now)
 

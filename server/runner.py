@@ -205,6 +205,12 @@ def load_run_experiment(store: RunStore) -> Experiment:
     return experiment_from_dict(raw, catalog(), str(store.experiment_file))
 
 
+def _instead(store: RunStore, name: str) -> str:
+    """What a resume does when checkpoint ``name`` cannot be used: the next older one, or the journal."""
+    names = [n for n, _, _ in store.checkpoints()]
+    return "using an older one" if names.index(name) + 1 < len(names) else "replaying the journal from the start"
+
+
 def rebuild(store: RunStore, exp: Experiment, journal_records: list, notes: list) -> Rebuilt:
     """The population as the journal says: the newest good checkpoint plus the journal after it
     (or the seeded initial population plus the whole journal). Writes nothing."""
@@ -213,17 +219,17 @@ def rebuild(store: RunStore, exp: Experiment, journal_records: list, notes: list
     strategy, start, checkpoint_state = None, 0, None
     for name, state, problem in store.checkpoints():
         if state is None:
-            notes.append(f"checkpoint {name} is unreadable ({problem}); using an older one")
+            notes.append(f"checkpoint {name} is unreadable ({problem}); {_instead(store, name)}")
             continue
         try:
             if state["journal_records"] > len(journal_records):
                 notes.append(f"checkpoint {name} holds {state['journal_records']} journal records, the journal "
-                             f"{len(journal_records)}; using an older one")
+                             f"{len(journal_records)}; {_instead(store, name)}")
                 continue
             strategy = strategy_class(exp.evolution.strategy).from_state(exp.template(), mutator_of(exp),
                                                                          state["strategy"])
         except (KeyError, TypeError, ValueError, IndexError, AttributeError) as err:  # valid JSON, not a whole state
-            notes.append(f"checkpoint {name} is damaged ({type(err).__name__}: {err}); using an older one")
+            notes.append(f"checkpoint {name} is damaged ({type(err).__name__}: {err}); {_instead(store, name)}")
             continue
         start, checkpoint_state = state["journal_records"], state
         break

@@ -52,6 +52,7 @@ class ServiceSettings:
     # a checkpoint's cost grows with the grid, and so does the time between them.
     checkpoint_every: int | None = None
     checkpoint_min_s: float = 5.0  # and at most this often (encoding one costs the one thread 1.3 ms on 7x8, 30-40 on 32x32)
+    checkpoint_max_s: float = 300.0  # and at least this often while steps are made (a server killed often still gets them)
     batch: int = 64  # messages handled per journal fsync, at most
     commit_window_s: float = 0.01  # results wait this long for others to share their fsync (acks only; next tasks go at once)
     feed_interval_s: float = 0.5  # the state feed's period (bounded whatever the number of dashboards)

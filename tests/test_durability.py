@@ -322,3 +322,22 @@ def test_a_second_server_on_a_run_directory_is_refused_and_a_killed_ones_lock_di
     again = Proc(["server", str(run_dir), "--listen", endpoint(free_port()), "--max-evaluations", "1"], tmp_path, "again")
     procs.append(again)
     again.wait_for("resumed", 60)
+
+
+def test_a_server_killed_before_its_first_560_tournaments_still_leaves_a_checkpoint(procs, tmp_path):
+    """Checkpoints came every 560 tournaments only: a server whose every life was shorter never
+    wrote one, and each resume replayed the whole journal. Now one is written at least every
+    farm.checkpoint_s while the run makes steps."""
+    from .farm_helpers import SLOW, experiment_file, server, workers
+
+    port = free_port()
+    exp = experiment_file(tmp_path, "slow", SLOW.format(timeout=5) + "    checkpoint_s = 2.0\n")
+    srv = server(procs, tmp_path, exp, "often", port)
+    workers(procs, tmp_path, port, 1)
+    run_dir = tmp_path / "often"
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and not (run_dir / "checkpoint.json.gz").exists():
+        time.sleep(0.2)
+    srv.kill()
+    state = RunStore(run_dir).checkpoints()[0][1]
+    assert 0 < state["strategy"]["tournaments"] < 560
