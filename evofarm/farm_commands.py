@@ -56,7 +56,10 @@ def add_parsers(sub) -> None:
     p.add_argument("--procs", type=int, default=os.cpu_count() or 1, metavar="N",
                    help="worker processes (default: the number of cores)")
     p.add_argument("--farm", help="serve only this farm (default: every farm on the router)")
-    p.add_argument("--once", action="store_true", help="exit when the farm(s) served are done")
+    p.add_argument("--once", action="store_true", help="exit when the farm(s) served are done, or when no router "
+                                                       "is reached within --give-up seconds")
+    p.add_argument("--give-up", type=float, default=120.0, metavar="S",
+                   help="with --once: exit with an error when no router is reached within S seconds (default 120)")
     p.add_argument("--ack-log", metavar="FILE", help="append a line per result the server acknowledged (an audit trail)")
     p.add_argument("--prefetch", type=int, default=1, metavar="N",
                    help="tasks each process holds beyond a batch, to evaluate while the next ones come (default 1; 0 = none)")
@@ -306,8 +309,10 @@ def cmd_worker(args: argparse.Namespace, out: TextIO) -> int:
         raise ConfigError("--stuck-timeout", args.stuck_timeout, "seconds >= 0 (0 = never)")
     conn = {"connect": args.connect, "zenoh_config": args.zenoh_config, "ack_log": args.ack_log,
             "prefetch": args.prefetch}
+    if not args.give_up > 0:
+        raise ConfigError("--give-up", args.give_up, "seconds > 0")
     spawner = Spawner(conn, args.procs, args.farm, args.once, id_prefix=f"{socket.gethostname()}-{os.getpid()}",
-                      stuck_timeout_s=args.stuck_timeout or None)
+                      stuck_timeout_s=args.stuck_timeout or None, give_up_s=args.give_up)
     return run_spawner(spawner)
 
 

@@ -1016,3 +1016,11 @@ def test_sitters_that_answer_every_ping_and_never_report_lose_their_tasks_and_ar
     events = (tmp_path / "sit" / "events.log").read_text()
     assert "task(s) handed on, no new ones for 30 s" in events
     assert "marked failed" not in events
+
+
+def test_a_worker_run_once_with_no_router_gives_up_with_a_line():
+    """`worker --farm x --once` with no router waited for ever: a script that runs it never ended."""
+    done = subprocess.run([EVOFARM, "worker", "--farm", "x", "--once", "--give-up", "3", "--procs", "1",
+                           "--connect", endpoint(free_port())], capture_output=True, text=True, timeout=60,
+                          stdin=subprocess.DEVNULL)
+    assert done.returncode == 1 and "within 3 s; --once gives up" in done.stderr and "Traceback" not in done.stderr

@@ -25,6 +25,7 @@ from typing import Any
 
 import zenoh
 
+from evofarm.common.errors import EvofarmError
 from evofarm.zenoh_session import DEFAULT_CONNECT, WAIT_NOTICE_S, endpoints_of, make_config, open_session
 
 log = logging.getLogger("evofarm.worker")
@@ -123,12 +124,15 @@ class Spawner:
         id_prefix: worker ids are ``<prefix>-<index>``.
         stuck_timeout_s: an evaluation with no progress this long gets its process killed and
             restarted; None: never.
+        give_up_s: with ``once``, no process has reached a router this long: the spawner stops
+            with an error (a scripted run must end); None: it waits for one as long as it takes.
     """
 
     def __init__(self, conn: dict[str, Any], procs: int, farm: str | None = None, once: bool = False,
                  id_prefix: str = "w", register_timeout_s: float = REGISTER_TIMEOUT_S,
-                 stuck_timeout_s: float | None = STUCK_TIMEOUT_S):
+                 stuck_timeout_s: float | None = STUCK_TIMEOUT_S, give_up_s: float | None = None):
         self.conn, self.procs, self.farm, self.once = conn, procs, farm, once
+        self.give_up_s = give_up_s
         self.id_prefix, self.register_timeout_s, self.stuck_timeout_s = id_prefix, register_timeout_s, stuck_timeout_s
         self.ctx = mp.get_context("spawn")
         self.slots = [_Slot(i) for i in range(procs)]
@@ -167,8 +171,12 @@ class Spawner:
         if (not self._waiting_said and not any(s.registered.is_set() for s in self.slots)
                 and now - min(s.started for s in self.slots) > WAIT_NOTICE_S):
             self._waiting_said = True
-            log.warning("no worker process has reached a router yet: waiting for one at %s (Ctrl-C stops)",
-                        self._router())
+            log.warning("no worker process has reached a router yet: waiting for one at %s (%s)", self._router(),
+                        f"giving up after {self.give_up_s:g} s" if self.once and self.give_up_s else "Ctrl-C stops")
+        if (self.once and self.give_up_s and not any(s.registered.is_set() for s in self.slots)
+                and now - min(s.started for s in self.slots) > self.give_up_s):
+            raise EvofarmError(f"no worker process reached a router at {self._router()} within "
+                               f"{self.give_up_s:g} s; --once gives up")
         for slot in self.slots:
             if slot.finished or self.stopping:
                 continue
