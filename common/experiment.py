@@ -33,6 +33,7 @@ from .robot_info import CPG, RobotInfo
 
 # h_min and circle-of-death speed per fitness version (seed 002, 3.2.3 and 5.2.2).
 DEFAULT_H_MIN = {"F1": 0.17, "F2": 0.17, "F3": 0.17, "F4": 0.27, "F5": 0.27, "upright": 0.27, "stepping": 0.27,
+                 "upright-far": 0.27, "upright-step": 0.27,
                  "imitation": 0.27, "imitation-walk": 0.27, "imitation-servo": 0.27, "imitation-servo-walk": 0.27}
 DEFAULT_COD_SPEED = {"F1": 0.0, "F2": 0.0, "F3": 0.05, "F4": 0.05, "F5": 0.05}
 
@@ -228,8 +229,8 @@ GaitSection = _gait_section()
 
 @dataclass(frozen=True)
 class FitnessSection:
-    version: str = spec("F4", text(), "fitness function: F1-F5 (SPEC 4), upright, stepping (survival paid per "
-                                      "second), imitation, imitation-walk (the ROBOTIS gait as a teacher), or a "
+    version: str = spec("F4", text(), "fitness function: F1-F5 (SPEC 4), upright, upright-far, upright-step, stepping "
+                                      "(survival paid per second), imitation, imitation-walk (the ROBOTIS gait as a teacher), or a "
                                       "plug-in's (common/fitness.py FITNESSES)")
     h_min: float | None = spec(None, optional(number(0.0, 1.0)),
                                "end when the torso origin is below this (m); default by version; 0 = never")

@@ -258,7 +258,9 @@ class UprightFitness:
 
     ``upright``: distance_w 10, step_w 0 (a walk of 4.62 m in 20 s is worth 66, standing 20).
     ``stepping``: distance_w 0, step_w 1 (standing and stepping in place, the first stage of an
-    incremental evolution: the seed's future work, 6.1)."""
+    incremental evolution: the seed's future work, 6.1). ``upright-far``: distance_w 30 (a metre
+    outweighs 30 s up); ``upright-step``: distance_w 10, step_w 1 (a shuffle earns more by lifting
+    its feet)."""
 
     objectives = ("fitness",)
     reads_contacts = True  # the evaluation records the feet's contacts for it (`Record.touch`)
@@ -394,6 +396,8 @@ def servo_follow(targets: np.ndarray, start: np.ndarray, settings: Any) -> np.nd
 FITNESSES: dict[str, Fitness] = {version: SeedFitness(version) for version in WEIGHTS}
 FITNESSES["upright"] = UprightFitness(distance_w=10.0, step_w=0.0)
 FITNESSES["stepping"] = UprightFitness(distance_w=0.0, step_w=1.0)
+FITNESSES["upright-far"] = UprightFitness(distance_w=30.0, step_w=0.0)
+FITNESSES["upright-step"] = UprightFitness(distance_w=10.0, step_w=1.0)
 FITNESSES["imitation"] = ImitationFitness(distance_w=0.0)
 FITNESSES["imitation-walk"] = ImitationFitness(distance_w=10.0)
 FITNESSES["imitation-servo"] = ImitationFitness(distance_w=0.0, per_servo=True)
