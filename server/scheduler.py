@@ -486,6 +486,22 @@ class Scheduler:
                 self._unproven.pop(worker, None)
         return lost
 
+    def stalled(self, gap_s: float, now: float) -> None:
+        """The server did not run for ``gap_s`` (stopped, swapped out, starved of CPU): its workers'
+        pongs and reports for that time wait unread in its queues, so the time is not counted
+        against them: every lease's silence and evaluation clocks move on by the gap."""
+        for lease in self.leases.values():
+            lease.last_pong += gap_s
+            if lease.current_since is not None:
+                lease.current_since += gap_s
+        for info in self.workers.values():
+            info.last_seen += gap_s
+            if info.last_pong is not None:
+                info.last_pong += gap_s
+        self.counters["server_stalls"] += 1
+        self.event(now, f"the server did not run for {gap_s:.1f} s (stopped, or starved of CPU): that time is not "
+                        f"counted against the {len(self.leases)} lease(s) it holds", kind="stall")
+
     def lease_life_s(self) -> float:
         """How long one evaluation may take: ``factor`` times the 95th percentile of the farm's
         recent evaluation times, within [min_s, max_s] (before any result: factor times min_s): a

@@ -42,6 +42,8 @@ from .run_store import RunStore
 from .scheduler import BURST_WINDOW_S, Bursts, Scheduler
 from .service_log import log
 
+STALL_S = 2.0  # a longer gap between two of the loop's steps: the server did not run (SIGSTOP, swap, no CPU)
+
 
 @dataclass(frozen=True)
 class ServiceSettings:
@@ -110,6 +112,7 @@ class FarmService(Endpoints, Control, Durable, Liveness, Feed):
         self.host = socket.gethostname()
         self._entities: list[Any] = []
         self._last_ping = 0.0
+        self._last_step = clock()  # a longer gap between two steps than STALL_S: the server slept
         self._last_deadline_check = 0.0
         self._journal_failing: float | None = None  # since when the journal cannot be written
         self._store_said = Bursts()  # run-directory files that could not be written, said a few times a minute
@@ -143,6 +146,7 @@ class FarmService(Endpoints, Control, Durable, Liveness, Feed):
         )
         self._entities.append(s.liveliness().declare_token(keys.server(farm)))
         log.info("farm %s serving %s (%s)", self.farm, self.experiment.source or "experiment", self.experiment.summary())
+        self._last_step = self.clock()
 
     def close(self) -> None:
         """Makes everything durable, writes a final checkpoint and leaves the key space."""
@@ -196,6 +200,10 @@ class FarmService(Endpoints, Control, Durable, Liveness, Feed):
         except queue.Empty:
             pass
         now = self.clock()
+        if now - self._last_step > STALL_S:
+            self.scheduler.stalled(now - self._last_step, now)
+            log.warning("the server did not run for %.1f s: its leases are given that time", now - self._last_step)
+        self._last_step = now
         for kind, item in batch:
             self._handle(kind, item, now)
         self._periodic(now)

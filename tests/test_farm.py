@@ -108,11 +108,12 @@ def test_status_json_of_a_live_run(procs, tmp_path):
 
 
 def _evaluating_child(probe, farm, spawner):
-    """Waits until a child of `spawner` holds a lease; returns (worker id, child pid)."""
-    status = probe.wait_status(
-        farm, lambda s: any(w["state"] == "evaluating" and w["id"].split("-")[-2] == str(spawner.pid)
-                            for w in s["workers"]), what="a busy worker")
-    wid = next(w["id"] for w in status["workers"] if w["state"] == "evaluating" and w["id"].split("-")[-2] == str(spawner.pid))
+    """Waits until a child of `spawner` that has returned a result (a worker's first loss of an
+    individual is free until then) holds a lease; returns (worker id, child pid)."""
+    def busy(w):
+        return w["state"] == "evaluating" and w["evaluations"] > 0 and w["id"].split("-")[-2] == str(spawner.pid)
+    status = probe.wait_status(farm, lambda s: any(busy(w) for w in s["workers"]), what="a busy, proven worker")
+    wid = next(w["id"] for w in status["workers"] if busy(w))
     (child,) = children(spawner.pid)
     return wid, child
 
@@ -136,7 +137,7 @@ def _farm_with_a_victim(procs, tmp_path, farm, pong_timeout, evaluations):
 
 
 def test_killed_worker_is_lost_and_its_individual_evaluated_by_another(procs, tmp_path):
-    srv, victim, probe = _farm_with_a_victim(procs, tmp_path, "kill", pong_timeout=5, evaluations=12)
+    srv, victim, probe = _farm_with_a_victim(procs, tmp_path, "kill", pong_timeout=5, evaluations=20)
     try:
         wid, child = _evaluating_child(probe, "kill", victim)
         t0 = time.monotonic()
@@ -197,6 +198,26 @@ def test_hung_worker_is_lost_after_the_pong_timeout(procs, tmp_path):
         probe.close()
     assert srv.wait(120) == 0
     assert "no pong for" in (tmp_path / "hung" / "events.log").read_text()
+
+
+def test_a_server_stopped_longer_than_the_pong_timeout_revokes_nothing_when_woken(procs, tmp_path):
+    """A server stopped (SIGSTOP, a swapped-out VM, a debugger) for longer than the pong timeout:
+    when it runs again its workers' pongs and reports are queued unread, and the time it slept is
+    not theirs. It revokes no lease for that time, and every result queued is kept."""
+    srv, victim, probe = _farm_with_a_victim(procs, tmp_path, "sleeper", pong_timeout=2, evaluations=40)
+    try:
+        _evaluating_child(probe, "sleeper", victim)
+        os.killpg(srv.pid, signal.SIGSTOP)
+        time.sleep(5)
+        os.killpg(srv.pid, signal.SIGCONT)
+        status = probe.wait_status("sleeper", lambda s: s["counters"].get("server_stalls", 0) >= 1, timeout=10,
+                                   what="the stall seen")
+        assert status["counters"].get("lost_leases", 0) == 0, status["counters"]
+    finally:
+        probe.close()
+    assert srv.wait(120) == 0
+    events = (tmp_path / "sleeper" / "events.log").read_text()
+    assert "no pong for" not in events and "did not run for" in events, events[-3000:]
 
 
 def test_a_stuck_evaluation_gets_its_process_killed_and_restarted(procs, tmp_path):
