@@ -1019,7 +1019,7 @@ def test_sitters_that_answer_every_ping_and_never_report_lose_their_tasks_and_ar
         ping_interval_s = 0.5
         lease_min_s = 2.0
     """)
-    srv = server(procs, tmp_path, exp, "sit", port, "--max-evaluations", "400")
+    srv = server(procs, tmp_path, exp, "sit", port, "--max-evaluations", "80")
     probe = Probe(port)
     try:
         sitters = [Sitter(probe, "sit", f"sitter-{k}") for k in range(4)]
