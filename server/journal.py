@@ -2,10 +2,12 @@
 
 A record is ``length (4 bytes, big-endian) | crc32 of the payload (4 bytes) | payload`` with a
 msgpack map as payload. Records are appended and fsynced before the results they hold are
-acknowledged; several results may share one fsync. Reading stops at the first record whose
-length or checksum is wrong (a power cut mid-write, garbage appended, a flipped byte): that
-tail is copied aside (``journal.bin.damaged-N``) before it is cut off, reported in one line, and
-the run goes on from the last good record.
+acknowledged; several results may share one fsync. A record whose length or checksum is wrong
+(a power cut mid-write, garbage appended, a flipped byte) ends the good records; reading goes on
+at the next byte where a whole record with a good checksum starts (`salvage`), and a `Lost`
+record holds the damaged one's place. A resume keeps the records after the damage when they
+replay (`runner.resume_run`); otherwise the tail is cut. Either way the damaged tail is first
+copied aside (``journal.bin.damaged-N``) and the resume says at WARNING what it kept.
 """
 
 from __future__ import annotations
@@ -14,13 +16,15 @@ import os
 import struct
 import threading
 import zlib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterator
 
 import msgpack
 
 from evofarm.common.errors import EvofarmError
+
+from .records import Lost
 
 HEADER = struct.Struct(">II")
 MAX_RECORD = 1 << 24
@@ -32,11 +36,16 @@ class ReadResult:
     good_bytes: int
     bad_tail: int  # bytes after the last good record
     problem: str | None
+    salvaged: list[dict[str, Any]] = field(default_factory=list)  # the records after the damage, `Lost` in each gap
+
+    @property
+    def lost(self) -> int:
+        """Damaged records among the salvaged ones."""
+        return sum(1 for r in self.salvaged if r.get("k") == Lost.KIND)
 
 
-def _records(data: bytes) -> Iterator[tuple[int, dict[str, Any] | str]]:
-    """(end offset, record) for each good record, then (offset, problem) at the first bad one."""
-    pos = 0
+def _records(data: bytes, pos: int = 0) -> Iterator[tuple[int, dict[str, Any] | str]]:
+    """(end offset, record) for each good record from ``pos``, then (offset, problem) at the first bad one."""
     while pos < len(data):
         if len(data) - pos < HEADER.size:
             yield pos, f"torn record header at byte {pos}"
@@ -62,7 +71,8 @@ def _records(data: bytes) -> Iterator[tuple[int, dict[str, Any] | str]]:
 
 
 def read(path: Path) -> ReadResult:
-    """Every good record of a journal, and what is wrong with its tail, if anything."""
+    """Every good record of a journal, what is wrong with its tail, if anything, and the records
+    found after the damage."""
     data = Path(path).read_bytes() if Path(path).exists() else b""
     records, good, problem = [], 0, None
     for end, item in _records(data):
@@ -71,7 +81,81 @@ def read(path: Path) -> ReadResult:
             break
         records.append(item)
         good = end
-    return ReadResult(records, good, len(data) - good, problem)
+    salvaged = salvage(data, good) if problem is not None else []
+    return ReadResult(records, good, len(data) - good, problem, salvaged)
+
+
+def _resync(data: bytes, start: int) -> int | None:
+    """The first offset from ``start`` where a whole record with a good checksum starts."""
+    for pos in range(start, len(data) - HEADER.size + 1):
+        length, crc = HEADER.unpack_from(data, pos)
+        if length == 0 or length > MAX_RECORD or pos + HEADER.size + length > len(data):
+            continue
+        payload = data[pos + HEADER.size : pos + HEADER.size + length]
+        if zlib.crc32(payload) != crc:
+            continue
+        try:
+            record = msgpack.unpackb(payload, raw=False, strict_map_key=False)
+        except Exception:
+            continue
+        if isinstance(record, dict) and "k" in record:
+            return pos
+    return None
+
+
+def salvage(data: bytes, bad: int) -> list[dict[str, Any]]:
+    """The records after a damaged one at byte ``bad``: reading resumes where the next whole record
+    with a good checksum starts, a `Lost` record in each gap; nothing when none follows (a torn
+    tail: a power cut mid-write)."""
+    out: list[dict[str, Any]] = []
+    while (at := _resync(data, bad + 1)) is not None:
+        out.append(Lost(at - bad).record())
+        bad = None
+        for end, item in _records(data, at):
+            if isinstance(item, str):
+                bad = end
+                break
+            out.append(item)
+        if bad is None:
+            break
+    return out
+
+
+def keep_damaged(path: Path, good_bytes: int) -> Path:
+    """Copies a journal's bytes after ``good_bytes`` to a new ``<journal>.damaged-N``, fsynced:
+    nothing is thrown away, a person can look at it."""
+    path = Path(path)
+    n = 1
+    while (aside := path.with_name(f"{path.name}.damaged-{n}")).exists():
+        n += 1
+    with open(path, "rb") as src, open(aside, "wb") as dst:
+        src.seek(good_bytes)
+        dst.write(src.read())
+        dst.flush()
+        os.fsync(dst.fileno())
+    return aside
+
+
+def frame(record: dict[str, Any]) -> bytes:
+    """A record as the journal holds it."""
+    payload = msgpack.packb(record, use_bin_type=True)
+    return HEADER.pack(len(payload), zlib.crc32(payload)) + payload
+
+
+def rewrite(path: Path, records: list[dict[str, Any]]) -> None:
+    """Replaces a journal by these records at once (a new file fsynced, then renamed over it)."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".rewrite")
+    with open(tmp, "wb") as f:
+        f.write(b"".join(frame(r) for r in records))
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+    fd = os.open(path.parent, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
 
 
 RETRY_FIRST_S = 0.1  # a failed write is tried again after this, doubling up to RETRY_MAX_S
@@ -99,7 +183,7 @@ class Journal:
         self.records_on_open = found.records
         self.repaired = None
         if found.problem is not None:
-            kept = self._keep_damaged(found.good_bytes)
+            kept = keep_damaged(self.path, found.good_bytes)
             self.repaired = (f"journal {self.path}: {found.problem}; kept {len(found.records)} good record(s) "
                              f"(bytes 0-{found.good_bytes}); the {found.bad_tail} byte(s) after them moved to {kept}")
             with open(self.path, "r+b") as f:
@@ -120,19 +204,6 @@ class Journal:
         self.on_durable = None
         self._window = 0.0  # see start_syncing
         self._urgent = False  # a sync() waits: write now
-
-    def _keep_damaged(self, good_bytes: int) -> Path:
-        """Copies the journal's bytes after ``good_bytes`` to a new ``<journal>.damaged-N`` (fsynced
-        before the journal is cut): nothing is thrown away, a person can look at it."""
-        n = 1
-        while (aside := self.path.with_name(f"{self.path.name}.damaged-{n}")).exists():
-            n += 1
-        with open(self.path, "rb") as src, open(aside, "wb") as dst:
-            src.seek(good_bytes)
-            dst.write(src.read())
-            dst.flush()
-            os.fsync(dst.fileno())
-        return aside
 
     def append(self, record: dict[str, Any]) -> int:
         """Buffers a record; returns its sequence number (durable once `durable` reaches it)."""

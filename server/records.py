@@ -79,7 +79,24 @@ class Failed:
         return cls(int(rec["i"]), str(rec.get("r", "failed")), float(rec.get("t", 0.0)))
 
 
-KINDS = {k.KIND: k for k in (RunStart, Result, Failed)}
+@dataclass(frozen=True)
+class Lost:
+    """Where a damaged record was in the journal (``bytes`` of it unreadable): it holds the place
+    of the record it was, so that the records after it keep their numbers (checkpoints count them)."""
+
+    bytes: int
+
+    KIND = "lost"
+
+    def record(self) -> dict[str, Any]:
+        return {"k": self.KIND, "b": self.bytes}
+
+    @classmethod
+    def read(cls, rec: dict[str, Any]) -> Lost:
+        return cls(int(rec.get("b", 0)))
+
+
+KINDS = {k.KIND: k for k in (RunStart, Result, Failed, Lost)}
 
 
 def kind(rec: dict[str, Any]) -> str | None:
@@ -91,7 +108,7 @@ def elapsed(rec: dict[str, Any]) -> float:
     return float(rec.get("t", 0.0))
 
 
-def read(rec: dict[str, Any]) -> RunStart | Result | Failed | None:
+def read(rec: dict[str, Any]) -> RunStart | Result | Failed | Lost | None:
     """A record of a kind this module knows, typed (None for a strategy's steps)."""
     known = KINDS.get(kind(rec))
     return None if known is None else known.read(rec)

@@ -31,6 +31,7 @@ class Replayed:
     epoch: int = 0
     progress: list[ProgressRow] = field(default_factory=list)
     unjournaled: list = field(default_factory=list)  # steps made again that the journal lacks
+    lost: int = 0  # damaged records passed over (`records.Lost`)
 
 
 def replay(strategy: Strategy, journal: list[dict[str, Any]], start: int = 0) -> Replayed:
@@ -58,6 +59,15 @@ def replay(strategy: Strategy, journal: list[dict[str, Any]], start: int = 0) ->
             elif kind == strategy.step_kind:
                 _check_step(expected, rec, n)
                 out.steps += 1
+                continue
+            elif kind == records.Lost.KIND:
+                # A damaged record. Between a result and its steps it was one of those steps (they
+                # are written together): made again, it cannot be checked. Anything else lost is
+                # found out by what follows: a lost result's later steps do not replay the same.
+                if expected:
+                    expected.popleft()
+                    out.steps += 1
+                out.lost += 1
                 continue
             else:
                 continue

@@ -240,6 +240,25 @@ def rebuild(store: RunStore, exp: Experiment, journal_records: list, notes: list
     return Rebuilt(exp, strategy, done, checkpoint_state, journal_records, notes, first)
 
 
+def salvaged(store: RunStore, exp: Experiment, found) -> tuple[list, str | None]:
+    """A damaged journal's records (`journal.read`): with those after the damage when the run
+    replays with them (a lost step is made again, a lost record under a newer checkpoint is not
+    needed), else the good ones before it; and what was done, for the resume's note."""
+    from .recovery import RecoveryError
+
+    if found.problem is None:
+        return found.records, None
+    after = len(found.salvaged) - found.lost
+    if not after:
+        return found.records, None
+    whole = found.records + found.salvaged
+    try:
+        rebuild(store, exp, whole, [])
+    except RecoveryError as err:
+        return found.records, f"the {after} record(s) found after the damage do not replay ({err})"
+    return whole, f"{found.lost} damaged record(s) passed over; the {after} after them kept"
+
+
 def read_run(run_dir: Path) -> Rebuilt:
     """A run's state for reading (replay, export, plots): nothing in the directory changes."""
     from . import journal as journal_mod
@@ -247,8 +266,10 @@ def read_run(run_dir: Path) -> Rebuilt:
     store = RunStore(run_dir)
     exp = load_run_experiment(store)
     found = journal_mod.read(store.journal_path)
-    notes = [f"journal: {found.problem}; ignoring {found.bad_tail} byte(s)"] if found.problem else []
-    return rebuild(store, exp, found.records, notes)
+    kept, why = salvaged(store, exp, found)
+    notes = [f"journal: {found.problem}; {why if kept is not found.records else f'ignoring {found.bad_tail} byte(s)'}"] \
+        if found.problem else []
+    return rebuild(store, exp, kept, notes)
 
 
 def other_versions_note(journal_records: list) -> str | None:
@@ -304,6 +325,7 @@ def resume_run(run_dir: Path, farm: str | None = None, max_evaluations: int | No
     Leases of the dead server are void: its individuals in evaluation are pending again, first
     in line. A stop flag given here replaces the stored one (stored back into experiment.toml).
     """
+    from . import journal as journal_mod
     from .journal import Journal
     from .run_store import write_atomic
 
@@ -319,12 +341,22 @@ def resume_run(run_dir: Path, farm: str | None = None, max_evaluations: int | No
     if stop != exp.stop:
         exp = replace(exp, stop=stop)
         write_atomic(store.experiment_file, exp.to_toml())
+    found = journal_mod.read(store.journal_path)
+    kept, why = salvaged(store, exp, found)
+    said = []
+    if kept is not found.records:  # the records after the damage replay: the journal is made whole
+        aside = journal_mod.keep_damaged(store.journal_path, found.good_bytes)
+        journal_mod.rewrite(store.journal_path, kept)
+        said.append(f"journal {store.journal_path}: {found.problem}; {why}; the bytes from {found.good_bytes} on "
+                    f"copied to {aside}")
     journal = Journal(store.journal_path)
+    if journal.repaired:
+        said.append(journal.repaired + (f"; {why}" if why else ""))
     # The run keeps its farm name (its fleet and dashboards know it by it) unless --farm renames it;
     # runs that recorded none were named after their directory.
     named = [run.farm for run in records.runs(journal.records_on_open) if run.farm is not None]
     farm = check_farm_name(farm or (named[-1] if named else Path(run_dir).resolve().name))
-    state = rebuild(store, exp, journal.records_on_open, [journal.repaired] if journal.repaired else [])
+    state = rebuild(store, exp, journal.records_on_open, said)
     strategy, done, checkpoint_state = state.strategy, state.replayed, state.checkpoint
     damage = list(state.notes)  # a journal cut, checkpoints passed over: said at WARNING
     for step in done.unjournaled:

@@ -77,25 +77,79 @@ def test_a_damaged_journal_tail_is_reported_cut_off_and_the_run_goes_on(finished
     assert (run_dir / "journal.bin.damaged-1").read_bytes() == tail, "the cut bytes are kept aside"
 
 
-def test_a_flipped_byte_mid_journal_keeps_the_tail_aside_and_the_newest_checkpoint_says_why_it_is_passed(
-        finished_run, tmp_path):
-    """One flipped byte in the middle cut everything after it in place (1,053 of 2,130 results
-    gone, said at INFO, no copy kept). Now the tail is kept in journal.bin.damaged-1, and the
-    resume says at WARNING how many records it kept and why the checkpoint is passed over."""
-    run_dir = copy_run(finished_run, tmp_path / "run")
-    path = run_dir / "journal.bin"
-    data = bytearray(path.read_bytes())
-    middle = len(data) // 2
-    data[middle] ^= 0x40
+def test_reading_resumes_after_a_damaged_record_with_a_lost_one_in_its_place(tmp_path):
+    path = tmp_path / "journal.bin"
+    recs = [{"k": "result", "i": n, "f": float(n), "d": {}, "w": "w", "t": 0.0} for n in range(6)]
+    frames = [journal_mod.frame(r) for r in recs]
+    starts = [sum(map(len, frames[:n])) for n in range(6)]
+    data = bytearray(b"".join(frames))
+    data[starts[2] + 11] ^= 0x01  # in record 2's payload
+    data[starts[4] + 1] ^= 0x80  # in record 4's length
     path.write_bytes(bytes(data))
-    kept = journal_mod.read(path)
-    assert kept.problem and kept.good_bytes <= middle
+    found = journal_mod.read(path)
+    assert found.records == recs[:2] and found.good_bytes == starts[2] and found.lost == 2
+    assert found.salvaged == [{"k": "lost", "b": len(frames[2])}, recs[3], {"k": "lost", "b": len(frames[4])}, recs[5]]
+    path.write_bytes(bytes(data[: starts[5] + 7]))  # and a torn last record: nothing follows it
+    assert journal_mod.read(path).salvaged == [{"k": "lost", "b": len(frames[2])}, recs[3]]
+
+
+def _record_at(path: Path, kind: str, fraction: float) -> tuple[int, int]:
+    """(byte offset, index) of the first record of ``kind`` past ``fraction`` of the journal."""
+    data, pos, n, found = path.read_bytes(), 0, 0, None
+    while pos < len(data):
+        length = int.from_bytes(data[pos:pos + 4], "big")
+        rec = journal_mod.msgpack.unpackb(data[pos + 8:pos + 8 + length], raw=False, strict_map_key=False)
+        if found is None and rec.get("k") == kind and pos >= fraction * len(data):
+            found = (pos, n)
+        pos, n = pos + 8 + length, n + 1
+    return found
+
+
+def _flip(path: Path, at: int) -> bytes:
+    data = bytearray(path.read_bytes())
+    data[at + 12] ^= 0x40  # in the record's payload
+    path.write_bytes(bytes(data))
+    return bytes(data)
+
+
+def test_a_flipped_byte_mid_journal_loses_only_the_record_it_touched(finished_run, tmp_path):
+    """One flipped byte in the middle cut everything after it in place (1,053 of 2,130 results
+    gone, said at INFO, no copy kept, the checkpoint that held them dropped). Now reading goes
+    on at the next whole record: a damaged tournament is made again by the replay, a damaged
+    result under a checkpoint is not needed, and every other record is kept; the damaged bytes
+    are kept aside and the resume says at WARNING what it did."""
+    before = journal_results(finished_run)
+    for kind in ("tournament", "result"):
+        run_dir = copy_run(finished_run, tmp_path / kind)
+        path = run_dir / "journal.bin"
+        at, index = _record_at(path, kind, 0.5)
+        data = _flip(path, at)
+        done = resume_to(run_dir, 400)
+        assert done.returncode == 0, done.stderr[-2000:]
+        warned = [line for line in done.stderr.splitlines() if " WARNING " in line]
+        assert any("1 damaged record(s) passed over" in line for line in warned), done.stderr[-2000:]
+        assert not any("checkpoint" in line and "holds" in line for line in warned), warned
+        assert (run_dir / "journal.bin.damaged-1").read_bytes() == data[at:]
+        after = journal_results(run_dir)
+        lost = {} if kind == "tournament" else {journal_mod.read(finished_run / "journal.bin").records[index]["i"]}
+        assert {i: f for i, f in before.items() if i not in lost}.items() <= after.items()
+        assert "400 evaluations reached" in done.stdout and "Traceback" not in done.stderr
+
+
+def test_a_flipped_result_with_no_checkpoint_over_it_cuts_there_and_keeps_the_tail_aside(finished_run, tmp_path):
+    """A lost result changes every tournament after it: with no checkpoint that holds it, the
+    records after it cannot replay, and the journal is cut there (the tail kept aside)."""
+    run_dir = copy_run(finished_run, tmp_path / "run")
+    for f in run_dir.glob("checkpoint*"):
+        f.unlink()
+    path = run_dir / "journal.bin"
+    at, index = _record_at(path, "result", 0.3)
+    data = _flip(path, at)
     done = resume_to(run_dir, 400)
     assert done.returncode == 0, done.stderr[-2000:]
-    assert (run_dir / "journal.bin.damaged-1").read_bytes() == bytes(data[kept.good_bytes:])
     warned = [line for line in done.stderr.splitlines() if " WARNING " in line]
-    assert any(f"kept {len(kept.records)} good record(s)" in line for line in warned), done.stderr[-2000:]
-    assert any("checkpoint checkpoint.json.gz holds" in line for line in warned), done.stderr[-2000:]
+    assert any(f"kept {index} good record(s)" in line and "do not replay" in line for line in warned), done.stderr[-2000:]
+    assert (run_dir / "journal.bin.damaged-1").read_bytes() == data[at:]
     assert "400 evaluations reached" in done.stdout and "Traceback" not in done.stderr
 
 
