@@ -378,6 +378,11 @@ class FarmSection:
     lease_min_s: float = spec(10.0, number(0.1, 1e6), "the shortest life a task's evaluation is given (s); "
                                                        "before any result: lease_factor times this")
     lease_max_s: float = spec(3600.0, number(0.1, 1e7), "the longest life a task's evaluation is given (s)")
+    audit: str = spec("auto", choice("auto", "on", "off"),
+                      "a result that would be the run's best counts only once another worker's evaluation agrees "
+                      "(a worker outvoted gets no more tasks): on, off, or auto (on unless every endpoint is loopback)")
+    audit_tolerance: float = spec(1e-6, number(0.0, 1.0), "two evaluations agree when their fitnesses differ by "
+                                                          "less than this fraction")
     long_poll_s: float = spec(5.0, number(0.0, 60.0), "a task query waits this long for work (s)")
     checkpoint_s: float = spec(300.0, number(1.0, 1e6), "a checkpoint at least this often while the run makes "
                                                         "steps (s), besides every 10 x the grid's cells")

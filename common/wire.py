@@ -350,7 +350,11 @@ STATUS: dict[str, Any] = {
 # first two descriptor dimensions (None: empty), their names and ranges, and its counts.
 ARCHIVE = {"grid": ("list", ("list", _OPT_NUM)), "dims": ("list", ("tuple", ("str", "num", "num"))),
            "elites": "int", "cells": "int", "coverage": "num", "qd_score": "num"}
-STATUS_OPTIONAL = {"server_session": "str", "journal_error": ("?", "str"), "layout": "str", "archive": ARCHIVE}
+# A farm that audits results (`Scheduler.audit`) says so, with the results held for an audit and the
+# workers an audit outvoted (the first 100).
+AUDIT = {"on": "bool", "held": "int", "untrusted": ("list", "str")}
+STATUS_OPTIONAL = {"server_session": "str", "journal_error": ("?", "str"), "layout": "str", "archive": ARCHIVE,
+                   "audit": AUDIT}
 
 
 def check_status(status: Any) -> None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import os
 import signal
 import socket
@@ -22,6 +23,7 @@ from evofarm.zenoh_session import (
     add_connection_flags,
     client_endpoints,
     endpoints_of,
+    is_loopback,
     make_config,
     open_session,
 )
@@ -182,6 +184,11 @@ def _serve(args: argparse.Namespace, out: TextIO, mode: str, listen, connect, sp
         session.close()
         raise
     f = run.experiment.farm
+    run.scheduler.audit_tolerance = f.audit_tolerance
+    run.scheduler.audit = f.audit == "on" or (f.audit == "auto" and not all(map(is_loopback, listen + connect)))
+    if run.scheduler.audit:
+        logging.getLogger("evofarm.server").info(
+            "a result that would be the best counts once a second worker agrees (farm.audit = %s)", f.audit)
     token = run.store.control_token()
     service = FarmService(session, run.farm, run.experiment, run.scheduler, run.store, run.journal,
                           ServiceSettings(ping_interval_s=f.ping_interval_s, long_poll_s=f.long_poll_s,

@@ -109,6 +109,15 @@ def _has_endpoints(conf: zenoh.Config, key: str) -> bool:
     return json.loads(conf.get_json(key)) != json.loads(zenoh.Config().get_json(key))
 
 
+def is_loopback(ep: str) -> bool:
+    """Whether an endpoint reaches only this machine (tcp/127.0.0.1:7447, tcp/localhost:..., [::1], unix sockets)."""
+    proto, _, addr = ep.partition("/")
+    if proto.startswith("unixsock"):
+        return True
+    host = addr.rpartition(":")[0].strip("[]").split("#")[0]
+    return host == "localhost" or host == "::1" or host.startswith("127.")
+
+
 def client_endpoints(listen: list[str] | None) -> list[str]:
     """Where local clients connect to reach a router listening on ``listen``."""
     out = []

@@ -22,6 +22,7 @@ Pure and single-threaded: the service calls it from one thread with the current 
 from __future__ import annotations
 
 import itertools
+import math
 import os
 import secrets
 import time
@@ -103,6 +104,21 @@ class Lease:
     frame: int = 0
     ponged: bool = False  # its holder has answered a ping since it was issued
     current_since: float | None = None  # when its holder began evaluating it (its earlier ones done)
+    genome: Any = None  # what it evaluates (an audit evaluates it again)
+    audit: bool = False  # a second opinion on a held result (`Audit`)
+
+
+@dataclass
+class Audit:
+    """A result that would be the run's best, held until another worker's evaluation agrees with
+    it: each vote (worker, fitness, components); two that agree decide, a worker whose vote
+    disagrees with them is untrusted."""
+
+    individual: int
+    genome: Any
+    votes: list[tuple[str, float, dict[str, Any] | None]]
+    since: float
+    leased: bool = False
 
 
 @dataclass
@@ -112,7 +128,7 @@ class WorkerInfo:
     first_seen: float
     last_seen: float
     last_pong: float | None = None
-    state: str = "idle"  # idle, evaluating, lost, gone
+    state: str = "idle"  # idle, evaluating, lost, gone, untrusted
     evaluations: int = 0
     eval_s_total: float = 0.0
     task_id: int | None = None
@@ -135,7 +151,7 @@ class Task:
 
 @dataclass
 class ReportOutcome:
-    status: str  # applied, failed, retry, released, late, duplicate, forged, unknown
+    status: str  # applied, failed, retry, released, late, duplicate, forged, unknown, held, audited
     tell: TellOutcome | None = None
     finished: str | None = None
 
@@ -185,6 +201,10 @@ class Scheduler:
     _cap: tuple[float, int] = (float("-inf"), 2)  # (when computed, tasks a worker may hold)
     _tokens: LeaseTokens = field(default_factory=LeaseTokens)
     _bursts: Bursts = field(default_factory=Bursts)
+    audit: bool = False  # results that would be the best are evaluated again by another worker first
+    audit_tolerance: float = 1e-6  # relative: two fitnesses closer than this agree
+    untrusted: set[str] = field(default_factory=set)  # workers outvoted by an audit: no more tasks
+    _audits: dict[int, Audit] = field(default_factory=dict)  # individual -> its held result
 
     # ---- workers ---------------------------------------------------------------------------
 
@@ -251,14 +271,20 @@ class Scheduler:
         if worker not in self.registered:
             return "unregistered"
         info = self.seen(worker, host, now)
-        if self.paused or info.host in self.drained or self._all_needed_out() or info.throttled_until > now:
+        if (self.paused or info.host in self.drained or self._all_needed_out() or info.throttled_until > now
+                or worker in self.untrusted):
             return "none"
-        ind = self._ask_for(worker)
-        if ind is None:
+        audit = self._audit_for(worker)
+        if audit is not None:
+            ind_id, genome = audit.individual, audit.genome
+        elif (ind := self._ask_for(worker)) is not None:
+            ind_id, genome = ind.id, ind.genome
+        else:
             return "none"
-        task = Task(self.next_task_id, ind.id, self._tokens(), ind.genome)
+        task = Task(self.next_task_id, ind_id, self._tokens(), genome)
         self.next_task_id += 1
-        self.leases[task.task_id] = Lease(task.task_id, ind.id, worker, task.token, now, now)
+        self.leases[task.task_id] = Lease(task.task_id, ind_id, worker, task.token, now, now, genome=genome,
+                                          audit=audit is not None)
         self._held.setdefault(worker, {})[task.task_id] = None
         if info.task_id is None:  # otherwise this one waits behind what it is evaluating
             info.state, info.task_id, info.frame = "evaluating", task.task_id, 0
@@ -345,6 +371,8 @@ class Scheduler:
             self.counters["after_finish"] += 1
             return ReportOutcome("finished")  # the run is over: its numbers stay what they were
         outcome = msg["outcome"]
+        if lease.audit and outcome != "result":
+            return self._vote(lease, float("nan"), None, now) if outcome == "failed" else self._unaudited(lease, "released")
         if outcome == "released":
             self.strategy.requeue(lease.individual)
             self.counters["released"] += 1
@@ -363,26 +391,147 @@ class Scheduler:
                 if self.counters["refused_results"] in (1, 10, 100, 1000, 10_000):  # a flood is a few lines
                     self.event(now, f"result for individual {lease.individual} from {worker} refused: {problem} "
                                     f"({self.counters['refused_results']} so far)")
+            if lease.audit:
+                return self._unaudited(lease, "unknown")
             self.strategy.requeue(lease.individual)
             return ReportOutcome("unknown")
         info.evaluations += 1
         info.eval_s_total += float(msg.get("eval_s", 0.0))
         if "eval_s" in msg:
             self._recent_eval_s.append(float(msg["eval_s"]))
+        fitness = float(msg["fitness"])
+        if lease.audit:
+            return self._vote(lease, fitness, msg.get("components"), now)
+        best = self.best_fitness
+        if self.audit and (best is None or fitness > best) and self._auditors({worker}):
+            self._audits[lease.individual] = Audit(lease.individual, lease.genome, [(worker, fitness, msg.get("components"))], now)
+            self.counters["audits"] += 1
+            self.event(now, f"result {fitness:.6g} of individual {lease.individual} from {worker} would be the best: "
+                            f"held until another worker's evaluation agrees", kind="audit")
+            return ReportOutcome("held")
+        return self._apply(lease.individual, worker, fitness, msg.get("components"), now)
+
+    def _apply(self, ind: int, worker: str, fitness: float, components: dict[str, Any] | None, now: float) -> ReportOutcome:
         best_before = self.best_fitness
-        tell = self.strategy.tell(lease.individual, float(msg["fitness"]), msg.get("components"))
-        self._journal(records.Result(lease.individual, float(msg["fitness"]), msg.get("components") or {}, worker),
-                      tell, now)
-        if self._attempts[lease.individual]:
-            self.event(now, f"individual {lease.individual} evaluated by {worker} after "
-                            f"{self._attempts[lease.individual]} lost or failed attempt(s)")
-        self._clear_attempts(lease.individual)
+        tell = self.strategy.tell(ind, fitness, components)
+        self._journal(records.Result(ind, fitness, components or {}, worker), tell, now)
+        if self._attempts[ind]:
+            self.event(now, f"individual {ind} evaluated by {worker} after {self._attempts[ind]} lost or failed attempt(s)")
+        self._clear_attempts(ind)
         self.counters["results"] += 1
         if tell.new_best and (best_before is None or self.best_fitness > best_before):
-            self.event(now, f"new best {self.best_fitness:.4g} (individual {lease.individual}, "
+            self.event(now, f"new best {self.best_fitness:.4g} (individual {ind}, "
                             f"after {self.strategy.steps} {self.strategy.unit})")
+            self._release_below_best(now)
         self.check_stop(now)
         return ReportOutcome("applied", tell, self.finished)
+
+    # ---- audits ----------------------------------------------------------------------------
+
+    def _auditors(self, voters: set[str]) -> bool:
+        """Whether a live worker that is not among ``voters`` (nor untrusted) could audit."""
+        return any(w.id not in voters and w.id in self.registered and w.state not in ("lost", "gone", "untrusted")
+                   for w in self.workers.values())
+
+    def _audit_for(self, worker: str) -> Audit | None:
+        """A held result that ``worker`` has not evaluated, to evaluate again (the oldest first)."""
+        for audit in self._audits.values():
+            if not audit.leased and all(v[0] != worker for v in audit.votes):
+                audit.leased = True
+                return audit
+        return None
+
+    def _agree(self, a: float, b: float) -> bool:
+        return math.isclose(a, b, rel_tol=self.audit_tolerance, abs_tol=1e-12)
+
+    def _vote(self, lease: Lease, fitness: float, components: dict[str, Any] | None, now: float) -> ReportOutcome:
+        """An audit's evaluation came back (NaN: it failed). Two votes that agree decide: that
+        result counts, under the first worker that gave it, and whoever voted otherwise is
+        untrusted; three that all differ send the individual back to be evaluated afresh."""
+        audit = self._audits.get(lease.individual)
+        self.counters["audit_evaluations"] += 1
+        if audit is None:  # settled meanwhile
+            return ReportOutcome("audited")
+        audit.leased = False
+        audit.votes.append((lease.worker, fitness, components))
+        agreed = next((v for i, v in enumerate(audit.votes) for w in audit.votes[i + 1:] if self._agree(v[1], w[1])), None)
+        if agreed is not None:
+            del self._audits[lease.individual]
+            self.counters["audits_agreed"] += 1
+            for worker, value, _ in audit.votes:
+                if not self._agree(value, agreed[1]):
+                    self._distrust(worker, lease.individual, value, agreed[1], now)
+            outcome = self._apply(lease.individual, agreed[0], agreed[1], agreed[2], now)
+            return ReportOutcome("audited", outcome.tell, outcome.finished)
+        if len(audit.votes) >= 3:
+            del self._audits[lease.individual]
+            self.counters["audits_unsettled"] += 1
+            self.strategy.requeue(lease.individual)
+            self.event(now, f"individual {lease.individual}: three evaluations disagree "
+                            f"({', '.join(f'{v[1]:.6g}' for v in audit.votes)}); evaluated afresh", kind="audit")
+        else:
+            self.counters["audit_disagreements"] += 1
+            self.event(now, f"individual {lease.individual}: {lease.worker} found {fitness:.6g} where "
+                            f"{audit.votes[0][0]} reported {audit.votes[0][1]:.6g}; a third worker decides", kind="audit")
+        return ReportOutcome("audited")
+
+    def _release_below_best(self, now: float) -> None:
+        """Held results that can no longer be the best count as they are (they were held while
+        the best was lower, or none: early in a run)."""
+        best = self.best_fitness
+        for audit in [a for a in self._audits.values() if not a.leased and a.votes and a.votes[0][1] <= best]:
+            del self._audits[audit.individual]
+            self.counters["audits_released"] += 1
+            worker, fitness, components = audit.votes[0]
+            self._apply(audit.individual, worker, fitness, components, now)
+
+    def _unaudited(self, lease: Lease, outcome: str) -> ReportOutcome:
+        """An audit's lease ended without a vote: the held result waits for another auditor."""
+        audit = self._audits.get(lease.individual)
+        if audit is not None:
+            audit.leased = False
+        return ReportOutcome(outcome)
+
+    def _distrust(self, worker: str, ind: int, value: float, agreed: float, now: float) -> None:
+        """An audit outvoted ``worker``: it gets no more tasks, what it holds is handed on, and its
+        votes in other audits are struck out."""
+        if worker in self.untrusted:
+            return
+        self.untrusted.add(worker)
+        self.counters["untrusted_workers"] += 1
+        info = self.workers.get(worker)
+        for task_id in list(self._held.get(worker, ())):  # handed on, no attempt counted against them
+            lease = self.leases.pop(task_id)
+            del self._held[worker][task_id]
+            self._revoked.add(task_id)
+            if lease.audit:
+                self._unaudited(lease, "lost")
+            else:
+                self.strategy.requeue(lease.individual)
+        if info is not None:
+            info.state, info.task_id = "untrusted", None
+        for other in list(self._audits.values()):
+            other.votes = [v for v in other.votes if v[0] != worker]
+            if not other.votes and not other.leased:
+                del self._audits[other.individual]
+                self.strategy.requeue(other.individual)
+        self.event(now, f"worker {worker} reported {value:.6g} for individual {ind} where two evaluations found "
+                        f"{agreed:.6g}: untrusted, it gets no more tasks")
+
+    def settle_audits(self, now: float, wait_s: float) -> list[ReportOutcome]:
+        """Held results that no other worker could audit for ``wait_s`` count as they are (a farm
+        whose other workers left); their outcomes."""
+        out = []
+        for audit in [a for a in self._audits.values() if not a.leased and now - a.since > wait_s]:
+            if self._auditors({v[0] for v in audit.votes}):
+                continue
+            del self._audits[audit.individual]
+            self.counters["unaudited"] += 1
+            worker, fitness, components = audit.votes[0]
+            self.event(now, f"individual {audit.individual}: no other worker to audit its result for {wait_s:.0f} s; "
+                            f"it counts as {worker} reported it")
+            out.append(self._apply(audit.individual, worker, fitness, components, now))
+        return out
 
     def _attempt_failed(self, lease: Lease, reason: str, now: float) -> ReportOutcome:
         failed = self._count_attempt(lease.individual, lease.worker, reason, now)
@@ -544,9 +693,12 @@ class Scheduler:
         del self._held[lease.worker][lease.task_id]
         self._revoked.add(lease.task_id)
         info = self.workers.get(lease.worker)
-        if info is not None:
+        if info is not None and info.state != "untrusted":
             info.state, info.task_id = "lost", None
         self.counters["lost_leases"] += 1
+        if lease.audit:
+            self._unaudited(lease, "lost")
+            return
         self.event(now, f"worker {lease.worker} lost ({why}); individual {lease.individual} requeued",
                    kind=None if lease.ponged else "unconfirmed lease lost")
         # A loss is an attempt when the worker answered a ping on the lease (or its session closed
@@ -636,6 +788,7 @@ class Scheduler:
             "events": [[n, round(t, 3), text] for n, t, text in self.recent_events if n > events_after],
             "event_count": self.event_count,
             "counters": dict(self.counters),
+            "audit": {"on": self.audit, "held": len(self._audits), "untrusted": sorted(self.untrusted)[:100]},
         }
         archive = getattr(s, "archive_view", None)  # a strategy with an archive of elites (map-elites)
         if archive is not None:

@@ -42,6 +42,7 @@ from .run_store import RunStore
 from .scheduler import BURST_WINDOW_S, Bursts, Scheduler
 from .service_log import log
 
+AUDIT_WAIT_S = 60.0  # a held result that no other worker can audit this long counts as reported
 STALL_S = 2.0  # a longer gap between two of the loop's steps: the server did not run (SIGSTOP, swap, no CPU)
 
 
@@ -261,6 +262,8 @@ class FarmService(Endpoints, Control, Durable, Liveness, Feed):
             self._ping_all(now)
             if self.scheduler.expire(now):
                 self._serve_waiting(now)
+            for outcome in self.scheduler.settle_audits(now, AUDIT_WAIT_S):
+                self._record(outcome, now)
             self.scheduler.summarise(now)
             for kind, held in self._invalid_said.overdue(now):
                 what = kind if kind.startswith("refused") else f"invalid {kind} message"

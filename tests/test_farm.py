@@ -589,6 +589,48 @@ def test_a_busy_fleet_picks_up_a_farm_that_starts_later_and_drops_one_that_vanis
     assert "Traceback" not in fleet.text()
 
 
+def test_a_rogue_that_reports_inflated_fitness_never_becomes_the_best_and_is_untrusted(procs, tmp_path):
+    """A registered client that takes tasks and reports a fitness it never computed (far above
+    what any network here scores) was the run's best at once. With the audit, a result that would
+    be the best counts only when another worker's evaluation agrees: the rogue's never does, it is
+    outvoted by two real workers and gets no more tasks."""
+    port = free_port()
+    exp = experiment_file(tmp_path, "audited", """
+        preset = "darwin-e16"
+        [farm]
+        audit = "on"
+    """)
+    srv = server(procs, tmp_path, exp, "audited", port, "--max-evaluations", "200")
+    workers(procs, tmp_path, port, 2)
+    probe = Probe(port)
+    bests = []
+    try:
+        probe.wait_status("audited", lambda s: len(s["workers"]) == 2, what="both workers")
+        probe.register("audited", "rogue")
+        reported = 0
+        for _ in range(40):
+            (got,) = [wire.decode(r) for r in probe.raw_get(
+                "evofarm/audited/task", wire.encode("get_task", worker="rogue", host="r", wait_s=1.0, count=1))]
+            for task in got.get("tasks", ()):
+                probe.raw_get("evofarm/audited/result", wire.encode("report", worker="rogue", host="r", next=0, results=[
+                    {"task_id": task["task_id"], "lease": task["lease"], "outcome": "result", "fitness": 1000.0 + reported,
+                     "eval_s": 0.1}]))
+                reported += 1
+            status = probe.status("audited")
+            bests.append((status["best"] or {}).get("fitness"))
+            if "rogue" in status["audit"]["untrusted"]:
+                break
+        assert reported >= 1 and "rogue" in status["audit"]["untrusted"], status["counters"]
+        assert srv.wait(120) == 0
+    finally:
+        probe.close()
+    assert all(b is None or b < 1000.0 for b in bests), bests
+    events = (tmp_path / "audited" / "events.log").read_text()
+    assert "worker rogue reported 1000" in events and "untrusted, it gets no more tasks" in events
+    best = json.loads((tmp_path / "audited" / "best.json").read_text())
+    assert best["fitness"] < 1000.0
+
+
 def test_sigterm_hands_the_task_back(procs, tmp_path):
     port = free_port()
     exp = experiment_file(tmp_path, "slow", SLOW.format(timeout=20))

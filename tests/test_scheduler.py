@@ -391,3 +391,49 @@ def test_a_sitter_that_answers_every_ping_and_never_reports_loses_its_tasks_and_
     pong(s, "a", again, 1, 45.0)
     s.expire(51.5)
     assert s.workers["a"].overruns == 2 and s.workers["a"].throttled_until == 51.5 + 60.0
+
+
+def test_an_audit_outvotes_a_worker_that_inflates_its_fitness_and_it_gets_no_more_tasks():
+    s = make()
+    s.audit = True
+    ta, tb, tc = (s.request(w, "h", 0.0) for w in "abc")
+    # An honest first result becomes the best only once another worker's evaluation agrees; what
+    # came meanwhile and is below it then counts as it is.
+    assert s.report(result(ta, "a", fitness=2.0), 1.0).status == "held"
+    assert s.best_fitness is None and s.status(1.0, "f", "e")["audit"] == {"on": True, "held": 1, "untrusted": []}
+    assert s.report(result(tb, "b", fitness=0.5), 1.0).status == "held"
+    audit = s.request("c", "h", 2.0)
+    assert audit.individual == ta.individual and np.array_equal(audit.genome.values, ta.genome.values)
+    assert s.report(result(audit, "c", fitness=2.0), 3.0).status == "audited"
+    assert s.best_fitness == 2.0 and s.counters["audits_agreed"] == 1 and s.counters["audits_released"] == 1
+    assert s.report(result(tc, "c", fitness=1.0), 3.0).status == "applied"  # below the best: no audit
+    # A worker that reports ten times the truth: held, disagreed with, decided by a third.
+    rogue = s.request("a", "h", 5.0)
+    assert s.report(result(rogue, "a", fitness=30.0), 5.0).status == "held"
+    first = s.request("b", "h", 6.0)
+    assert first.individual == rogue.individual
+    assert s.report(result(first, "b", fitness=3.0), 6.0).status == "audited"
+    assert s.best_fitness == 2.0 and s.counters["audit_disagreements"] == 1
+    assert s._audit_for("b") is None  # b has voted: not b again
+    second = s.request("c", "h", 7.0)
+    assert second.individual == rogue.individual
+    assert s.report(result(second, "c", fitness=3.0), 7.0).status == "audited"
+    assert s.best_fitness == 3.0, "the value two workers agree on"
+    assert s.untrusted == {"a"} and s.workers["a"].state == "untrusted"
+    assert s.request("a", "h", 8.0) == "none" and s.status(8.0, "f", "e")["audit"]["untrusted"] == ["a"]
+    assert any("worker a reported 30 for individual" in text for _, text in s.events)
+
+
+def test_with_no_other_worker_a_result_is_not_held_and_a_held_one_counts_after_the_wait():
+    s = make()
+    s.audit = True
+    t = s.request("a", "h", 0.0)
+    assert s.report(result(t, "a", fitness=2.0), 1.0).status == "applied"  # nobody else to audit it
+    u = s.request("b", "h", 1.0)
+    v = s.request("a", "h", 1.0)
+    assert s.report(result(v, "a", fitness=5.0), 1.5).status == "held"
+    s.worker_gone("b", 2.0)  # its auditor leaves
+    assert s.settle_audits(30.0, wait_s=60.0) == []
+    (outcome,) = s.settle_audits(70.0, wait_s=60.0)
+    assert outcome.status == "applied" and s.best_fitness == 5.0 and s.counters["unaudited"] == 1
+    assert u.individual != v.individual

@@ -77,6 +77,9 @@ class Summary(Static):
             text.append("dispatch PAUSED (p resumes)\n", style="bold yellow")
         if s.get("drained"):
             text.append(f"drained: {', '.join(s['drained'])}\n", style="yellow")
+        untrusted = (s.get("audit") or {}).get("untrusted")
+        if untrusted:  # an audit outvoted them: their results are not believed, they get no tasks
+            text.append(f"UNTRUSTED (outvoted by an audit): {', '.join(untrusted)}\n", style="bold magenta")
         best = s.get("best") or {}
         workers = s["workers"]
         live = sum(1 for w in workers if w["state"] in ("idle", "evaluating"))

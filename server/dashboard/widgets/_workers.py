@@ -12,7 +12,7 @@ from textual.widgets import DataTable
 COLUMNS = ("machine", "worker", "state", "task", "frame", "pong s", "evals", "mean s")
 # Fixed widths: re-measuring auto-width columns as values change costs O(rows) per cell update.
 WIDTHS = (16, 24, 10, 7, 5, 6, 5, 6)  # fits the right-hand panel of a 160-column terminal
-STATE_STYLE = {"evaluating": "green", "idle": "yellow", "lost": "bold red", "gone": "dim"}
+STATE_STYLE = {"evaluating": "green", "idle": "yellow", "lost": "bold red", "gone": "dim", "untrusted": "bold magenta"}
 
 
 def worker_row(w: dict[str, Any], drained: set[str]) -> tuple:
