@@ -589,6 +589,48 @@ def test_a_busy_fleet_picks_up_a_farm_that_starts_later_and_drops_one_that_vanis
     assert "Traceback" not in fleet.text()
 
 
+def test_a_fleet_serves_on_within_seconds_of_a_farms_death_and_past_a_farm_that_never_answers(procs, tmp_path):
+    """A fleet serving farms A and B gave B nothing for 90 s after A's server died (each worker
+    re-sent A's unacknowledged reports for up to 600 s and served nothing else), and a fake farm
+    whose task queryable never answers cut a fleet to 9 %. Now a dead farm's reports are sent
+    again in the background, and a farm that leaves a task query unanswered is skipped for a
+    while (doubling)."""
+    port = free_port()
+    router = Proc(["router", "--listen", endpoint(port)], tmp_path, "router")
+    procs.append(router)
+    router.wait_for("router listening")
+    a = server(procs, tmp_path, "darwin-e16", "dies", port, "--max-evaluations", "100000", connect=True, name="dies")
+    server(procs, tmp_path, "darwin-e16", "lives", port, "--max-evaluations", "100000", connect=True, name="lives")
+    fleet = workers(procs, tmp_path, port, 1)
+    probe = Probe(port)
+    hung = []  # the fake farm's queries, never answered (a query dropped would end at once)
+    try:
+        for farm in ("dies", "lives"):
+            probe.wait_status(farm, lambda s: s["evaluations"] >= 20, timeout=60, what="both farms served")
+        probe.wait_status("dies", lambda s: any(w["state"] == "evaluating" for w in s["workers"]), what="its turn")
+        a.kill()  # -9, in the middle of its turn: the worker's next report to it goes unanswered
+        served = probe.status("lives")["evaluations"]
+        probe.wait_status("lives", lambda s: s["evaluations"] >= served + 20, timeout=10, what="the live farm served on")
+
+        def rate(seconds: float) -> float:
+            n0, t0 = probe.status("lives")["evaluations"], time.monotonic()
+            time.sleep(seconds)
+            return (probe.status("lives")["evaluations"] - n0) / (time.monotonic() - t0)
+
+        alone = rate(6.0)
+        token = probe.session.liveliness().declare_token("evofarm/fake/server")
+        task = probe.session.declare_queryable("evofarm/fake/task", hung.append)
+        time.sleep(6.0)  # it is asked, and then less and less often
+        with_fake = rate(10.0)
+        assert with_fake >= 0.7 * alone, (alone, with_fake)
+        task.undeclare()
+        token.undeclare()
+    finally:
+        hung.clear()
+        probe.close()
+    assert "answered no task query" in fleet.text() and "Traceback" not in fleet.text()
+
+
 def test_a_rogue_that_reports_inflated_fitness_never_becomes_the_best_and_is_untrusted(procs, tmp_path):
     """A registered client that takes tasks and reports a fitness it never computed (far above
     what any network here scores) was the run's best at once. With the audit, a result that would

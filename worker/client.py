@@ -32,7 +32,10 @@ from .evaluation import Evaluator
 log = logging.getLogger("evofarm.worker")
 
 GET_TIMEOUT_S = 10.0  # above the server's longest long poll
-REPORT_GIVE_UP_S = 600.0
+REPORT_GIVE_UP_S = 600.0  # a report no server has acknowledged this long after it was first sent is given up
+SETTLE_S = 3.0  # at the end of a turn a worker waits this long for a farm's acknowledgements; it re-sends the rest in the background
+TASK_ANSWER_S = 1.5  # a farm that answers no task query within its long poll and this is skipped for a while
+AWAY_FIRST_S, AWAY_MAX_S = 4.0, 60.0  # how long: doubling from the first to the most
 FARM_GONE_S = 15.0  # with --once, a farm gone from the router this long counts as over (or never seen: given up)
 FARM_MISSING_S = 3.0  # no farm to serve this long after the start is said, once
 FARM_TURN_S = 2.0  # serving several farms, a worker takes tasks from one for this long, then the next
@@ -82,6 +85,7 @@ class Worker:
         self._eval_s: float | None = None  # recent evaluation time (a moving average)
         self._cap = MAX_RESULTS + prefetch  # tasks the server lets this worker hold (it says so with each batch)
         self._turn = 0
+        self._away: dict[str, tuple[float, float]] = {}  # farm -> (skipped until, for how long) after a query went unanswered
         self._proofs: dict[str, str] = {}  # ping token -> pong proof, of the leases held lately
         # With --farm, only that farm's keys (an access-control list may allow no others).
         self._pinger = session.declare_queryable(keys.ping(farm or "*", worker_id), self._on_ping)
@@ -158,10 +162,20 @@ class Worker:
     def _all_done(self) -> bool:
         """Every farm seen has said it is done, or has been gone from the router for a while."""
         now = time.monotonic()
+        owed = {q.farm for q in self.unacked}  # a farm whose server is away still gets its results
         return bool(self.seen_farms) and all(
-            f in self.done_farms or f in self.refused_farms or now - self.farm_last_seen.get(f, now) > FARM_GONE_S
+            f in self.done_farms or f in self.refused_farms
+            or (now - self.farm_last_seen.get(f, now) > FARM_GONE_S and f not in owed)
             for f in self.seen_farms
         )
+
+    def _servable(self, farms: list[str]) -> list[str]:
+        """Of ``farms``, those to ask for tasks now: not one that left a task query unanswered
+        lately (`_away`), nor one that owes acknowledgements for longer than SETTLE_S (its server is
+        away; its reports are sent again meanwhile, and it is served again once it answers)."""
+        now = time.monotonic()
+        owing = {q.farm for q in self.unacked if now - q.first_sent > SETTLE_S}
+        return [f for f in farms if f not in owing and self._away.get(f, (0.0, 0.0))[0] <= now]
 
     # ---- the loop --------------------------------------------------------------------------
 
@@ -172,7 +186,7 @@ class Worker:
         idle_since = started = time.monotonic()
         said_missing = False
         while not self.stopping:
-            farms = self.farms()
+            present = self.farms()
             if not self.seen_farms and time.monotonic() - started > FARM_MISSING_S:
                 what = f"farm {self.only_farm} is not" if self.only_farm else "no farm is"
                 if self.once and self.only_farm and time.monotonic() - started > FARM_GONE_S:
@@ -182,7 +196,10 @@ class Worker:
                     log.warning("worker %s: %s on the router yet: waiting for it%s", self.id, what,
                                 f" (with --once, {FARM_GONE_S:.0f} s)" if self.once and self.only_farm else "")
                     said_missing = True
+            self._retry_reports()
+            farms = self._servable(present)
             if self.once and self._all_done():
+                self._settle(wait_s=STOP_REPORT_S)
                 log.info("worker %s: nothing left to serve (finished: %s; refused for their evaluation version: %s), "
                          "exiting", self.id, ", ".join(sorted(self.done_farms)) or "none",
                          ", ".join(sorted(self.refused_farms)) or "none")
@@ -196,12 +213,12 @@ class Worker:
             for farm in farms[start:] + farms[:start]:
                 if self.stopping:
                     break
-                wait = 5.0 if len(farms) == 1 else 0.25  # several farms: do not sit on one
+                wait = 5.0 if len(present) == 1 else 0.25  # several farms: do not sit on one
                 answer = self._get_task(farm, wait)
                 if answer is None:
                     continue
                 if answer["type"] == "tasks":
-                    self._work(farm, answer, None if len(farms) == 1 else FARM_TURN_S, set(farms))
+                    self._work(farm, answer, None if len(present) == 1 else FARM_TURN_S, set(present))
                     worked = True
                 elif answer["type"] == "done":
                     log.info("worker %s: farm %s is done (%s)", self.id, farm, answer["reason"])
@@ -242,14 +259,27 @@ class Worker:
         self._join(farm)
         payload = wire.encode("get_task", worker=self.id, host=self.host, wait_s=wait, count=self._hold(),
                               evaluation=versions.EVALUATION)
-        answer = self._query(keys.of(farm, "task"), payload, errors=True)
-        if answer is not None and answer["type"] == "error" and versions.is_refusal(answer["error"]):
+        answer = self._query(keys.of(farm, "task"), payload, timeout=wait + TASK_ANSWER_S, errors=True)
+        if answer is None:
+            self._unanswered(farm)
+            return None
+        self._away.pop(farm, None)
+        if answer["type"] == "error" and versions.is_refusal(answer["error"]):
             log.error("worker %s: not serving farm %s: %s", self.id, farm, answer["error"])
             self.refused_farms.add(farm)  # once: its version will not change while it runs
             return None
-        if answer is None or answer["type"] not in ("tasks", "none", "done"):
+        if answer["type"] not in ("tasks", "none", "done"):
             return None
         return answer
+
+    def _unanswered(self, farm: str) -> None:
+        """A farm's task query got no answer: it is not asked again for a while, twice as long
+        each time in a row (a dead server, or one that never answers, holds no fleet)."""
+        until, delay = self._away.get(farm, (0.0, AWAY_FIRST_S / 2))
+        delay = min(AWAY_MAX_S, delay * 2)
+        self._away[farm] = (time.monotonic() + delay, delay)
+        log.info("worker %s: farm %s answered no task query within %.0f s: not asked for %.0f s",
+                 self.id, farm, TASK_ANSWER_S, delay)
 
     def _batch(self) -> int:
         return min(batch_size(self._eval_s, self.batch_s), max(1, self._cap - self.prefetch))
@@ -307,7 +337,7 @@ class Worker:
         if ready:
             self._report(farm, [(t["individual"], {"task_id": t["task_id"], "lease": t["lease"], "outcome": "released"})
                                 for _, t in ready], 0)
-        self._settle(farm)
+        self._settle(farm, wait_s=None if self.stopping else SETTLE_S)
 
     def _evaluate(self, farm: str, experiment: str, task: dict[str, Any]) -> tuple[int, dict[str, Any]]:
         """Evaluates one task: (its individual, its result for the report)."""
@@ -355,7 +385,8 @@ class Worker:
         acknowledgements once the results are on the server's disk) wait in the query's channel
         until `_take` reads them on this thread: a channel costs ~0.4 ms less CPU per report
         than a callback handler, which starts a thread per query (measured, zenoh-python 1.10).
-        A report whose query ends without an acknowledgement is sent again by `_settle`."""
+        A report whose query ends without an acknowledgement is sent again (`_settle`,
+        `_retry_reports`)."""
         payload = wire.encode("report", **pending.report)
         pending.answered = pending.ended = False
         try:
@@ -427,28 +458,52 @@ class Worker:
             with open(self.ack_log, "a") as f:  # short lines in one append: whole lines across processes
                 f.write("".join(lines))
 
-    def _settle(self, farm: str | None = None) -> None:
+    def _settle(self, farm: str | None = None, wait_s: float | None = None) -> None:
         """Waits until every report (of ``farm``, or all) is acknowledged, re-sending those whose
-        query ended without one; gives up after REPORT_GIVE_UP_S (the server is gone for good)."""
-        patience = STOP_REPORT_S if self.stopping else REPORT_GIVE_UP_S
-        deadline, delay = time.monotonic() + patience, 0.1
+        query ended without one, for ``wait_s`` at most (by default STOP_REPORT_S when stopping:
+        then what is left is given up). Otherwise what is left stays, and `_retry_reports` sends
+        it again while the worker serves other farms."""
+        deadline = time.monotonic() + (STOP_REPORT_S if wait_s is None else wait_s)
         while True:
+            self._give_up_old()
             waiting = [q for q in self.unacked if farm is None or q.farm == farm]
             if not waiting:
                 return
             if time.monotonic() > deadline:
-                for q in waiting:
-                    log.warning("worker %s: gave up reporting task(s) %s", self.id,
-                                ", ".join(str(r["task_id"]) for r in q.report["results"]))
-                    self.unacked.remove(q)
+                if self.stopping:
+                    for q in waiting:
+                        self._give_up(q)
                 return
             for q in waiting:
                 self._take(q, until="ended")  # let a query in flight end (ack, or no answer)
                 if not q.acked and q in self.unacked:
-                    time.sleep(delay)  # the server is away: back off before asking again
-                    delay = min(delay * 2, 2.0)
-                    q.report["next"] = 0
-                    self._send(q)
+                    time.sleep(q.delay)  # the server is away: back off before asking again
+                    self._resend(q)
+
+    def _retry_reports(self) -> None:
+        """Without waiting: reads the replies that came, sends again each report whose query
+        ended without an acknowledgement once its backoff is over, gives up the oldest."""
+        self._poll_reports()
+        self._give_up_old()
+        now = time.monotonic()
+        for q in list(self.unacked):
+            if q.ended and not q.acked and now >= q.next_try:
+                self._resend(q)
+
+    def _resend(self, q: "_Pending") -> None:
+        q.delay = min(q.delay * 2, 2.0)
+        q.next_try = time.monotonic() + q.delay
+        q.report["next"] = 0
+        self._send(q)
+
+    def _give_up_old(self) -> None:
+        now = time.monotonic()
+        for q in [q for q in self.unacked if now - q.first_sent > REPORT_GIVE_UP_S]:
+            self._give_up(q)
+
+    def _give_up(self, q: "_Pending") -> None:
+        log.warning("worker %s: gave up reporting task(s) %s", self.id, ", ".join(str(r["task_id"]) for r in q.report["results"]))
+        self.unacked.remove(q)
 
     def _progress(self, frame: int) -> None:
         self.frame = frame
@@ -500,6 +555,9 @@ class _Pending:
         self.replies = None  # the query's channel while it runs
         self.answered = False  # the next tasks, the acknowledgement, or the end of the query has come
         self.ended = True  # no query in flight
+        self.first_sent = time.monotonic()
+        self.delay = 0.1  # before it is sent again (doubling, see Worker._resend)
+        self.next_try = self.first_sent + self.delay
 
 
 def batch_size(eval_s: float | None, batch_s: float = BATCH_S) -> int:
