@@ -50,11 +50,11 @@ SLOW = """
 class Proc:
     """A command in its own process group, its output in files."""
 
-    def __init__(self, args: list[str], tmp_path: Path, name: str):
+    def __init__(self, args: list[str], tmp_path: Path, name: str, netns: str | None = None):
         self.name = name
         self.out_path, self.err_path = tmp_path / f"{name}.out", tmp_path / f"{name}.err"
-        self.proc = subprocess.Popen(
-            [EVOFARM, *args], stdout=open(self.out_path, "w"), stderr=open(self.err_path, "w"),
+        self.proc = subprocess.Popen(  # in a network namespace: `ip netns exec` execs it, same process
+            [*(["ip", "netns", "exec", netns] if netns else []), EVOFARM, *args], stdout=open(self.out_path, "w"), stderr=open(self.err_path, "w"),
             stdin=subprocess.DEVNULL, start_new_session=True, env={**os.environ, "PYTHONUNBUFFERED": "1"},
         )
 
@@ -114,10 +114,10 @@ def children(pid: int) -> list[int]:
 class Probe:
     """A real Zenoh client session on the test's router, for status queries and hostile traffic."""
 
-    def __init__(self, port: int):
+    def __init__(self, port: int, ep: str | None = None):
         conf = zenoh.Config()
         for key, value in (("mode", "client"), ("scouting/multicast/enabled", False),
-                           ("transport/shared_memory/enabled", False), ("connect/endpoints", [endpoint(port)]),
+                           ("transport/shared_memory/enabled", False), ("connect/endpoints", [ep or endpoint(port)]),
                            ("connect/timeout_ms", -1),
                            ("connect/retry", {"period_init_ms": 100, "period_max_ms": 500, "period_increase_factor": 2})):
             conf.insert_json5(key, json.dumps(value))

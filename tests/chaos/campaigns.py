@@ -8,6 +8,7 @@ JSON) what it measured. `test_chaos.py` runs short versions in `make test`; the 
     python -m tests.chaos.campaigns kills --server-kills 10 --worker-kills 20 --router-kills 3
     python -m tests.chaos.campaigns hostile --messages 100000
     python -m tests.chaos.campaigns disk --cycles 3          (as root: it mounts a small tmpfs)
+    python -m tests.chaos.campaigns partitions               (as root: network namespaces and veth links)
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import asyncio
 import json
 import os
 import random
+import shutil
 import signal
 import socket
 import subprocess
@@ -390,6 +392,157 @@ def disk_full(cycles: int, seed: int = 1, procs: int = 2, full_s: float = 3.0, t
     return out
 
 
+# ---- network partitions -------------------------------------------------------------------------
+
+
+class NoNetns(Exception):
+    """Network namespaces cannot be made here (not root, or no iproute2)."""
+
+
+def _ip(*args: str) -> None:
+    subprocess.run(["ip", *args], check=True, capture_output=True, text=True, timeout=30)
+
+
+class Net:
+    """A router in a network namespace of its own, each host in another, each host on a veth link
+    to the router's namespace (10.<b>.<k>.1 the router's side, .2 the host's), and one link from
+    the campaign's own namespace to the router (for its status queries). `close` deletes them."""
+
+    def __init__(self, hosts: list[str]):
+        if os.geteuid() != 0 or shutil.which("ip") is None or shutil.which("tc") is None:
+            raise NoNetns("needs root, ip and tc (iproute2)")
+        tag = f"ef{os.getpid() % 100000}"
+        self.b = 100 + os.getpid() % 100
+        self.ns = {h: f"{tag}-{h}" for h in ["router", *hosts]}
+        self.links: dict[str, tuple[str, str]] = {}  # host -> (its device, the router's address)
+        try:
+            for name in self.ns.values():
+                _ip("netns", "add", name)
+                _ip("-n", name, "link", "set", "lo", "up")
+            for k, host in enumerate([*hosts, "self"], 1):
+                r, h = f"{tag}r{k}", f"{tag}h{k}"
+                _ip("link", "add", r, "type", "veth", "peer", "name", h)
+                _ip("link", "set", r, "netns", self.ns["router"])
+                _ip("-n", self.ns["router"], "addr", "add", f"10.{self.b}.{k}.1/30", "dev", r)
+                _ip("-n", self.ns["router"], "link", "set", r, "up")
+                side = []
+                if host != "self":
+                    _ip("link", "set", h, "netns", self.ns[host])
+                    side = ["-n", self.ns[host]]
+                _ip(*side, "addr", "add", f"10.{self.b}.{k}.2/30", "dev", h)
+                _ip(*side, "link", "set", h, "up")
+                self.links[host] = (h, f"10.{self.b}.{k}.1")
+        except subprocess.CalledProcessError as err:
+            self.close()
+            raise NoNetns((err.stderr or str(err)).strip()) from None
+
+    def endpoint(self, host: str, port: int = 7447) -> str:
+        return f"tcp/{self.links[host][1]}:{port}"
+
+    def link(self, host: str, up: bool) -> None:
+        """The host's link down (a partition) or up (healed)."""
+        _ip("-n", self.ns[host], "link", "set", self.links[host][0], "up" if up else "down")
+
+    def shape(self, host: str, rate: str) -> None:
+        """The host's link held to ``rate`` (tc's token bucket filter)."""
+        subprocess.run(["ip", "netns", "exec", self.ns[host], "tc", "qdisc", "add", "dev", self.links[host][0], "root",
+                        "tbf", "rate", rate, "burst", "32kbit", "latency", "400ms"], check=True, capture_output=True)
+
+    def close(self) -> None:
+        for name in self.ns.values():
+            subprocess.run(["ip", "netns", "del", name], capture_output=True)
+        if "self" in self.links:
+            subprocess.run(["ip", "link", "del", self.links["self"][0]], capture_output=True)
+
+
+def partitions(partition_s: float = 30.0, pong_timeout_s: float = 10.0, slow_s: float = 10.0, seed: int = 1,
+               tmp: Path | None = None, say=print) -> dict[str, Any]:
+    """A router, a server and two worker hosts, each in its own network namespace: a worker host
+    cut off for ``partition_s`` and back, then the server, then one worker host on a 1 Mbit/s
+    link. Measures how soon the farm's rate comes back after each heal and whether the cut-off
+    worker's tasks were done elsewhere meanwhile; then every acknowledged result must be in the
+    journal, once.
+
+    Raises:
+        NoNetns: the campaign needs root to make its namespaces.
+    """
+    tmp = Path(tmp or tempfile.mkdtemp(prefix="chaos-net-"))
+    tmp.mkdir(parents=True, exist_ok=True)
+    net = Net(["server", "w1", "w2"])
+    run_dir = tmp / "run"
+    exp = experiment_file(tmp, "net", SLOW.format(timeout=pong_timeout_s))
+    procs: list[Proc] = []
+    out: dict[str, Any] = {"partition_s": partition_s, "pong_timeout_s": pong_timeout_s, "seed": seed, "dir": str(tmp)}
+    probe = None
+    try:
+        procs.append(Proc(["router", "--listen", "tcp/0.0.0.0:7447"], tmp, "router", netns=net.ns["router"]))
+        server = Proc(["server", str(exp), "--farm", FARM, "--run-dir", str(run_dir), "--seed", str(seed),
+                       "--connect", net.endpoint("server")], tmp, "server", netns=net.ns["server"])
+        procs.append(server)
+        server.wait_for("run directory", 60)
+        for w in ("w1", "w2"):
+            procs.append(Proc(["worker", "--connect", net.endpoint(w), "--farm", FARM, "--procs", "1",
+                               "--ack-log", str(tmp / f"acks-{w}.log")], tmp, w, netns=net.ns[w]))
+        probe = Probe(0, ep=net.endpoint("self"))
+        probe.wait_status(FARM, lambda s: s["evaluations"] >= 10 and len(s["workers"]) == 2, timeout=90,
+                          what="both worker hosts at work")
+
+        def evaluations() -> int | None:
+            st = probe.status(FARM, timeout=2.0)
+            return None if st is None else st["evaluations"]
+
+        def rate(seconds: float) -> float:
+            n0, t0 = evaluations(), time.monotonic()
+            time.sleep(seconds)
+            n1 = evaluations()
+            return 0.0 if n0 is None or n1 is None else (n1 - n0) / (time.monotonic() - t0)
+
+        def recovered(base: float, limit_s: float = 60.0) -> float | None:
+            """Seconds from now until a 2 s window runs at 0.6 of ``base`` or more."""
+            t0 = time.monotonic()
+            while time.monotonic() - t0 < limit_s:
+                if rate(2.0) >= 0.6 * base:
+                    return round(time.monotonic() - t0, 1)
+            return None
+
+        base = out["base_rate"] = round(rate(5.0), 2)
+        say(f"base rate {base} evaluations/s")
+        for host in ("w1", "server"):
+            before = probe.status(FARM)
+            net.link(host, up=False)
+            t0 = time.monotonic()
+            say(f"{host} cut off for {partition_s:.0f} s")
+            time.sleep(partition_s)
+            during = probe.status(FARM) if host != "server" else None
+            net.link(host, up=True)
+            out[f"{host}_recovered_s"] = recovered(base)
+            after = probe.status(FARM)
+            out[f"{host}_lost_leases"] = after["counters"].get("lost_leases", 0) - before["counters"].get("lost_leases", 0)
+            if during is not None:  # the other host went on, and did the cut-off one's tasks
+                out["evaluations_while_w1_cut"] = during["evaluations"] - before["evaluations"]
+            say(f"{host} back after {time.monotonic() - t0:.0f} s: rate back in {out[f'{host}_recovered_s']} s")
+        net.shape("w2", "1mbit")
+        out["rate_w2_at_1mbit"] = round(rate(slow_s), 2)
+        say(f"w2 at 1 Mbit/s: {out['rate_w2_at_1mbit']} evaluations/s")
+        for p in procs[2:]:
+            p.signal(signal.SIGTERM)
+        for p in procs[2:]:
+            p.wait(60)
+        server.signal(signal.SIGINT)
+        out["server_exit"] = server.wait(60)
+    finally:
+        if probe is not None:
+            probe.close()
+        for p in procs:
+            p.kill()
+        net.close()
+    acks = tmp / "acks.log"
+    acks.write_text("".join((tmp / f"acks-{w}.log").read_text() for w in ("w1", "w2") if (tmp / f"acks-{w}.log").exists()))
+    out.update(acknowledged_kept(run_dir, acks))
+    out["tracebacks"] = sum(p.text().count("Traceback") for p in procs)
+    return out
+
+
 def _lines(path: Path) -> int:
     return len(path.read_text().splitlines()) if path.exists() else 0
 
@@ -414,6 +567,9 @@ def main() -> None:
     p = sub.add_parser("disk", help="the run directory's disk filled and freed")
     p.add_argument("--cycles", type=int, default=3)
     p.add_argument("--procs", type=int, default=2)
+    p = sub.add_parser("partitions", help="hosts in network namespaces cut off and slowed")
+    p.add_argument("--partition-s", type=float, default=30.0)
+    p.add_argument("--pong-timeout-s", type=float, default=10.0)
     for p in sub.choices.values():
         p.add_argument("--seed", type=int, default=1)
         p.add_argument("--dir", type=Path, default=None, help="where the campaign's processes keep their files")
@@ -424,6 +580,11 @@ def main() -> None:
     elif args.campaign == "hostile":
         out = hostile(args.messages, args.seed, args.procs, args.window_s, args.rate, args.nice, tmp=args.dir,
                       say=say)
+    elif args.campaign == "partitions":
+        try:
+            out = partitions(args.partition_s, args.pong_timeout_s, seed=args.seed, tmp=args.dir, say=say)
+        except NoNetns as err:
+            raise SystemExit(f"the partitions campaign makes network namespaces (run it as root): {err}")
     else:
         try:
             out = disk_full(args.cycles, args.seed, args.procs, tmp=args.dir, say=say)

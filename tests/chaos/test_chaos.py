@@ -54,3 +54,21 @@ def test_a_full_disk_stops_the_farm_until_space_returns_and_loses_nothing(tmp_pa
     assert out["said_full"] == 2 and out["said_again"] == 1 and out["server_tracebacks"] == 0, out
     assert out["acknowledged"] > 20 and out["lost"] == 0 and out["duplicated"] == 0, out
     assert out["resume_exit"] == 0, "the run resumes once the disk has room"
+
+
+def test_hosts_cut_off_by_the_network_lose_nothing_and_the_farm_is_back_within_seconds(tmp_path):
+    """A router, a server and two worker hosts in network namespaces of their own on veth links:
+    a worker host cut off (its link down) longer than the pong timeout, then the server, then a
+    worker host held to 1 Mbit/s. The cut-off worker's tasks are done by the other meanwhile,
+    the rate is back within 10 s of each heal, and no acknowledged result is lost."""
+    try:
+        out = campaigns.partitions(partition_s=12.0, pong_timeout_s=5.0, slow_s=6.0, seed=2, tmp=tmp_path,
+                                   say=lambda _: None)
+    except campaigns.NoNetns as err:
+        pytest.skip(f"cannot make network namespaces here: {err}")
+    assert out["w1_lost_leases"] >= 1 and out["evaluations_while_w1_cut"] > 0, out
+    assert out["w1_recovered_s"] is not None and out["w1_recovered_s"] <= 10, out
+    assert out["server_recovered_s"] is not None and out["server_recovered_s"] <= 10, out
+    assert out["rate_w2_at_1mbit"] >= 0.5 * out["base_rate"], out
+    assert out["acknowledged"] > 20 and out["lost"] == 0 and out["duplicated"] == 0, out
+    assert out["server_exit"] == 130 and out["tracebacks"] == 0, out
