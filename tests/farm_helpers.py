@@ -210,3 +210,32 @@ def killed_and_resumed(tmp_path: Path, experiment: Path, generations: int, kill_
     assert f"{generations} {unit} reached" in done.stdout and "resumed at" in (killed / "events.log").read_text()
     assert results(killed) == total
     return population(killed), population(tmp_path / "unbroken")
+
+
+class Sitter:
+    """A slowloris: registers, takes tasks, answers every ping with its leases' proofs (so it is
+    never lost) and never reports."""
+
+    def __init__(self, probe: Probe, farm: str, name: str):
+        from evofarm.common import keys
+
+        self.probe, self.farm, self.name, self.proofs, self.taken = probe, farm, name, {}, 0
+        self.pinger = probe.session.declare_queryable(keys.ping(farm, name), self._on_ping)
+        probe.tokens.append(probe.session.liveliness().declare_token(f"evofarm/{farm}/alive/{name}"))
+
+    def _on_ping(self, query) -> None:
+        try:
+            proof = self.proofs.get(wire.decode(query.payload.to_bytes(), "ping")["token"])
+            if proof is not None:
+                query.reply(query.key_expr, wire.encode("pong", worker=self.name, host="sitter", frame=1,
+                                                        farm=self.farm, proof=proof))
+        finally:
+            query.drop()
+
+    def take(self) -> None:
+        for raw in self.probe.raw_get(f"evofarm/{self.farm}/task",
+                                      wire.encode("get_task", worker=self.name, host="sitter", wait_s=0.0, count=8)):
+            got = wire.decode(raw)
+            for task in got.get("tasks", ()):
+                self.proofs[wire.ping_token(task["lease"])] = wire.pong_proof(task["lease"])
+                self.taken += 1

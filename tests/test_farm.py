@@ -18,7 +18,7 @@ import pytest
 from evofarm.common import versions, wire
 from evofarm.server import journal
 
-from .farm_helpers import EVOFARM, SLOW, Probe, Proc, children, endpoint, experiment_file, free_port, server, workers
+from .farm_helpers import EVOFARM, SLOW, Probe, Proc, Sitter, children, endpoint, experiment_file, free_port, server, workers
 
 pytestmark = pytest.mark.farm
 
@@ -1061,35 +1061,6 @@ def test_a_client_that_takes_tasks_and_drops_its_token_under_fresh_names_fails_n
     finally:
         probe.close()
     assert "marked failed" not in (tmp_path / "churn" / "events.log").read_text()
-
-
-class Sitter:
-    """A slowloris: registers, takes tasks, answers every ping with its leases' proofs (so it is
-    never lost) and never reports."""
-
-    def __init__(self, probe: "Probe", farm: str, name: str):
-        from evofarm.common import keys
-
-        self.probe, self.farm, self.name, self.proofs, self.taken = probe, farm, name, {}, 0
-        self.pinger = probe.session.declare_queryable(keys.ping(farm, name), self._on_ping)
-        probe.tokens.append(probe.session.liveliness().declare_token(f"evofarm/{farm}/alive/{name}"))
-
-    def _on_ping(self, query) -> None:
-        try:
-            proof = self.proofs.get(wire.decode(query.payload.to_bytes(), "ping")["token"])
-            if proof is not None:
-                query.reply(query.key_expr, wire.encode("pong", worker=self.name, host="sitter", frame=1,
-                                                        farm=self.farm, proof=proof))
-        finally:
-            query.drop()
-
-    def take(self) -> None:
-        for raw in self.probe.raw_get(f"evofarm/{self.farm}/task",
-                                      wire.encode("get_task", worker=self.name, host="sitter", wait_s=0.0, count=8)):
-            got = wire.decode(raw)
-            for task in got.get("tasks", ()):
-                self.proofs[wire.ping_token(task["lease"])] = wire.pong_proof(task["lease"])
-                self.taken += 1
 
 
 def test_sitters_that_answer_every_ping_and_never_report_lose_their_tasks_and_are_throttled(procs, tmp_path):

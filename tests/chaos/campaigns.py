@@ -33,7 +33,7 @@ import msgpack
 from evofarm.common import wire
 from evofarm.server import journal as journal_mod
 
-from ..farm_helpers import EVOFARM, SLOW, Probe, Proc, children, endpoint, experiment_file, free_port
+from ..farm_helpers import EVOFARM, SLOW, Probe, Proc, Sitter, children, endpoint, experiment_file, free_port
 
 FARM = "chaos"
 
@@ -392,6 +392,56 @@ def disk_full(cycles: int, seed: int = 1, procs: int = 2, full_s: float = 3.0, t
     return out
 
 
+# ---- slowloris ---------------------------------------------------------------------------------------
+
+
+def slowloris(sitters: int, window_s: float = 120.0, seed: int = 1, procs: int = 2, tmp: Path | None = None,
+              say=print) -> dict[str, Any]:
+    """A farm of all-640-frame evaluations and ``procs`` worker processes, then ``sitters``
+    registered clients that take tasks, answer every ping with their leases' proofs and never
+    report: the evaluation rate over ``window_s`` with them against the same window before."""
+    tmp = Path(tmp or tempfile.mkdtemp(prefix="chaos-sit-"))
+    tmp.mkdir(parents=True, exist_ok=True)
+    port = free_port()
+    exp = experiment_file(tmp, "sit", SLOW.format(timeout=20))
+    server = Proc(["server", str(exp), "--farm", FARM, "--run-dir", str(tmp / "run"), "--seed", str(seed),
+                   "--listen", endpoint(port)], tmp, "server")
+    fleet = Proc(["worker", "--connect", endpoint(port), "--farm", FARM, "--procs", str(procs)], tmp, "fleet")
+    probe = None
+    try:
+        server.wait_for("run directory", 60)
+        probe = Probe(port)
+        probe.wait_status(FARM, lambda s: s["evaluations"] >= 10, timeout=90, what="the fleet at work")
+
+        def evaluations() -> int:
+            return probe.status(FARM)["evaluations"]
+
+        n0, t0 = evaluations(), time.monotonic()
+        time.sleep(window_s)
+        before = (evaluations() - n0) / (time.monotonic() - t0)
+        say(f"{before:.2f} evaluations/s before the sitters")
+        crowd = [Sitter(probe, FARM, f"sitter-{k}") for k in range(sitters)]
+        time.sleep(0.5)
+        n0, t0 = evaluations(), time.monotonic()
+        while time.monotonic() - t0 < window_s:
+            for s in crowd:
+                s.take()
+            time.sleep(0.5)
+        during = (evaluations() - n0) / (time.monotonic() - t0)
+        status = probe.status(FARM)
+        say(f"{during:.2f} evaluations/s with {sitters} sitters")
+    finally:
+        if probe is not None:
+            probe.close()
+        for p in (fleet, server):
+            p.kill()
+    c = status["counters"]
+    return {"sitters": sitters, "window_s": window_s, "rate_before": round(before, 3), "rate_with_sitters": round(during, 3),
+            "rate_kept": round(during / before, 3), "taken_by_sitters": sum(s.taken for s in crowd),
+            "overrun_leases": c.get("overrun_leases", 0), "marked_failed": c.get("marked_failed", 0),
+            "seed": seed, "dir": str(tmp)}
+
+
 # ---- network partitions -------------------------------------------------------------------------
 
 
@@ -567,6 +617,10 @@ def main() -> None:
     p = sub.add_parser("disk", help="the run directory's disk filled and freed")
     p.add_argument("--cycles", type=int, default=3)
     p.add_argument("--procs", type=int, default=2)
+    p = sub.add_parser("slowloris", help="registered clients that answer every ping and never report")
+    p.add_argument("--sitters", type=int, default=10)
+    p.add_argument("--window-s", type=float, default=120.0)
+    p.add_argument("--procs", type=int, default=2)
     p = sub.add_parser("partitions", help="hosts in network namespaces cut off and slowed")
     p.add_argument("--partition-s", type=float, default=30.0)
     p.add_argument("--pong-timeout-s", type=float, default=10.0)
@@ -580,6 +634,8 @@ def main() -> None:
     elif args.campaign == "hostile":
         out = hostile(args.messages, args.seed, args.procs, args.window_s, args.rate, args.nice, tmp=args.dir,
                       say=say)
+    elif args.campaign == "slowloris":
+        out = slowloris(args.sitters, args.window_s, args.seed, args.procs, tmp=args.dir, say=say)
     elif args.campaign == "partitions":
         try:
             out = partitions(args.partition_s, args.pong_timeout_s, seed=args.seed, tmp=args.dir, say=say)
