@@ -42,6 +42,7 @@ PENALTY_M = 0.74  # "twice the robot's initial height" in the seed; kept as the 
 KNEE_PIECES = 6
 KNEE_MIN_DEG = 0.25
 F5_SAMPLE_S = 0.5
+MAX_SPEED_M_S = 10.0  # no robot here moves its torso this fast on average: the bounds of the fitnesses assume it
 
 TIME_LIMIT = "time limit"
 FELL = "fell below h_min"
@@ -135,8 +136,15 @@ class Fitness(Protocol):
     objectives: tuple[str, ...]  # the components a multi-objective strategy reads ("fitness" first)
     # Optional: reads_contacts = True asks the evaluation to record the feet's contacts on a robot
     # without touch sensors (a query a frame); `Record.touch` then holds them.
+    # Optional: bounds(frames, frame_s) -> (lowest, highest) fitness an evaluation of that many
+    # frames can make (the torso at most MAX_SPEED_M_S); the server refuses a result outside them.
 
     def __call__(self, record: Record) -> Result: ...
+
+
+def _reach(frames: int, frame_s: float) -> float:
+    """The farthest the torso can get from the start in an evaluation (m)."""
+    return MAX_SPEED_M_S * frames * frame_s
 
 
 class SeedFitness:
@@ -151,6 +159,13 @@ class SeedFitness:
         """This fitness with an experiment's [fitness] settings."""
         delta = exp.fitness.delta
         return self if delta == self.delta else SeedFitness(self.version, delta)
+
+    def bounds(self, frames: int, frame_s: float) -> tuple[float, float]:
+        """alpha <= N (300 + 1.5) / (300 * 640), beta <= 1, delta and Delta within the reach, tau = ln N."""
+        w1, w2, w3, w4, w5 = WEIGHTS[self.version]
+        reach = _reach(frames, frame_s)
+        return (-w3 * PENALTY_M,
+                w1 * frames * 301.5 / (300 * 640) + w2 + (w3 + w4) * reach + w5 * math.log(max(frames, 1)))
 
     def __call__(self, record: Record) -> FitnessResult:
         return score(self.version, record.positions, np.degrees(record.angles[:, record.knees]),
@@ -221,6 +236,10 @@ class DistanceFitness:
 
     objectives = ("fitness",)
 
+    def bounds(self, frames: int, frame_s: float) -> tuple[float, float]:
+        reach = _reach(frames, frame_s)
+        return -reach, reach
+
     def __call__(self, record: Record) -> DistanceResult:
         xy = np.asarray(record.positions)[:, :2]
         return DistanceResult(float(xy[-1, 0] - xy[0, 0]), float(xy[-1, 1] - xy[0, 1]), len(xy) - 1, record.reason)
@@ -267,6 +286,11 @@ class UprightFitness:
 
     def __init__(self, distance_w: float, step_w: float):
         self.distance_w, self.step_w = distance_w, step_w
+
+    def bounds(self, frames: int, frame_s: float) -> tuple[float, float]:
+        """Up the whole time, as far as the reach, a step every 0.1 s (a foot is lifted that long at least)."""
+        t = frames * frame_s
+        return -self.distance_w * PENALTY_M, t + self.distance_w * _reach(frames, frame_s) + self.step_w * t / 0.1
 
     def __call__(self, record: Record) -> UprightResult:
         from .gait import steps
@@ -341,6 +365,10 @@ class ImitationFitness:
         targets = teacher_targets(pose, servos, exp.simulation.frames, exp.simulation.frame_s, robot.name)
         angles = servo_follow(targets, [pose[n] for n in servos], exp.simulation)
         return ImitationFitness(self.distance_w, math.degrees(self.sigma), angles, self.per_servo)
+
+    def bounds(self, frames: int, frame_s: float) -> tuple[float, float]:
+        """A perfect match the whole time, as far as the reach."""
+        return -self.distance_w * PENALTY_M, frames * frame_s + self.distance_w * _reach(frames, frame_s)
 
     def __call__(self, record: Record) -> ImitationResult:
         if self.reference is None:

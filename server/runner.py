@@ -13,6 +13,7 @@ import numpy as np
 from evofarm.common import plugins, versions
 from evofarm.common.errors import ConfigError
 from evofarm.common.experiment import Experiment
+from evofarm.common.fitness import fitness_function
 from evofarm.common.mutation import ConservativeGaussMutator
 
 from . import records
@@ -90,6 +91,8 @@ def new_run(exp: Experiment, run_dir: Path | None = None, farm: str | None = Non
 
 def _scheduler(exp: Experiment, strategy, now: float | None, elapsed_before: float = 0.0, epoch: int = 0) -> Scheduler:
     s, e = exp.stop, exp.evolution
+    fitness = fitness_function(exp.fitness.version)
+    bounds = getattr(fitness, "bounds", None)
     return Scheduler(
         strategy,
         StopCondition(s.tournaments, s.evaluations, s.wall_time_s, s.fitness),
@@ -99,6 +102,7 @@ def _scheduler(exp: Experiment, strategy, now: float | None, elapsed_before: flo
         started=time.monotonic() if now is None else now,
         elapsed_before=elapsed_before,
         next_task_id=epoch * TASK_IDS_PER_EPOCH + 1,
+        fitness_bounds=None if bounds is None else bounds(exp.simulation.frames, exp.simulation.frame_s),
     )
 
 

@@ -201,6 +201,7 @@ class Scheduler:
     _cap: tuple[float, int] = (float("-inf"), 2)  # (when computed, tasks a worker may hold)
     _tokens: LeaseTokens = field(default_factory=LeaseTokens)
     _bursts: Bursts = field(default_factory=Bursts)
+    fitness_bounds: tuple[float, float] | None = None  # what the experiment's fitness can make (`Fitness.bounds`)
     audit: bool = False  # results that would be the best are evaluated again by another worker first
     audit_tolerance: float = 1e-6  # relative: two fitnesses closer than this agree
     untrusted: set[str] = field(default_factory=set)  # workers outvoted by an audit: no more tasks
@@ -384,6 +385,18 @@ class Scheduler:
             self.event(now, f"evaluation of individual {lease.individual} failed on {worker}: {reason}")
             return self._attempt_failed(lease, reason, now)
         problem = "no fitness" if "fitness" not in msg else wire.result_problem(msg)
+        if problem is None and self.fitness_bounds is not None:
+            lo, hi = self.fitness_bounds
+            if not lo - 1e-9 * abs(lo) <= msg["fitness"] <= hi + 1e-9 * abs(hi):
+                # An honest worker makes one only when its simulation blew up: a failed attempt (a
+                # genome that always does is marked failed), and never a best.
+                self.counters["refused_results"] += 1
+                reason = f"fitness {msg['fitness']:.6g} outside what the fitness can make [{lo:.4g}, {hi:.4g}]"
+                self.event(now, f"result for individual {lease.individual} from {worker} refused: {reason}",
+                           kind="refused result")
+                if lease.audit:
+                    return self._vote(lease, float("nan"), None, now)
+                return self._attempt_failed(lease, reason, now)
         if problem is not None:
             self.counters["invalid_messages"] += 1
             if problem != "no fitness":

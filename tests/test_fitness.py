@@ -253,3 +253,14 @@ def test_the_feet_contacts_reach_a_fitness_that_reads_them_without_a_trace(robot
     ev.close()
     r = result.components[0]
     assert len(r.steps) == 2 and r.fitness == pytest.approx(r.upright_s + min(r.steps))
+
+
+def test_every_fitness_that_states_bounds_holds_a_still_robot_and_the_seeds_walkers_within_them():
+    for name, fitness in fit.FITNESSES.items():
+        bounds = getattr(fitness, "bounds", None)
+        if bounds is None:
+            continue
+        lo, hi = bounds(640, 0.032)
+        assert lo <= 0.0 < 20.48 <= hi < 1e5, (name, lo, hi)  # 20.48: up the whole 640 frames
+    lo, hi = fit.FITNESSES["F4"].bounds(640, 0.032)
+    assert lo == -3.5 * fit.PENALTY_M and hi > 3.5 * 4.62 + 19.25 * 5.65

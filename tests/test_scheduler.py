@@ -437,3 +437,17 @@ def test_with_no_other_worker_a_result_is_not_held_and_a_held_one_counts_after_t
     (outcome,) = s.settle_audits(70.0, wait_s=60.0)
     assert outcome.status == "applied" and s.best_fitness == 5.0 and s.counters["unaudited"] == 1
     assert u.individual != v.individual
+
+
+def test_a_result_outside_the_fitnesss_bounds_is_refused_and_counts_as_a_failed_attempt():
+    s = make(max_attempts=2)
+    s.fitness_bounds = (-1.0, 10.0)
+    t = s.request("a", "h", 0.0)
+    assert s.report(result(t, "a", fitness=11.0), 1.0).status == "retry"
+    assert s.strategy.evaluations == 0 and s.counters["refused_results"] == 1
+    again = s.request("b", "h", 1.0)
+    assert again.individual == t.individual
+    assert s.report(result(again, "b", fitness=-5.0), 2.0).status == "failed"  # a genome that always blows up
+    assert any("outside what the fitness can make [-1, 10]" in text for _, text in s.events)
+    u = s.request("a", "h", 3.0)
+    assert s.report(result(u, "a", fitness=10.0), 4.0).status == "applied"
