@@ -114,6 +114,29 @@ def read(rec: dict[str, Any]) -> RunStart | Result | Failed | Lost | None:
     return None if known is None else known.read(rec)
 
 
+TOLD = (Result.KIND, Failed.KIND)  # the records that tell the strategy something
+
+
+def told(rec: dict[str, Any]) -> dict[str, Any]:
+    """A result or failed record as the next one carries it (``p``): itself without its own ``p``."""
+    return {k: v for k, v in rec.items() if k != "p"}
+
+
+def restore_lost(recs: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The records with each `Lost` one that was a result or a failed record made again from the
+    copy the next such record carries (``p``); a lost step or session record stays `Lost` (a replay
+    makes steps again)."""
+    out = list(recs)
+    for j, rec in enumerate(out):
+        if kind(rec) != Lost.KIND:
+            continue
+        before = next((told(r) for r in reversed(out[:j]) if kind(r) in TOLD), None)
+        after = next((r for r in out[j + 1:] if kind(r) in TOLD or kind(r) == Lost.KIND), None)
+        if after is not None and kind(after) in TOLD and isinstance(after.get("p"), dict) and after["p"] != before:
+            out[j] = dict(after["p"])
+    return out
+
+
 def runs(records: list[dict[str, Any]]) -> list[RunStart]:
     """The sessions of a run, in order."""
     return [RunStart.read(r) for r in records if kind(r) == RunStart.KIND]

@@ -255,12 +255,14 @@ def salvaged(store: RunStore, exp: Experiment, found) -> tuple[list, str | None]
     after = len(found.salvaged) - found.lost
     if not after:
         return found.records, None
-    whole = found.records + found.salvaged
+    whole = records.restore_lost(found.records + found.salvaged)
+    restored = sum(1 for a, b in zip(found.salvaged, whole[len(found.records):]) if a is not b)
     try:
         rebuild(store, exp, whole, [])
     except RecoveryError as err:
         return found.records, f"the {after} record(s) found after the damage do not replay ({err})"
-    return whole, f"{found.lost} damaged record(s) passed over; the {after} after them kept"
+    return whole, (f"{found.lost} damaged record(s) passed over ({restored} made again from the copy the next "
+                   f"result carries); the {after} after them kept")
 
 
 def read_run(run_dir: Path) -> Rebuilt:
@@ -371,6 +373,7 @@ def resume_run(run_dir: Path, farm: str | None = None, max_evaluations: int | No
     journal.append(records.RunStart(epoch, elapsed, versions.EVALUATION, farm).record())
     journal.sync()
     scheduler = _scheduler(exp, strategy, now, elapsed_before=elapsed, epoch=epoch)
+    scheduler.last_told = next((records.told(r) for r in reversed(journal.records_on_open) if records.kind(r) in records.TOLD), None)
     scheduler.warnings.update(damage)
     scheduler.check_stop(scheduler.started)  # a run resumed past its stop condition ends at once
     if checkpoint_state:

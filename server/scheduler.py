@@ -206,6 +206,7 @@ class Scheduler:
     audit_tolerance: float = 1e-6  # relative: two fitnesses closer than this agree
     untrusted: set[str] = field(default_factory=set)  # workers outvoted by an audit: no more tasks
     _audits: dict[int, Audit] = field(default_factory=dict)  # individual -> its held result
+    last_told: dict[str, Any] | None = None  # the last result or failed record journalled (`records.told`)
 
     # ---- workers ---------------------------------------------------------------------------
 
@@ -575,7 +576,11 @@ class Scheduler:
         self.history.extend(tell.progress)
         if tell.steps:
             self.last_window = tell.steps[-1].cells
-        self.journal_out.append(replace(record, elapsed_s=round(self.elapsed(now), 3)).record())
+        rec = replace(record, elapsed_s=round(self.elapsed(now), 3)).record()
+        if self.last_told is not None:  # each result carries the one before: a flipped byte in one is undone
+            rec["p"] = self.last_told
+        self.journal_out.append(rec)
+        self.last_told = records.told(rec)
         self.journal_out.extend(tell.steps)
 
     def take_journal(self) -> list[dict[str, Any]]:

@@ -136,21 +136,31 @@ def test_a_flipped_byte_mid_journal_loses_only_the_record_it_touched(finished_ru
         assert "400 evaluations reached" in done.stdout and "Traceback" not in done.stderr
 
 
-def test_a_flipped_result_with_no_checkpoint_over_it_cuts_there_and_keeps_the_tail_aside(finished_run, tmp_path):
-    """A lost result changes every tournament after it: with no checkpoint that holds it, the
-    records after it cannot replay, and the journal is cut there (the tail kept aside)."""
-    run_dir = copy_run(finished_run, tmp_path / "run")
-    for f in run_dir.glob("checkpoint*"):
-        f.unlink()
-    path = run_dir / "journal.bin"
-    at, index = _record_at(path, "result", 0.3)
-    data = _flip(path, at)
-    done = resume_to(run_dir, 400)
-    assert done.returncode == 0, done.stderr[-2000:]
-    warned = [line for line in done.stderr.splitlines() if " WARNING " in line]
-    assert any(f"kept {index} good record(s)" in line and "do not replay" in line for line in warned), done.stderr[-2000:]
-    assert (run_dir / "journal.bin.damaged-1").read_bytes() == data[at:]
-    assert "400 evaluations reached" in done.stdout and "Traceback" not in done.stderr
+def test_a_flipped_result_with_no_checkpoint_over_it_is_made_again_from_the_next_results_copy(finished_run, tmp_path):
+    """Each result record carries the one before it: a lost result that no checkpoint holds is made
+    again from that copy, and the run replays whole. Two results lost in a row cannot be: the
+    journal is cut at the first (the tail kept aside), as for a journal of an older evofarm."""
+    before = journal_results(finished_run)
+    for flips in (1, 2):
+        run_dir = copy_run(finished_run, tmp_path / f"flips-{flips}")
+        for f in run_dir.glob("checkpoint*"):
+            f.unlink()
+        path = run_dir / "journal.bin"
+        at, index = _record_at(path, "result", 0.3)
+        if flips == 2:
+            _flip(path, _record_at(path, "result", (at + 1) / path.stat().st_size)[0])
+        data = _flip(path, at)
+        done = resume_to(run_dir, 400)
+        assert done.returncode == 0, done.stderr[-2000:]
+        warned = [line for line in done.stderr.splitlines() if " WARNING " in line]
+        if flips == 1:
+            assert any("1 damaged record(s) passed over (1 made again" in line for line in warned), done.stderr[-2000:]
+            assert before.items() <= journal_results(run_dir).items()
+        else:
+            assert any(f"kept {index} good record(s)" in line and "do not replay" in line for line in warned), \
+                done.stderr[-2000:]
+        assert (run_dir / "journal.bin.damaged-1").read_bytes() == data[at:]
+        assert "400 evaluations reached" in done.stdout and "Traceback" not in done.stderr
 
 
 def test_a_deleted_or_emptied_journal_with_checkpoints_is_refused_not_restarted_at_zero(finished_run, tmp_path):
