@@ -191,6 +191,7 @@ class Rebuilt:
     journal_records: list
     notes: list
     first: list | None = None  # the first population's genomes of a run that started from another's
+    padding: int = 0  # `Lost` records the journal needs to reach the checkpoint's count (its tail was lost)
 
 
 def load_run_experiment(store: RunStore) -> Experiment:
@@ -220,28 +221,32 @@ def rebuild(store: RunStore, exp: Experiment, journal_records: list, notes: list
     (or the seeded initial population plus the whole journal). Writes nothing."""
     from .recovery import replay
 
-    strategy, start, checkpoint_state = None, 0, None
+    strategy, start, checkpoint_state, padding = None, 0, None, 0
     for name, state, problem in store.checkpoints():
         if state is None:
             notes.append(f"checkpoint {name} is unreadable ({problem}); {_instead(store, name)}")
             continue
         try:
-            if state["journal_records"] > len(journal_records):
-                notes.append(f"checkpoint {name} holds {state['journal_records']} journal records, the journal "
-                             f"{len(journal_records)}; {_instead(store, name)}")
-                continue
+            held = int(state["journal_records"])
+            if held < 0:
+                raise ValueError(f"journal_records {held}")
             strategy = strategy_class(exp.evolution.strategy).from_state(exp.template(), mutator_of(exp),
                                                                          state["strategy"])
         except (KeyError, TypeError, ValueError, IndexError, AttributeError) as err:  # valid JSON, not a whole state
             notes.append(f"checkpoint {name} is damaged ({type(err).__name__}: {err}); {_instead(store, name)}")
             continue
-        start, checkpoint_state = state["journal_records"], state
+        if held > len(journal_records):  # the journal lost its tail: what the checkpoint holds is not lost
+            notes.append(f"checkpoint {name} holds {held} journal records, the journal {len(journal_records)}: the "
+                         f"checkpoint wins, the {held - len(journal_records)} missing record(s) are in it")
+            padding = held - len(journal_records)
+            journal_records = journal_records + [records.Lost(0).record()] * padding
+        start, checkpoint_state = held, state
         break
     first = store.first_population(exp.template()) if exp.evolution.init == "run" else None
     if strategy is None:
         strategy = fresh_strategy(exp, first)
     done = replay(strategy, journal_records, start)
-    return Rebuilt(exp, strategy, done, checkpoint_state, journal_records, notes, first)
+    return Rebuilt(exp, strategy, done, checkpoint_state, journal_records, notes, first, padding)
 
 
 def salvaged(store: RunStore, exp: Experiment, found) -> tuple[list, str | None]:
@@ -365,6 +370,7 @@ def resume_run(run_dir: Path, farm: str | None = None, max_evaluations: int | No
     state = rebuild(store, exp, journal.records_on_open, said)
     strategy, done, checkpoint_state = state.strategy, state.replayed, state.checkpoint
     damage = list(state.notes)  # a journal cut, checkpoints passed over: said at WARNING
+    journal.extend([records.Lost(0).record()] * state.padding)  # the checkpoint's records keep their numbers
     for step in done.unjournaled:
         journal.append(step.record())
     strategy.requeue_all()

@@ -405,3 +405,25 @@ def test_a_server_killed_before_its_first_560_tournaments_still_leaves_a_checkpo
     srv.kill()
     state = RunStore(run_dir).checkpoints()[0][1]
     assert 0 < state["strategy"]["tournaments"] < 560
+
+
+def test_a_journal_shorter_than_the_newest_checkpoint_loses_nothing_the_checkpoint_holds(finished_run, tmp_path):
+    """A journal that lost its tail (cut at a record's end) against a checkpoint that holds more:
+    the checkpoint was passed over for an older one, or for the journal from the start, and what
+    only it held was lost. Now the checkpoint wins, the journal is padded with `lost` records to
+    its count, and a second resume finds the run whole."""
+    import gzip
+
+    run_dir = copy_run(finished_run, tmp_path / "run")
+    path = run_dir / "journal.bin"
+    held = json.loads(gzip.decompress((run_dir / "checkpoint.json.gz").read_bytes()))["journal_records"]
+    at, index = _record_at(path, "result", 0.6)
+    path.write_bytes(path.read_bytes()[:at])
+    done = resume_to(run_dir, 400)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert f"holds {held} journal records, the journal {index}: the checkpoint wins" in done.stderr, done.stderr[-2000:]
+    records = journal_mod.read(path).records
+    assert [r["k"] for r in records[index:held]] == ["lost"] * (held - index)
+    again = resume_to(run_dir, 450)
+    assert again.returncode == 0 and "450 evaluations reached" in again.stdout, again.stderr[-2000:]
+    assert "the checkpoint wins" not in again.stderr
