@@ -593,8 +593,8 @@ def test_a_fleet_serves_on_within_seconds_of_a_farms_death_and_past_a_farm_that_
     """A fleet serving farms A and B gave B nothing for 90 s after A's server died (each worker
     re-sent A's unacknowledged reports for up to 600 s and served nothing else), and a fake farm
     whose task queryable never answers cut a fleet to 9 %. Now a dead farm's reports are sent
-    again in the background, and a farm that leaves a task query unanswered is skipped for a
-    while (doubling)."""
+    again in the background, and a farm that leaves a task query unanswered is skipped for 30 s,
+    doubling."""
     port = free_port()
     router = Proc(["router", "--listen", endpoint(port)], tmp_path, "router")
     procs.append(router)
@@ -620,7 +620,7 @@ def test_a_fleet_serves_on_within_seconds_of_a_farms_death_and_past_a_farm_that_
         alone = rate(6.0)
         token = probe.session.liveliness().declare_token("evofarm/fake/server")
         task = probe.session.declare_queryable("evofarm/fake/task", hung.append)
-        time.sleep(6.0)  # it is asked, and then less and less often
+        time.sleep(10.0)  # it is asked once (8 s lost), then not for 30 s
         with_fake = rate(10.0)
         assert with_fake >= 0.7 * alone, (alone, with_fake)
         task.undeclare()
@@ -668,7 +668,7 @@ def test_a_rogue_that_reports_inflated_fitness_never_becomes_the_best_and_is_unt
         probe.close()
     assert all(b is None or b < 1000.0 for b in bests), bests
     events = (tmp_path / "audited" / "events.log").read_text()
-    assert "worker rogue reported 1000" in events and "untrusted, it gets no more tasks" in events
+    assert re.search(r"worker rogue reported 10\d\d for individual", events) and "untrusted, it gets no more tasks" in events
     best = json.loads((tmp_path / "audited" / "best.json").read_text())
     assert best["fitness"] < 1000.0
 

@@ -34,8 +34,11 @@ log = logging.getLogger("evofarm.worker")
 GET_TIMEOUT_S = 10.0  # above the server's longest long poll
 REPORT_GIVE_UP_S = 600.0  # a report no server has acknowledged this long after it was first sent is given up
 SETTLE_S = 3.0  # at the end of a turn a worker waits this long for a farm's acknowledgements; it re-sends the rest in the background
-TASK_ANSWER_S = 1.5  # a farm that answers no task query within its long poll and this is skipped for a while
-AWAY_FIRST_S, AWAY_MAX_S = 4.0, 60.0  # how long: doubling from the first to the most
+# A farm that answers no task query within its long poll and this is skipped for a while (not
+# shorter: a server that answers later hands out tasks nobody receives, stranded until the pong
+# timeout); a farm whose server comes back (its token again) is asked at once.
+TASK_ANSWER_S = 8.0
+AWAY_FIRST_S, AWAY_MAX_S = 30.0, 300.0  # how long: doubling from the first to the most
 FARM_GONE_S = 15.0  # with --once, a farm gone from the router this long counts as over (or never seen: given up)
 FARM_MISSING_S = 3.0  # no farm to serve this long after the start is said, once
 FARM_TURN_S = 2.0  # serving several farms, a worker takes tasks from one for this long, then the next
@@ -130,6 +133,7 @@ class Worker:
         farm = keys.farm_of(sample.key_expr)
         if sample.kind == zenoh.SampleKind.PUT:
             self.present.add(farm)
+            self._away.pop(farm, None)  # a server (re)started: ask it again at once
         else:
             self.present.discard(farm)
 
