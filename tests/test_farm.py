@@ -617,11 +617,11 @@ def test_a_fleet_serves_on_within_seconds_of_a_farms_death_and_past_a_farm_that_
             time.sleep(seconds)
             return (probe.status("lives")["evaluations"] - n0) / (time.monotonic() - t0)
 
-        alone = rate(6.0)
+        alone = rate(4.0)
         token = probe.session.liveliness().declare_token("evofarm/fake/server")
         task = probe.session.declare_queryable("evofarm/fake/task", hung.append)
         time.sleep(10.0)  # it is asked once (8 s lost), then not for 30 s
-        with_fake = rate(10.0)
+        with_fake = rate(8.0)
         assert with_fake >= 0.7 * alone, (alone, with_fake)
         task.undeclare()
         token.undeclare()
@@ -1072,7 +1072,8 @@ def test_sitters_that_answer_every_ping_and_never_report_lose_their_tasks_and_ar
         preset = "darwin-e16"
         [farm]
         ping_interval_s = 0.5
-        lease_min_s = 2.0
+        lease_factor = 5.0
+        lease_min_s = 1.0
     """)
     srv = server(procs, tmp_path, exp, "sit", port, "--max-evaluations", "80")
     probe = Probe(port)

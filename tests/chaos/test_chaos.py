@@ -62,7 +62,7 @@ def test_hosts_cut_off_by_the_network_lose_nothing_and_the_farm_is_back_within_s
     worker host held to 1 Mbit/s. The cut-off worker's tasks are done by the other meanwhile,
     the rate is back within 10 s of each heal, and no acknowledged result is lost."""
     try:
-        out = campaigns.partitions(partition_s=12.0, pong_timeout_s=5.0, slow_s=6.0, seed=2, tmp=tmp_path,
+        out = campaigns.partitions(partition_s=8.0, pong_timeout_s=3.0, slow_s=4.0, seed=2, tmp=tmp_path,
                                    say=lambda _: None)
     except campaigns.NoNetns as err:
         pytest.skip(f"cannot make network namespaces here: {err}")
