@@ -7,6 +7,7 @@ a run-time failure exit status 1; Ctrl-C 130. ``--traceback`` shows the Python t
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from typing import Sequence, TextIO
 
@@ -74,7 +75,14 @@ def main(argv: Sequence[str] | None = None, out: TextIO | None = None) -> int:
     show_traceback = "--traceback" in argv
     try:
         args = build_parser().parse_args(argv)
-        return int(args.func(args, out))
+        status = int(args.func(args, out))
+        out.flush()  # here, not at exit: a reader gone by then is one more case of the pipe below
+        return status
+    except BrokenPipeError:
+        # The reader of a pipe went away (`evofarm presets | head -1`): nothing more to say, and
+        # Python's flush at exit must not say it either.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     except SystemExit as done:  # --help
         return int(done.code or 0)
     except KeyboardInterrupt:

@@ -333,3 +333,19 @@ def test_a_file_that_changes_the_controller_kind_leaves_out_the_presets_sections
     f.write_text('preset = "nao-walk"\n[controller]\nkind = "keyframes"\ninputs = []\n[gait]\nx_move = 10.0\n')
     with pytest.raises(ConfigError, match=r"\[gait\]"):
         load_experiment(str(f), catalog())
+
+
+@pytest.mark.parametrize("args", [["presets"], ["presets", "darwin-e16"], ["presets", "--help"]])
+def test_a_command_that_prints_into_a_closed_pipe_exits_quietly(args):
+    """`evofarm presets | head -1` ended with a BrokenPipeError traceback. Here the pipe's reader is
+    gone before the first byte (the hardest case: every write fails)."""
+    from .farm_helpers import EVOFARM
+
+    read, write = os.pipe()
+    os.close(read)
+    try:
+        done = subprocess.run([EVOFARM, *args], stdout=write, stderr=subprocess.PIPE, text=True, timeout=120,
+                              stdin=subprocess.DEVNULL)
+    finally:
+        os.close(write)
+    assert done.returncode == 0 and done.stderr == "", done.stderr
