@@ -81,3 +81,43 @@ def test_no_project_code_uses_pickle():
         for path in (ROOT / folder).rglob("*.py"):
             text = path.read_text()
             assert "import pickle" not in text and "from pickle" not in text, path
+
+
+def test_the_wheel_installed_into_a_fresh_venv_lists_every_preset_and_runs_an_evaluation(tmp_path):
+    """Package data that the wheel leaves out (presets, the URDF, the dashboard's stylesheet) is
+    missed only by an install that is not editable: build the wheel, install it alone into a new
+    venv (its dependencies seen through a path to this venv's site-packages, so nothing is
+    downloaded, and without this venv's editable finder), list the presets and run one evaluation."""
+    import os
+    import sys
+    import sysconfig
+
+    from evofarm.common.experiment import preset_names
+
+    from .farm_helpers import endpoint, free_port
+
+    root = Path(__file__).resolve().parents[1]
+    wheels, venv = tmp_path / "wheels", tmp_path / "venv"
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(wheels), str(root)],
+                   check=True, capture_output=True, timeout=300, env=env)
+    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, timeout=120)
+    site = next((venv / "lib").glob("python*/site-packages"))
+    (site / "evofarm-deps.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
+    (wheel,) = wheels.glob("evofarm-*.whl")
+    subprocess.run([str(venv / "bin" / "python"), "-m", "pip", "install", "-q", "--no-deps", "--no-index", str(wheel)],
+                   check=True, capture_output=True, timeout=300, env=env)
+    evofarm = str(venv / "bin" / "evofarm")
+
+    def run(*args):
+        return subprocess.run([evofarm, *args], capture_output=True, text=True, timeout=300, cwd=tmp_path,
+                              stdin=subprocess.DEVNULL, env=env)
+
+    where = subprocess.run([str(venv / "bin" / "python"), "-c", "import evofarm; print(evofarm.__file__)"],
+                           capture_output=True, text=True, cwd=tmp_path, env=env).stdout
+    assert where.startswith(str(site)), where  # the wheel's, not this checkout's
+    listed = run("presets")
+    assert listed.returncode == 0 and len(listed.stdout.splitlines()) == len(preset_names()), listed.stderr
+    done = run("run", "darwin-e16", "--workers", "1", "--max-evaluations", "2", "--listen", endpoint(free_port()),
+               "--run-dir", str(tmp_path / "run"))
+    assert done.returncode == 0 and "2 evaluations reached" in done.stdout, done.stderr[-2000:]
