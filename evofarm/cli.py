@@ -61,7 +61,31 @@ def build_parser() -> argparse.ArgumentParser:
     run_commands.add_parsers(sub)
     dashboard_commands.add_parsers(sub)
     study_commands.add_parsers(sub)
+    for name, command in sub.choices.items():
+        command.epilog = f"example: {EXAMPLES[name]}"
+        if command.description is None:  # the epilog on one line, as typed
+            command.formatter_class = argparse.RawDescriptionHelpFormatter
     return parser
+
+
+# One line a command, shown at the end of its --help.
+EXAMPLES = {
+    "presets": "evofarm presets darwin-e16-upright > mine.toml",
+    "server": "evofarm server darwin-e16 --listen tcp/0.0.0.0:7447",
+    "run": "evofarm run darwin-e16-upright --workers 2 --max-tournaments 500 --seed 1",
+    "worker": "evofarm worker --connect tcp/192.168.1.10:7447 --procs 4",
+    "router": "evofarm router --listen tcp/0.0.0.0:7447",
+    "status": "evofarm status --connect tcp/127.0.0.1:7447 --farm darwin-e16",
+    "replay": "evofarm replay runs/darwin-e16 --gif best.gif",
+    "fit-sines": "evofarm fit-sines walk.csv --experiment nao-sines-ga --period 0.76 --skip 1.52 --out sines.toml",
+    "learn-cpg": "evofarm learn-cpg walk.csv --experiment nao-cpg --period 0.76 --skip 1.52 --out cpg.toml",
+    "record-keyframes": "evofarm record-keyframes walk.csv --experiment nao-keyframes --out keyframes.toml",
+    "export": "evofarm export runs/darwin-e16 --best --out best.json",
+    "plot": "evofarm plot runs/darwin-e16 --out plots/",
+    "dashboard": "evofarm dashboard --connect tcp/127.0.0.1:7447 --farm darwin-e16",
+    "control": "evofarm control pause --connect tcp/127.0.0.1:7447 --farm darwin-e16 --run-dir runs/darwin-e16",
+    "study": "evofarm study studies/neural-walkers-500.toml --workers 2",
+}
 
 
 

@@ -349,3 +349,15 @@ def test_a_command_that_prints_into_a_closed_pipe_exits_quietly(args):
     finally:
         os.close(write)
     assert done.returncode == 0 and done.stderr == "", done.stderr
+
+
+def test_every_commands_help_fits_a_screen_and_ends_with_an_example():
+    from evofarm.cli import EXAMPLES, build_parser
+
+    commands = build_parser()._subparsers._group_actions[0].choices
+    assert set(commands) == set(EXAMPLES)
+    for name, parser in commands.items():
+        text = parser.format_help()
+        assert len(text.splitlines()) <= 40, (name, len(text.splitlines()))
+        assert text.rstrip().splitlines()[-1] == f"example: {EXAMPLES[name]}", name
+        assert EXAMPLES[name].startswith(f"evofarm {name} ")
