@@ -30,7 +30,11 @@ def cmd_presets(args: argparse.Namespace, out: TextIO) -> int:
     from evofarm.common.experiment import preset_names
 
     if args.name:
-        out.write(load(args.name).to_toml())
+        from evofarm.server.runner import check_experiment
+
+        exp = load(args.name)
+        check_experiment(exp)  # what `run` would refuse, refused here too
+        out.write(exp.to_toml())
         return ExitStatus.SUCCESS
     names = preset_names()
     width = max(map(len, names))

@@ -58,6 +58,7 @@ def new_run(exp: Experiment, run_dir: Path | None = None, farm: str | None = Non
     steps of `population_of_run` (with ``evolution.init = "run"``), if already read.
     """
     check_new_run_dir(run_dir)
+    check_experiment(exp)
     stem = Path(exp.source).stem if exp.source else "run"
     if farm is None:
         farm = Path(run_dir).name if run_dir is not None else f"{stem}-{time.strftime('%Y%m%d-%H%M%S')}"
@@ -113,6 +114,35 @@ def strategy_class(name: str) -> type:
         ConfigError: no strategy of that name.
     """
     return plugins.lookup(STRATEGIES, "evolution.strategy", name)
+
+
+def strategy_settings(cls: type) -> tuple[str, ...]:
+    """The `[evolution]` settings a strategy reads beyond those every strategy has."""
+    return tuple(getattr(cls, "options", ())) + tuple(getattr(cls, "reads", ()))
+
+
+def check_experiment(exp: Experiment) -> None:
+    """What a run refuses before it starts (`evofarm presets FILE` says the same): a strategy or
+    fitness no registry has, a setting of another strategy than the experiment's, and anything
+    its strategy refuses when it is made.
+
+    Raises:
+        ConfigError: naming the field, its value and what is allowed.
+    """
+    from evofarm.common.experiment import EvolutionSection
+
+    e = exp.evolution
+    cls = strategy_class(e.strategy)
+    fitness_function(exp.fitness.version)
+    if e.init != "run":  # a first population from another run is read when the run is made
+        fresh_strategy(exp)
+    own, unset = set(strategy_settings(cls)), EvolutionSection()
+    for name, other in STRATEGIES.items():
+        for key in strategy_settings(other):
+            if key not in own and getattr(e, key) != getattr(unset, key):
+                raise ConfigError(f"evolution.{key}", getattr(e, key),
+                                  f"unset: a setting of strategy {name}, not of {e.strategy} (its own: "
+                                  f"{', '.join(sorted(own)) or 'none'})", exp.source)
 
 
 def fresh_strategy(exp: Experiment, first: list | None = None):

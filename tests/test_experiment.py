@@ -361,3 +361,23 @@ def test_every_commands_help_fits_a_screen_and_ends_with_an_example():
         assert len(text.splitlines()) <= 40, (name, len(text.splitlines()))
         assert text.rstrip().splitlines()[-1] == f"example: {EXAMPLES[name]}", name
         assert EXAMPLES[name].startswith(f"evofarm {name} ")
+
+
+@pytest.mark.parametrize("extra, field", [
+    ('[evolution]\nstrategy = "no-such-strategy"\n', "evolution.strategy"),
+    ("[evolution]\noffspring = 7\n", "evolution.offspring"),  # the ES's, on a grid experiment
+    ('[evolution]\nstrategy = "es"\ndescriptors = ["duty-factor"]\n', "evolution.descriptors"),
+    ('[fitness]\nversion = "no-such-fitness"\n', "fitness.version"),
+])
+def test_presets_file_refuses_what_run_refuses(tmp_path, extra, field):
+    """`evofarm presets FILE`, the README's validator, accepted a strategy nobody has and the ES's
+    settings on a grid experiment; `run` refused the first and ran the second."""
+    from .farm_helpers import EVOFARM, endpoint, free_port
+
+    path = tmp_path / "x.toml"
+    path.write_text('preset = "darwin-e16"\n' + extra)
+    for args in (["presets", str(path)], ["run", str(path), "--workers", "1", "--max-evaluations", "1",
+                                          "--listen", endpoint(free_port()), "--run-dir", str(tmp_path / "run")]):
+        done = subprocess.run([EVOFARM, *args], capture_output=True, text=True, timeout=120, stdin=subprocess.DEVNULL)
+        assert done.returncode == 2 and field in done.stderr and "Traceback" not in done.stderr, (args[0], done.stderr)
+        assert not (tmp_path / "run").exists()

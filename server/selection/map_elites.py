@@ -66,6 +66,7 @@ class MapElites(CellPopulation):
     step_kind = "insertion"
     layout = "archive"
     options = ("bins", "cvt_cells")
+    reads = ("descriptors", "min_upright_s")  # through experiment_options
 
     def __init__(self, template: GenomeTemplate, mutator: Mutator, rows: int, cols: int, rng: np.random.Generator,
                  dims: Sequence[Dim] = (), bins: Sequence[int] = (10,), cvt_cells: int = 1000, min_frames: int = 0):
