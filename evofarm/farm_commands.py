@@ -36,6 +36,8 @@ def add_run_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, help="RNG seed (default: the experiment's, or drawn and stored)")
     p.add_argument("--max-evaluations", type=int, metavar="N", help="stop after N evaluations")
     p.add_argument("--max-tournaments", type=int, metavar="N", help="stop after N tournaments")
+    p.add_argument("--beyond-loopback", action="store_true",
+                   help="its router is reached from other machines (a study's router on 0.0.0.0): farm.audit = auto audits")
     p.add_argument("--from", dest="from_run", type=Path, metavar="RUN_DIR",
                    help="start from this run's last population (evolution.init = 'run': incremental evolution)")
 
@@ -185,7 +187,8 @@ def _serve(args: argparse.Namespace, out: TextIO, mode: str, listen, connect, sp
         raise
     f = run.experiment.farm
     run.scheduler.audit_tolerance = f.audit_tolerance
-    run.scheduler.audit = f.audit == "on" or (f.audit == "auto" and not all(map(is_loopback, listen + connect)))
+    beyond = getattr(args, "beyond_loopback", False) or not all(map(is_loopback, listen + connect))
+    run.scheduler.audit = f.audit == "on" or (f.audit == "auto" and beyond)
     if run.scheduler.audit:
         logging.getLogger("evofarm.server").info(
             "a result that would be the best counts once a second worker agrees (farm.audit = %s)", f.audit)

@@ -65,6 +65,7 @@ class StudyRun:
         self.workers = workers
         self.concurrent = concurrent or study.concurrent or max(1, math.ceil(workers / 8)) + 1
         self.listen, self.connect = listen, connect
+        self.beyond_loopback = False  # set when its own router listens beyond loopback
         self.plans = {p.farm: p for p in study.runs()}
         self.state_path = directory / "study.json"
         self.state: dict[str, dict[str, Any]] = {}
@@ -112,7 +113,7 @@ class StudyRun:
 
     def _start_helpers(self) -> list[str]:
         """The router (unless connecting to one) and the local workers; the endpoints to use."""
-        from evofarm.zenoh_session import client_endpoints
+        from evofarm.zenoh_session import client_endpoints, is_loopback
 
         logs = self.dir / "logs"
         if self.connect:
@@ -122,6 +123,7 @@ class StudyRun:
             router = _evofarm("router", *[a for ep in listen for a in ("--listen", ep)], log=logs / "router.log")
             self.helpers.append(router)
             endpoints = client_endpoints(listen)
+            self.beyond_loopback = not all(map(is_loopback, listen))  # its farms are reached from elsewhere
             time.sleep(0.5)
             if router.poll() is not None:
                 raise EvofarmError(f"the study's router exited with {router.returncode}: see {logs / 'router.log'}")
@@ -133,7 +135,7 @@ class StudyRun:
     def _start(self, farm: str, endpoints: list[str]) -> None:
         plan, entry = self.plans[farm], self.state[farm]
         run_dir = self.dir / "runs" / farm
-        connect = [a for ep in endpoints for a in ("--connect", ep)]
+        connect = [a for ep in endpoints for a in ("--connect", ep)] + (["--beyond-loopback"] if self.beyond_loopback else [])
         if (run_dir / "experiment.toml").is_file():
             args, verb = [str(run_dir), *connect], "resumed"
         else:
