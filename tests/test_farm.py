@@ -1101,3 +1101,12 @@ def test_a_worker_run_once_with_no_router_gives_up_with_a_line():
                            "--connect", endpoint(free_port())], capture_output=True, text=True, timeout=60,
                           stdin=subprocess.DEVNULL)
     assert done.returncode == 1 and "within 3 s; --once gives up" in done.stderr and "Traceback" not in done.stderr
+
+
+def test_the_audit_is_on_by_default_only_beyond_loopback(tmp_path):
+    said = "counts once a second worker agrees"
+    for extra, on in (([], False), (["--beyond-loopback"], True)):
+        done = subprocess.run([EVOFARM, "run", "darwin-e16", "--workers", "1", "--max-evaluations", "2",
+                               "--listen", endpoint(free_port()), "--run-dir", str(tmp_path / f"run-{on}"), *extra],
+                              capture_output=True, text=True, timeout=120, stdin=subprocess.DEVNULL)
+        assert done.returncode == 0 and (said in done.stderr) == on, done.stderr[-2000:]
