@@ -184,10 +184,10 @@ def evaluated_genomes(run_dir: Path, window: tuple[int, int]) -> list[list[float
     from evofarm.server.run_store import RunStore
 
     exp = load_run_experiment(RunStore(run_dir))
-    genomes = {c.id: c.genome.values.tolist() for c in fresh_strategy(exp).grid.cells}
+    genomes = {c.id: c.genome.values.tolist() for c in fresh_strategy(exp).cells() if c is not None}
     order = []
     for rec in journal.read(run_dir / "journal.bin").records:
-        if rec.get("k") == "tournament":
+        if "offspring" in rec:  # a step of any strategy (a tournament, a map-elites insertion, ...)
             genomes.update({o[0]: unpack_values(o[3]).tolist() for o in rec["offspring"]})
         elif rec.get("k") == "result":
             order.append(rec["i"])
