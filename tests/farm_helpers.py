@@ -141,6 +141,11 @@ class Probe:
                 out.append(reply.ok.payload.to_bytes())
         return out
 
+    def ask(self, farm: str, kind: str, worker: str, **fields) -> list[dict]:
+        """A worker's ``get_task`` or ``report`` as ``worker``, its replies decoded."""
+        key = f"evofarm/{farm}/{'task' if kind == 'get_task' else 'result'}"
+        return [wire.decode(r) for r in self.raw_get(key, wire.encode(kind, worker=worker, host="h", **fields))]
+
     def status(self, farm: str, timeout: float = 3.0) -> dict | None:
         for payload in self.raw_get(f"evofarm/{farm}/status", wire.encode("get_status"), timeout):
             return wire.decode(payload, "status")["status"]

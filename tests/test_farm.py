@@ -417,8 +417,7 @@ def test_reports_carry_batches_of_results_and_ask_for_more(procs, tmp_path):
     probe = Probe(port)
 
     def ask(kind, **fields):
-        return [wire.decode(r) for r in probe.raw_get(f"evofarm/batch/{'task' if kind == 'get_task' else 'result'}",
-                                                       wire.encode(kind, worker="p", host="h", **fields))]
+        return probe.ask("batch", kind, "p", **fields)
 
     def result(task, fitness, lease=None):
         return {"task_id": task["task_id"], "lease": lease or task["lease"], "outcome": "result", "fitness": fitness}
@@ -651,12 +650,11 @@ def test_a_rogue_that_reports_inflated_fitness_never_becomes_the_best_and_is_unt
         probe.register("audited", "rogue")
         reported = 0
         for _ in range(40):
-            (got,) = [wire.decode(r) for r in probe.raw_get(
-                "evofarm/audited/task", wire.encode("get_task", worker="rogue", host="r", wait_s=1.0, count=1))]
+            (got,) = probe.ask("audited", "get_task", "rogue", wait_s=1.0, count=1)
             for task in got.get("tasks", ()):
-                probe.raw_get("evofarm/audited/result", wire.encode("report", worker="rogue", host="r", next=0, results=[
+                probe.ask("audited", "report", "rogue", next=0, results=[
                     {"task_id": task["task_id"], "lease": task["lease"], "outcome": "result", "fitness": 1000.0 + reported,
-                     "eval_s": 0.1}]))
+                     "eval_s": 0.1}])
                 reported += 1
             status = probe.status("audited")
             bests.append((status["best"] or {}).get("fitness"))
@@ -975,8 +973,7 @@ def test_absurd_results_and_huge_components_are_refused_and_the_status_keeps_ans
     probe = Probe(port)
 
     def ask(kind, **fields):
-        return [wire.decode(r) for r in probe.raw_get(f"evofarm/absurd/{'task' if kind == 'get_task' else 'result'}",
-                                                       wire.encode(kind, worker="rogue", host="h", **fields))]
+        return probe.ask("absurd", kind, "rogue", **fields)
 
     try:
         probe.register("absurd", "rogue")
