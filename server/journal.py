@@ -212,16 +212,13 @@ class Journal:
     def extend(self, records) -> int:
         """Buffers records in order; returns the last one's sequence number. The syncing thread
         waits only while nothing is buffered: it is woken for the first records, not for each."""
-        framed = []  # header, payload, header, ...: joined once when written
-        for record in records:
-            payload = msgpack.packb(record, use_bin_type=True)
-            framed += (HEADER.pack(len(payload), zlib.crc32(payload)), payload)
+        framed = [frame(record) for record in records]  # joined once when written
         with self._cond:
             if framed:
                 if not self._pending:
                     self._cond.notify()
                 self._pending.extend(framed)
-                self.count += len(framed) // 2
+                self.count += len(framed)
             return self.count
 
     @property
