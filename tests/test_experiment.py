@@ -48,7 +48,7 @@ NAO = ["nao-walk", "nao-keyframes", "nao-sines-ga", "nao-cpg", "nao-cpg-curve"]
 def test_all_presets_are_listed():
     names = preset_names()
     assert sorted(names) == sorted([f"darwin-e{i}" for i in range(1, 18)] + [
-        "darwin-e16-f5", "darwin-e16-me", "darwin-e16-random", "darwin-e16-teacher", "darwin-e16-upright", "darwin-walk", "darwin-walk-evolved", *RHYTHM,
+        "darwin-e16-f5", "darwin-e16-far", "darwin-e16-me", "darwin-e16-random", "darwin-e16-teacher", "darwin-e16-upright", "darwin-walk", "darwin-walk-evolved", *RHYTHM,
         *SPDOG, *NAO])
     assert names[0] == "darwin-e1" and names.index("darwin-e16-f5") == names.index("darwin-e16") + 1
 
@@ -72,6 +72,14 @@ def test_e16_f5_differs_from_e16_only_in_the_fitness_version(robots):
     da, db = a.to_dict(), b.to_dict()
     da["fitness"].pop("version"), db["fitness"].pop("version"), da.pop("description"), db.pop("description")
     assert da == db
+
+
+def test_e16_far_is_the_screened_setting_its_studies_ran(robots):
+    """darwin-e16-far names the screen file the far, speed and friction studies ran."""
+    screen = Path(__file__).parents[1] / "studies" / "screen" / "up-cpg04-cc-span40-w1-far.toml"
+    a, b = load_experiment("darwin-e16-far", robots).to_dict(), load_experiment(str(screen), robots).to_dict()
+    a.pop("description"), b.pop("description")
+    assert a == b and a["fitness"]["version"] == "upright-far" and a["controller"]["output_span_deg"] == 40.0
 
 
 def test_table_4_2_inputs_and_outputs(robots):
