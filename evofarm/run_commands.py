@@ -374,6 +374,15 @@ def cmd_plot(args: argparse.Namespace, out: TextIO) -> int:
     ax.grid(alpha=0.3)
     written.append(_save(fig, outdir / "fitness.png", plt))
 
+    rates = RunStore(args.run_dir).throughput()
+    fig, ax = plt.subplots(figsize=(7, 3))
+    ax.plot([t / 60 for t, _ in rates], [r for _, r in rates], color="tab:orange")
+    ax.set_xlabel("run time (min)")
+    ax.set_ylabel("evaluations/s")
+    ax.set_title(f"{args.run_dir.name}: evaluations per second, between progress rows")
+    ax.grid(alpha=0.3)
+    written.append(_save(fig, outdir / "throughput.png", plt))
+
     ev = Evaluator(exp)
     result = ev.evaluate(exp.template().from_wire(record["genome"]).values, trace=True)
     ev.close()

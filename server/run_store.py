@@ -122,23 +122,36 @@ class RunStore:
         rows = self.progress_rows()
         return rows[-1].steps if rows else 0
 
-    def progress_rows(self) -> list[ProgressRow]:
-        """The rows of stats.csv (a torn last line, from a crash mid-write, is left out)."""
-        def num(text: str) -> float | None:
+    def _stats(self) -> list[tuple[ProgressRow, float | None]]:
+        """The rows of stats.csv with their wall times (a torn last line, from a crash
+        mid-write, is left out; a file of an older evofarm has no wall times)."""
+        def num(text: str | None) -> float | None:
             return float(text) if text else None
 
         rows = []
         try:
             with open(self.path / "stats.csv", newline="") as f:
                 for r in csv.DictReader(f):
+                    if None in (r.get(k) for k in STATS_COLUMNS[:4]):
+                        continue  # a line cut short
                     try:
-                        rows.append(ProgressRow(int(r["tournaments"]), int(r["evaluations"]),
-                                                num(r["max_fitness"]), num(r["mean_fitness"])))
+                        rows.append((ProgressRow(int(r["tournaments"]), int(r["evaluations"]),
+                                                 num(r["max_fitness"]), num(r["mean_fitness"])),
+                                     num(r.get("wall_time_s"))))
                     except (TypeError, ValueError, KeyError):
                         continue
         except OSError:
             pass
         return rows
+
+    def progress_rows(self) -> list[ProgressRow]:
+        """The rows of stats.csv."""
+        return [row for row, _ in self._stats()]
+
+    def throughput(self) -> list[tuple[float, float]]:
+        """(wall time in s, evaluations per second since the row before) over stats.csv's rows."""
+        timed = [(t, row.evaluations) for row, t in self._stats() if t is not None]
+        return [(t1, (e1 - e0) / (t1 - t0)) for (t0, e0), (t1, e1) in zip(timed, timed[1:]) if t1 > t0]
 
     def progress(self, row: ProgressRow, wall_time_s: float) -> None:
         with open(self.path / "stats.csv", "a", newline="") as f:

@@ -427,3 +427,15 @@ def test_a_journal_shorter_than_the_newest_checkpoint_loses_nothing_the_checkpoi
     again = resume_to(run_dir, 450)
     assert again.returncode == 0 and "450 evaluations reached" in again.stdout, again.stderr[-2000:]
     assert "the checkpoint wins" not in again.stderr
+
+
+def test_throughput_reads_wall_times_and_leaves_out_a_torn_line_and_an_old_files_rows(tmp_path):
+    """`evofarm plot`'s evaluations per second come from stats.csv's wall times."""
+    (tmp_path / "stats.csv").write_text(
+        "tournaments,evaluations,max_fitness,mean_fitness,wall_time_s\n"
+        "56,112,1.0,0.5,10.000\n112,212,2.0,0.7,20.000\n168,512,2.5,0.9,30.000\n224,6")
+    store = RunStore(tmp_path)
+    assert [r.steps for r in store.progress_rows()] == [56, 112, 168]
+    assert store.throughput() == [(20.0, 10.0), (30.0, 30.0)]
+    (tmp_path / "stats.csv").write_text("tournaments,evaluations,max_fitness,mean_fitness\n56,112,1.0,0.5\n")
+    assert len(store.progress_rows()) == 1 and store.throughput() == []

@@ -112,10 +112,10 @@ def test_export_best_id_and_population(run_dir, tmp_path):
     assert sorted((c["row"], c["col"]) for c in pop["cells"]) == [(r, c) for r in range(7) for c in range(8)]
 
 
-def test_plot_writes_the_three_figures(run_dir, tmp_path):
+def test_plot_writes_the_figures(run_dir, tmp_path):
     done = cli("plot", run_dir, "--out", tmp_path / "plots")
     assert done.returncode == 0, done.stderr
-    for name in ("fitness.png", "best_path.png", "best_traces.png", "best_gait.png"):
+    for name in ("fitness.png", "throughput.png", "best_path.png", "best_traces.png", "best_gait.png"):
         assert (tmp_path / "plots" / name).stat().st_size > 5000
 
 

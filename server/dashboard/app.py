@@ -132,7 +132,7 @@ class DashboardApp(App):
         self.shown_events: deque = deque(maxlen=2000)  # their texts (what the log holds)
         self.server_session: str | None = None
         self.samples: deque = deque()  # (monotonic time, evaluations) for the rate
-        self.rates: deque = deque(maxlen=120)
+        self.rates: deque = deque(maxlen=240)  # (monotonic time, evaluations/s), the rate chart
         self.updates = 0
         self.update_s = 0.0  # time spent applying states (the benchmark reads it)
         self.interrupted = False  # left with Ctrl-C (`evofarm run` then stops the run too)
@@ -318,13 +318,13 @@ class DashboardApp(App):
             self.samples.popleft()
         (t_a, e_a), (t_b, e_b) = self.samples[0], self.samples[-1]
         rate = (e_b - e_a) / (t_b - t_a) if t_b > t_a else 0.0
-        self.rates.append(rate)
+        self.rates.append((now, rate))
         summary.update_state(status, rate)
         view = self._population_view(status)
         view.update_state(status)
         self.query_one("#front", FrontPlot).update_state(status)
         self.query_one("#details", CellDetails).show(view.selected, status)
-        self.query_one("#curves", FitnessCurves).update_state(status, list(self.rates))
+        self.query_one("#curves", FitnessCurves).update_state(status, list(self.rates), now)
         self._show_workers()
         self._show_events(status)
         self.updates += 1

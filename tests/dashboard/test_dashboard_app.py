@@ -7,6 +7,7 @@ import asyncio
 import time
 
 import pytest
+from textual_plotext import PlotextPlot
 
 from evofarm.server.dashboard.app import DashboardApp, Presence, StatusArrived, WorkersPage
 from evofarm.common.descriptors import Dim
@@ -167,6 +168,29 @@ def test_what_the_link_delivers_after_the_view_is_gone_is_dropped():
         app._set_connection("connected")
         app._check_stale()
         assert app.status["evaluations"] == status["evaluations"]
+
+    asyncio.run(scenario())
+
+
+def test_the_charts_have_axes_with_values_and_labels():
+    status = farm_state(workers=6)
+
+    async def scenario():
+        app = DashboardApp()
+        async with app.run_test(size=(160, 50)) as pilot:
+            for k in range(10):  # ten states a second apart, 100 more evaluations each
+                app.apply_status(dict(status, evaluations=status["evaluations"] + 100 * k), now=5.0 + k)
+            await pilot.pause()
+            fitness = app.query_one("#fitness", PlotextPlot).render().plain
+            rows = [h for h in status["history"] if h[2] is not None]
+            assert "tournaments" in fitness and "max" in fitness and "mean" in fitness
+            assert str(rows[-1][0]) in fitness.split("\n")[-3], "the last step is the x axis' last tick"
+            ticks = [float(line.split("┤")[0]) for line in fitness.split("\n") if "┤" in line]
+            assert len(ticks) >= 3 and max(ticks) == pytest.approx(max(h[2] for h in rows), abs=0.01)
+            rate = app.query_one("#rate", PlotextPlot).render().plain
+            assert "seconds (0 = now)" in rate and "-9" in rate
+            assert [float(line.split("┤")[0]) for line in rate.split("\n") if "┤" in line][0] == 100.0
+            assert "evaluations/s: 100.0" in str(app.query_one("#rate-label").render())
 
     asyncio.run(scenario())
 
