@@ -87,6 +87,7 @@ EXAMPLES = {
     "export": "evofarm export runs/darwin-e16 --best --out best.json",
     "plot": "evofarm plot runs/darwin-e16 --out plots/",
     "dashboard": "evofarm dashboard --connect tcp/127.0.0.1:7447 --farm darwin-e16",
+    "web": "evofarm web --connect tcp/127.0.0.1:7447 --farm darwin-e16 --port 8000",
     "control": "evofarm control pause --connect tcp/127.0.0.1:7447 --farm darwin-e16 --run-dir runs/darwin-e16",
     "study": "evofarm study studies/neural-walkers-500.toml --workers 2",
 }
