@@ -93,6 +93,30 @@ def test_results_are_filed_by_descriptor_and_a_better_one_replaces_the_elite():
     assert tell(s, d, 0.1, [0.15, 0.1]).steps[0].field("status") == 0 and set(s.elites) == {b.id, c.id}
 
 
+@pytest.mark.parametrize("dims", [DIMS, DIMS + [Dim("c", 0.0, 1.0), Dim("d", 0.0, 1.0)]], ids=["grid", "cvt"])
+def test_a_result_the_strategy_does_not_offer_to_ribs_is_one_ribs_would_not_file(dims):
+    """A cell's elite stays unless beaten: the strategy says so without asking ribs (faster), and
+    ribs, asked anyway, agrees on every such result, ties included."""
+    s = MapElites(T, ConservativeGaussMutator(), 2, 3, np.random.default_rng(1), dims=dims, bins=(4,), cvt_cells=20)
+    rng, skipped, add = np.random.default_rng(2), 0, s._add
+
+    def checked(ind, measures):
+        nonlocal skipped
+        status, index = add(ind, measures)
+        if status == 0:
+            before = s.archive.data()
+            info = s.archive.add(ind.genome.values[None, :], np.array([ind.fitness]), np.array([measures]),
+                                 ident=np.array([ind.id]))
+            assert int(info["status"][0]) == 0 and np.array_equal(s.archive.data()["ident"], before["ident"])
+            skipped += 1
+        return status, index
+
+    s._add = checked
+    for _ in range(600):
+        tell(s, s.ask(), float(np.round(rng.random(), 1)), [float(v) for v in rng.random(len(dims))])
+    assert skipped > 300 and len(s.archive) == len(s.elites)
+
+
 @pytest.mark.parametrize("bad", [None, [0.5], [0.5, 0.5, 0.5], [0.5, float("nan")], [0.5, 1.5], [True, 0.5],
                                  ["0.5", 0.5], {"a": 0.5}])
 def test_descriptors_from_the_wire_that_are_not_a_vector_in_range_are_not_filed(bad):

@@ -131,10 +131,12 @@ class MapElites(CellPopulation):
     def _add(self, ind: Individual, measures: list[float]) -> tuple[int, int]:
         point = np.array([measures])
         index = int(self.archive.index_of(point)[0])
+        old = self._occupant.get(index)
+        if old is not None and not ind.fitness > self.elites[old].fitness:
+            return NOT_FILED, index  # ribs keeps a cell's elite unless beaten (its add would say so, slower)
         info = self.archive.add(ind.genome.values[None, :], np.array([ind.fitness]), point, ident=np.array([ind.id]))
         status = int(info["status"][0])
         if status != NOT_FILED:
-            old = self._occupant.get(index)
             if old is not None:
                 del self.elites[old]
                 del self._ids[bisect.bisect_left(self._ids, old)]
