@@ -1,4 +1,4 @@
-"""Provides the farm's key space (README "Protocol"): every Zenoh key of a farm is made here.
+"""Provides the farm's key space (docs/protocol.md): every Zenoh key of a farm is made here.
 
 Everything of a run lives under ``evofarm/<farm>/``; ``"*"`` as a farm or worker makes the
 expression that matches every one (a fleet that serves all farms, the server watching its

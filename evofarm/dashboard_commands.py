@@ -146,7 +146,7 @@ def cmd_web(args: argparse.Namespace, out: TextIO) -> int:
     check_farm_flag(args)
     if not _loopback_host(args.host) and not args.allow_remote:
         raise ConfigError("--host", args.host, "a loopback address (127.0.0.1, ::1, localhost), or add --allow-remote "
-                          "behind a reverse proxy with TLS and a password (README, \"The dashboard in a browser\")")
+                          "behind a reverse proxy with TLS and a password (docs/farm.md, \"The dashboard in a browser\")")
     if not 1 <= args.port <= 65535:
         raise ConfigError("--port", args.port, "a port number from 1 to 65535")
     try:

@@ -1,4 +1,4 @@
-"""Provides the journal's record schema (README "Run directory"): every kind of record, made and
+"""Provides the journal's record schema (docs/run-directory.md): every kind of record, made and
 read here (a strategy's steps are its own: `selection.Step.record`).
 
 Records are msgpack maps whose ``k`` names the kind. Their keys are short: a run writes one

@@ -1,4 +1,4 @@
-"""Provides the farm server: the scheduler behind Zenoh keys (SPEC 5; README "Protocol").
+"""Provides the farm server: the scheduler behind Zenoh keys (SPEC 5; docs/protocol.md).
 
 Keys under ``evofarm/<farm>/``: ``task`` and ``result`` (queryables: workers pull tasks and
 report results), ``experiment`` (queryable: the experiment by hash), ``status`` (queryable),

@@ -21,7 +21,7 @@
   pings       what pinging N workers costs per ping: reply channels (now) against callbacks
   serverloop  the server's own work per result, without Zenoh or other processes: two simulated
               no-op workers' reports handed straight to the server's handler in one process
-              (time per result; under callgrind, instructions per result: see the README)
+              (time per result; under callgrind, instructions per result: see docs/benchmarks.md)
   busy        whether a farm's workers wait: each worker's evaluations and mean evaluation time
               over a window (from status), the share of the wall time they spent evaluating
 
@@ -132,7 +132,7 @@ def farm_rate(spec: str, n: int, evaluations: int, worker_cmd: list[str] | None 
     # a finished server answers status for its grace second with the count stopped, and a window
     # ended by the first sample after the finish (samples are 0.5 s apart) ran up to 0.5 s long.
     # With the stop a few results past the window, as it was, that read 10 ms efficiency ~4 %
-    # low on average, and no-op rates ~6 % low (measured side by side: README, Benchmarks).
+    # low on average, and no-op rates ~6 % low (measured side by side: docs/benchmarks.md).
     server = subprocess.Popen(
         [EVOFARM, "server", spec, "--listen", f"tcp/127.0.0.1:{port}", "--run-dir", str(tmp / "run"),
          "--farm", "bench", "--seed", "1", "--max-evaluations", str(2 * (evaluations + warmup) + n * 4)],

@@ -1,6 +1,6 @@
 """Can this model walk with an experiment's servos at all? Scripted sine gaits, no network.
 
-Evolution found only lunges (README, "The first science"). This asks the model, not evolution:
+Evolution found only lunges (docs/science-darwin.md). This asks the model, not evolution:
 the experiment's world is driven by open-loop gaits, each servo of the hip pitch, knee and ankle
 pitch pairs following its initial angle plus a sine (left and right half a period apart, the
 model's left angles mirrored), for a grid of frequencies, amplitudes and phase leads; each gait

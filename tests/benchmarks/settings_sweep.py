@@ -4,7 +4,7 @@ should not)? Prints each setting's fitness, why it ended, the sideways drift and
 
 Run: .venv/bin/python -m tests.benchmarks.settings_sweep [--preset nao-walk] [--settings substeps=4 substeps=8 ...]
 A setting is `field=value[,field=value]` of [simulation]; the default sweep is the one the NAO's
-teaching gait was chosen by (README, "Seed 000"), and more.
+teaching gait was chosen by (docs/systems/nao.md), and more.
 """
 
 from __future__ import annotations

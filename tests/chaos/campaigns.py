@@ -2,8 +2,8 @@
 
 Each campaign starts real processes (a router, a server, a worker fleet), does its damage at
 moments drawn from a seeded generator, and returns (and, from the command line, prints as
-JSON) what it measured. `test_chaos.py` runs short versions in `make test`; the README's
-"Reliability" section gives the full figures and these commands:
+JSON) what it measured. `test_chaos.py` runs short versions in `make test`; docs/reliability.md gives
+the full figures and these commands:
 
     python -m tests.chaos.campaigns kills --server-kills 10 --worker-kills 20 --router-kills 3
     python -m tests.chaos.campaigns hostile --messages 100000

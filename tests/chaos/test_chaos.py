@@ -1,5 +1,5 @@
-"""Short versions of the chaos campaigns (`campaigns.py`; the full ones are in the README's
-"Reliability" section): real processes killed with -9, a real hostile client, a real full disk."""
+"""Short versions of the chaos campaigns (`campaigns.py`; the full ones are in
+docs/reliability.md): real processes killed with -9, a real hostile client, a real full disk."""
 
 from __future__ import annotations
 
@@ -22,7 +22,7 @@ def test_kills_of_server_workers_and_router_lose_no_acknowledged_result(tmp_path
 
 def test_a_hostile_flood_crashes_nothing_changes_nothing_and_costs_little(tmp_path):
     # At 1,000 messages a second: faster, the flooding client takes one of this machine's two
-    # cores itself and the rate says more about the machine than the farm (README, Reliability).
+    # cores itself and the rate says more about the machine than the farm (docs/reliability.md).
     out = campaigns.hostile(messages=6000, seed=3, window_s=5.0, rate_limit=1000, tmp=tmp_path, say=lambda _: None)
     assert out["messages"] >= 6000 and set(out["per_key"]) >= {"task", "result", "control", "ping", "state", "status"}
     assert out["server_alive"] and out["server_tracebacks"] == 0 and out["fleet_restarts"] == 0, out
@@ -34,7 +34,7 @@ def test_a_hostile_flood_crashes_nothing_changes_nothing_and_costs_little(tmp_pa
         "the sitters' leases (as many as there was work for) timed out without counting as attempts"
     assert out["log_bytes_per_message"] < 50, out
     assert out["server_rss_kb_after"] - out["server_rss_kb_before"] < 30_000, out
-    assert out["rate_kept"] >= 0.6, out  # 5 s windows of ~15 evaluations; the full campaign's figure is in the README
+    assert out["rate_kept"] >= 0.6, out  # 5 s windows of ~15 evaluations; the full campaign's figure is in docs/reliability.md
 
 
 def test_a_full_disk_stops_the_farm_until_space_returns_and_loses_nothing(tmp_path):
