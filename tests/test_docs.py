@@ -1,0 +1,29 @@
+"""The README stays a newcomer's page: at most 300 lines, every page of docs/ reachable from it,
+and no link in it or in docs/ that points at nothing."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+LINK = re.compile(r"\]\(([^)#\s]+)(?:#[^)]*)?\)")
+
+
+def links(page: Path) -> list[Path]:
+    return [(page.parent / target).resolve() for target in LINK.findall(page.read_text())
+            if "://" not in target]
+
+
+def test_the_readme_is_short_and_links_every_page_of_docs():
+    readme = ROOT / "README.md"
+    assert readme.read_text().count("\n") <= 300
+    linked = set(links(readme))
+    pages = {p.resolve() for p in (ROOT / "docs").rglob("*.md")}
+    assert pages and not pages - linked, f"pages the README does not link: {sorted(str(p) for p in pages - linked)}"
+
+
+def test_every_relative_link_points_at_a_file():
+    for page in [ROOT / "README.md", *(ROOT / "docs").rglob("*.md")]:
+        missing = [str(p) for p in links(page) if not p.exists()]
+        assert not missing, f"{page.relative_to(ROOT)} links to nothing: {missing}"
