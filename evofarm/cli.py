@@ -18,16 +18,9 @@ class UsageError(Exception):
     """A command-line argument is wrong (exit status 2)."""
 
 
-def load(spec: str):
-    """Loads an experiment (preset name or TOML path) against the shipped robots."""
-    from evofarm.common.experiment import load_experiment
-    from evofarm.robots import catalog
-
-    return load_experiment(spec, catalog())
-
-
 def cmd_presets(args: argparse.Namespace, out: TextIO) -> int:
     from evofarm.common.experiment import preset_names
+    from evofarm.robots import load
 
     if args.name:
         from evofarm.server.runner import check_experiment

@@ -15,7 +15,8 @@ from typing import TextIO
 from evofarm.common import wire
 from evofarm.common.errors import ConfigError, EvofarmError
 from evofarm.exit_codes import ExitStatus
-from evofarm.zenoh_session import DEFAULT_CONNECT, add_connection_flags, endpoints_of, make_config
+from evofarm.flags import add_connection_flags
+from evofarm.net.session import DEFAULT_CONNECT, endpoints_of, make_config
 
 
 TOKEN_ENV = "EVOFARM_CONTROL_TOKEN"  # how `evofarm web` hands the token to its dashboards (not argv: ps shows that)
@@ -107,8 +108,8 @@ def one_farm(link, farm: str | None) -> str:
 
 
 def cmd_dashboard(args: argparse.Namespace, out: TextIO) -> int:
-    from evofarm.server.dashboard.app import DashboardApp
-    from evofarm.server.dashboard.link import FarmLink
+    from evofarm.dashboard.app import DashboardApp
+    from evofarm.dashboard.link import FarmLink
     check_farm_flag(args)
     if not args.served and not (out.isatty() and sys.stdin.isatty()):
         raise EvofarmError("the dashboard needs a terminal (use `evofarm status` in scripts)")
@@ -184,7 +185,7 @@ def cmd_web(args: argparse.Namespace, out: TextIO) -> int:
 
 
 def cmd_control(args: argparse.Namespace, out: TextIO) -> int:
-    from evofarm.server.dashboard.link import FarmLink
+    from evofarm.dashboard.link import FarmLink
 
     check_farm_flag(args)
     if args.action in ("drain", "undrain") and not args.host:

@@ -17,16 +17,16 @@ from typing import Any, Callable, TextIO
 
 from evofarm.common.errors import ConfigError
 from evofarm.exit_codes import ExitStatus
-from evofarm.worker.spawner import STUCK_TIMEOUT_S
-from evofarm.zenoh_session import (
+from evofarm.flags import add_connection_flags
+from evofarm.net.session import (
     DEFAULT_LISTEN,
-    add_connection_flags,
     client_endpoints,
     endpoints_of,
     is_loopback,
     make_config,
     open_session,
 )
+from evofarm.worker.spawner import STUCK_TIMEOUT_S
 
 
 def add_run_flags(p: argparse.ArgumentParser) -> None:
@@ -97,7 +97,7 @@ def _plan(args: argparse.Namespace):
     """Checks the flags and the experiment, and returns what makes the run (a new run directory,
     or the resumed one). Nothing here takes a port or writes a file: a mistake is said before
     the server opens its session, whatever listens where it would."""
-    from evofarm.cli import load
+    from evofarm.robots import load
     from evofarm.server.runner import (check_farm_name, check_new_run_dir, is_run_dir, new_run, population_of_run,
                                        resume_run, strategy_class)
 
@@ -169,7 +169,7 @@ class Progress:
 def _serve(args: argparse.Namespace, out: TextIO, mode: str, listen, connect, spawner=None,
            dashboard: bool = False) -> int:
     """Serves a run. ``listen``/``connect`` are the flags (None: the configuration file's, or the defaults)."""
-    from evofarm.logs import setup_logging
+    from evofarm.net.logs import setup_logging
     from evofarm.server.service import FarmService, ServiceSettings
     from evofarm.worker.spawner import STOP_WAIT_S
 
@@ -275,8 +275,8 @@ def _serve(args: argparse.Namespace, out: TextIO, mode: str, listen, connect, sp
 
 def _embedded_dashboard(args, run, token: str, listen, thread):
     """The dashboard of `evofarm run`: a client of the run's own router, like any other."""
-    from evofarm.server.dashboard.app import DashboardApp
-    from evofarm.server.dashboard.link import FarmLink
+    from evofarm.dashboard.app import DashboardApp
+    from evofarm.dashboard.link import FarmLink
 
     endpoints = client_endpoints(listen)
     link = FarmLink(make_config("client", endpoints, None, args.zenoh_config), token)
@@ -304,7 +304,7 @@ def cmd_run(args: argparse.Namespace, out: TextIO) -> int:
 
 
 def cmd_worker(args: argparse.Namespace, out: TextIO) -> int:
-    from evofarm.logs import setup_logging
+    from evofarm.net.logs import setup_logging
     from evofarm.server.runner import check_farm_name
     from evofarm.worker.spawner import Spawner, run_spawner
 
@@ -330,7 +330,7 @@ def cmd_worker(args: argparse.Namespace, out: TextIO) -> int:
 
 
 def cmd_router(args: argparse.Namespace, out: TextIO) -> int:
-    from evofarm.logs import setup_logging
+    from evofarm.net.logs import setup_logging
 
     setup_logging()
     conf = make_config("router", args.connect, args.listen, args.zenoh_config or args.zenoh_config_alias,
@@ -359,7 +359,7 @@ def cmd_router(args: argparse.Namespace, out: TextIO) -> int:
 
 def cmd_status(args: argparse.Namespace, out: TextIO) -> int:
     from evofarm.dashboard_commands import check_farm_flag, client_config, one_farm
-    from evofarm.server.dashboard.link import FarmLink
+    from evofarm.dashboard.link import FarmLink
 
     check_farm_flag(args)
     link = FarmLink(client_config(args, wait=False), what="status command")

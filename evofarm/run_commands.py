@@ -147,7 +147,7 @@ def cmd_replay(args: argparse.Namespace, out: TextIO) -> int:
 def cmd_fit_sines(args: argparse.Namespace, out: TextIO) -> int:
     import numpy as np
 
-    from evofarm.cli import load
+    from evofarm.robots import load
     from evofarm.common import sines
 
     exp = load(args.experiment)
@@ -183,7 +183,7 @@ def cmd_learn_cpg(args: argparse.Namespace, out: TextIO) -> int:
     period's frequency."""
     import numpy as np
 
-    from evofarm.cli import load
+    from evofarm.robots import load
     from evofarm.common import adaptive_cpg, cpg_controller
 
     exp = load(args.experiment)
@@ -276,7 +276,7 @@ def cmd_record_keyframes(args: argparse.Namespace, out: TextIO) -> int:
     """A trace's motion (`_motion`) every --every frames from --skip on, as a keyframes experiment."""
     from dataclasses import replace
 
-    from evofarm.cli import load
+    from evofarm.robots import load
 
     exp = load(args.experiment)
     if exp.controller.kind != "keyframes":

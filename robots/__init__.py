@@ -24,6 +24,13 @@ def robot(name: str) -> RobotModel:
     return plugins.lookup(ROBOTS, "robot.name", name)
 
 
+def load(spec: str):
+    """An experiment (preset name or TOML path) validated against the robots there are."""
+    from evofarm.common.experiment import load_experiment
+
+    return load_experiment(spec, catalog())
+
+
 def catalog() -> Mapping[str, RobotInfo]:
     """Robot name -> `RobotInfo` of every robot there is (the experiment validator's view)."""
     plugins.load()

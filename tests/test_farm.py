@@ -50,7 +50,7 @@ def test_progress_lines_give_rates_of_this_session():
     resumed run read its earlier evaluations as made in no time (2,341/s)."""
     import io
 
-    from evofarm.cli import load
+    from evofarm.robots import load
     from evofarm.farm_commands import Progress
     from evofarm.server.runner import _scheduler, fresh_strategy
 

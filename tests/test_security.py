@@ -90,7 +90,7 @@ def test_user_password_refuses_wrong_or_missing_credentials(tmp_path, procs):
 
 
 def _session(conf_path, port):
-    from evofarm.zenoh_session import make_config
+    from evofarm.net.session import make_config
 
     conf = make_config("client", [tls(port)], None, conf_path)
     conf.insert_json5("connect/timeout_ms", "5000")

@@ -12,7 +12,7 @@ import time
 
 import pytest
 
-from evofarm.server.dashboard.widgets._grid import fitness_label
+from evofarm.dashboard.widgets._grid import fitness_label
 
 from .farm_helpers import EVOFARM, Proc, endpoint, experiment_file, free_port, server, workers
 

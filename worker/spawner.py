@@ -26,7 +26,7 @@ from typing import Any
 import zenoh
 
 from evofarm.common.errors import EvofarmError
-from evofarm.zenoh_session import DEFAULT_CONNECT, WAIT_NOTICE_S, endpoints_of, make_config, open_session
+from evofarm.net.session import DEFAULT_CONNECT, WAIT_NOTICE_S, endpoints_of, make_config, open_session
 
 log = logging.getLogger("evofarm.worker")
 
@@ -39,7 +39,7 @@ def child_main(conn: dict[str, Any], worker_id: str, farm: str | None, once: boo
     """Entry point of one worker process (spawned: a fresh interpreter)."""
     import sys
 
-    from evofarm.logs import setup_logging
+    from evofarm.net.logs import setup_logging
 
     from .client import Worker
 

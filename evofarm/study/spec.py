@@ -90,7 +90,7 @@ def load_study(path: str | Path) -> Study:
     Raises:
         ConfigError: the field, the value and what is allowed.
     """
-    from evofarm.cli import load
+    from evofarm.robots import load
 
     path = Path(path)
     source = str(path)

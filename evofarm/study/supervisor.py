@@ -113,7 +113,7 @@ class StudyRun:
 
     def _start_helpers(self) -> list[str]:
         """The router (unless connecting to one) and the local workers; the endpoints to use."""
-        from evofarm.zenoh_session import client_endpoints, is_loopback
+        from evofarm.net.session import client_endpoints, is_loopback
 
         logs = self.dir / "logs"
         if self.connect:

@@ -38,9 +38,9 @@ def headless_main(argv=None) -> int:
     parser.add_argument("--farm")
     parser.add_argument("--link-only", action="store_true")
     args = parser.parse_args(argv)
-    from evofarm.server.dashboard.app import DashboardApp
-    from evofarm.server.dashboard.link import FarmLink
-    from evofarm.zenoh_session import make_config
+    from evofarm.dashboard.app import DashboardApp
+    from evofarm.dashboard.link import FarmLink
+    from evofarm.net.session import make_config
 
     link = FarmLink(make_config("client", args.connect))
     if args.link_only:
@@ -85,7 +85,7 @@ def cmd_feed(args) -> None:
 
 
 def cmd_update(args) -> None:
-    from evofarm.server.dashboard.app import DashboardApp
+    from evofarm.dashboard.app import DashboardApp
     from tests.dashboard.farm_state import farm_state
 
     base = farm_state(workers=args.workers, results=2 * args.workers)

@@ -112,7 +112,7 @@ def _status(session, farm: str):
 
 
 def _probe(port: int):
-    from evofarm.zenoh_session import make_config
+    from evofarm.net.session import make_config
 
     import zenoh
 
@@ -367,7 +367,7 @@ def synthetic_worker_main(argv=None) -> int:
     parser.add_argument("--id", default="syn")
     args = parser.parse_args(argv)
     from evofarm.worker import client as client_mod
-    from evofarm.zenoh_session import make_config, open_session
+    from evofarm.net.session import make_config, open_session
 
     class Synthetic(client_mod.Worker):
         def _evaluator(self, exp):
@@ -903,7 +903,7 @@ def cmd_pings(args) -> None:
 
     import zenoh
 
-    from evofarm.zenoh_session import make_config
+    from evofarm.net.session import make_config
 
     port = free_port()
     router = zenoh.open(make_config("router", listen=[f"tcp/127.0.0.1:{port}"]))

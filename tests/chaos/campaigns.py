@@ -159,9 +159,9 @@ def hostile(messages: int, seed: int = 1, procs: int = 1, window_s: float = 10.0
     and on one small machine a niced one takes only what the farm leaves."""
     import zenoh
 
-    from evofarm.server.dashboard.app import DashboardApp
-    from evofarm.server.dashboard.link import FarmLink
-    from evofarm.zenoh_session import make_config
+    from evofarm.dashboard.app import DashboardApp
+    from evofarm.dashboard.link import FarmLink
+    from evofarm.net.session import make_config
 
     tmp = Path(tmp or tempfile.mkdtemp(prefix="chaos-hostile-"))
     tmp.mkdir(parents=True, exist_ok=True)

@@ -9,9 +9,9 @@ import time
 import pytest
 from textual_plotext import PlotextPlot
 
-from evofarm.server.dashboard.app import DashboardApp, Presence, StatusArrived, WorkersPage
+from evofarm.dashboard.app import DashboardApp, Presence, StatusArrived, WorkersPage
 from evofarm.common.descriptors import Dim
-from evofarm.server.dashboard.widgets import ArchiveMap, CellDetails, FrontPlot, PopulationGrid, PopulationList, Summary, WorkersTable
+from evofarm.dashboard.widgets import ArchiveMap, CellDetails, FrontPlot, PopulationGrid, PopulationList, Summary, WorkersTable
 from evofarm.server.selection import GridTournament, MapElites
 
 from .farm_state import farm_state
@@ -211,7 +211,7 @@ def test_snapshot_of_the_stop_confirmation(snap_compare, utc):
 
     async def run_before(pilot):
         await _fed(state)(pilot)
-        from evofarm.server.dashboard.app import ConfirmStop
+        from evofarm.dashboard.app import ConfirmStop
 
         pilot.app.push_screen(ConfirmStop("demo-farm"))
         await pilot.pause()

@@ -9,10 +9,10 @@ import time
 
 import pytest
 
-from evofarm.server.dashboard.app import DashboardApp, FarmPicker
-from evofarm.server.dashboard.link import FarmLink
-from evofarm.server.dashboard.widgets import PopulationGrid, Summary, WorkersTable
-from evofarm.zenoh_session import make_config
+from evofarm.dashboard.app import DashboardApp, FarmPicker
+from evofarm.dashboard.link import FarmLink
+from evofarm.dashboard.widgets import PopulationGrid, Summary, WorkersTable
+from evofarm.net.session import make_config
 
 from ..farm_helpers import SLOW, Proc, endpoint, experiment_file, free_port, server, workers
 
@@ -208,7 +208,7 @@ def test_a_live_map_elites_farm_shows_its_archive_in_the_dashboard_and_the_statu
     import json
     import subprocess
 
-    from evofarm.server.dashboard.widgets import ArchiveMap
+    from evofarm.dashboard.widgets import ArchiveMap
 
     from ..farm_helpers import EVOFARM
 

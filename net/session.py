@@ -1,14 +1,12 @@
-"""Provides Zenoh session configuration from the command line's connection flags.
-
-Every command takes ``--connect``, ``--listen`` and ``--zenoh-config`` (defined once here).
-Sessions never use multicast scouting or shared memory (zenoh-notes.md: shared memory bypassed
-the size cap and has a known query/reply race), cap received messages, and clients keep
-retrying their router, so a restarted router is rejoined by itself.
+"""Provides Zenoh sessions made from connection settings (the command line's ``--connect``,
+``--listen`` and ``--zenoh-config``: `evofarm.flags`). Sessions never use multicast scouting or
+shared memory (zenoh-notes.md: shared memory bypassed the size cap and has a known query/reply
+race), cap received messages, and clients keep retrying their router, so a restarted router is
+rejoined by itself.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import logging
 import re
@@ -29,15 +27,6 @@ log = logging.getLogger("evofarm")
 _RUST_LOCATION = re.compile(r"\s+at \S+\.rs:\d+\.?")
 _JSON5_AT, _JSON5_WHAT = re.compile(r"-->\s*(\d+):(\d+)"), re.compile(r"^\s*=\s*(.+)$", re.M)
 _SERDE_DEBUG = re.compile(r'msg: "(.*?)", location: Some\(Location \{ line: (\d+), column: (\d+) \}\)')
-
-
-def add_connection_flags(parser: argparse.ArgumentParser, listen_default: str | None = None) -> None:
-    parser.add_argument("--connect", action="append", metavar="EP",
-                        help=f"router endpoint to connect to (default {DEFAULT_CONNECT} for clients); repeatable")
-    parser.add_argument("--listen", action="append", metavar="EP",
-                        help="endpoint to listen on" + (f" (default {listen_default})" if listen_default else ""))
-    parser.add_argument("--zenoh-config", metavar="FILE", type=Path,
-                        help="Zenoh JSON5 configuration (TLS, authentication, access control)")
 
 
 def make_config(mode: str, connect: list[str] | None = None, listen: list[str] | None = None,

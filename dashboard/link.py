@@ -50,7 +50,7 @@ class FarmLink:
         """
         import json
 
-        from evofarm.zenoh_session import RouterUnreachable, open_session
+        from evofarm.net.session import RouterUnreachable, open_session
 
         if give_up is None:
             self.session = open_session(self.conf, self.what)
