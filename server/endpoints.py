@@ -12,6 +12,7 @@ from evofarm.common import versions, wire
 from evofarm.common.errors import ValidationError
 
 from .scheduler import Task
+from .status_view import farm_status
 from .service_log import log
 
 
@@ -108,7 +109,7 @@ class Endpoints:
 
     def status(self, now: float, events_after: int = 0, workers_from: int = 0) -> dict[str, Any]:
         """The farm's status object (the `status` reply, the state feed, the progress line)."""
-        status = self.scheduler.status(now, self.farm, self.experiment.source, events_after, workers_from)
+        status = farm_status(self.scheduler, now, self.farm, self.experiment.source, events_after, workers_from)
         status["server_session"] = self.session_id  # events are numbered per server session
         status["journal_error"] = self.journal.error  # while set: no work handed out, nothing acknowledged
         return status

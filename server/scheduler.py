@@ -1,4 +1,5 @@
-"""Provides the farm's scheduler: leases, liveness, retries and the workers table.
+"""Provides the farm's scheduler: leases, liveness, retries and the workers table (its state as
+one dict for the status and the feed: `status_view`).
 
 It wraps a selection strategy (ask/tell) and decides who evaluates what (seed 002, 3.4.4; SPEC 5):
 
@@ -21,7 +22,6 @@ Pure and single-threaded: the service calls it from one thread with the current 
 
 from __future__ import annotations
 
-import itertools
 import math
 import os
 import secrets
@@ -30,10 +30,8 @@ from collections import Counter, deque
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-import msgpack
-
 from evofarm.common import wire
-from evofarm.common.wire import STATUS_WORKERS, pong_proof
+from evofarm.common.wire import pong_proof
 
 from . import records
 from .selection import ProgressRow, Step, Strategy, TellOutcome
@@ -41,13 +39,11 @@ from .stop import StopCondition
 
 RECENT_EVALUATIONS = 200  # results whose evaluation times decide a lease's life
 THROTTLE_FIRST_S, THROTTLE_MAX_S = 30.0, 3600.0  # no tasks after an overrun: 30 s, doubling
-STATUS_DETAILS_BYTES = 256 * 1024  # the cells' details a status carries at most (the rest: None)
 
 WORKER_EXPIRE_S = 60.0  # a worker holding nothing and not heard of this long leaves the status
 EVENT_BURST = 5  # lines of one kind a client can cause at will, shown per minute (then summarised)
 BURST_WINDOW_S = 60.0
 RECENT_EVENTS = 200  # events the status carries (the run directory's events.log has them all)
-HISTORY_POINTS = 400  # points of the progress curve the status carries (evenly thinned)
 
 
 class Bursts:
@@ -205,7 +201,7 @@ class Scheduler:
     audit: bool = False  # results that would be the best are evaluated again by another worker first
     audit_tolerance: float = 1e-6  # relative: two fitnesses closer than this agree
     untrusted: set[str] = field(default_factory=set)  # workers outvoted by an audit: no more tasks
-    _audits: dict[int, Audit] = field(default_factory=dict)  # individual -> its held result
+    held_audits: dict[int, Audit] = field(default_factory=dict)  # individual -> its held result
     last_told: dict[str, Any] | None = None  # the last result or failed record journalled (`records.told`)
 
     # ---- workers ---------------------------------------------------------------------------
@@ -418,7 +414,7 @@ class Scheduler:
             return self._vote(lease, fitness, msg.get("components"), now)
         best = self.best_fitness
         if self.audit and (best is None or fitness > best) and self._auditors({worker}):
-            self._audits[lease.individual] = Audit(lease.individual, lease.genome, [(worker, fitness, msg.get("components"))], now)
+            self.held_audits[lease.individual] = Audit(lease.individual, lease.genome, [(worker, fitness, msg.get("components"))], now)
             self.counters["audits"] += 1
             self.event(now, f"result {fitness:.6g} of individual {lease.individual} from {worker} would be the best: "
                             f"held until another worker's evaluation agrees", kind="audit")
@@ -449,7 +445,7 @@ class Scheduler:
 
     def _audit_for(self, worker: str) -> Audit | None:
         """A held result that ``worker`` has not evaluated, to evaluate again (the oldest first)."""
-        for audit in self._audits.values():
+        for audit in self.held_audits.values():
             if not audit.leased and all(v[0] != worker for v in audit.votes):
                 audit.leased = True
                 return audit
@@ -462,7 +458,7 @@ class Scheduler:
         """An audit's evaluation came back (NaN: it failed). Two votes that agree decide: that
         result counts, under the first worker that gave it, and whoever voted otherwise is
         untrusted; three that all differ send the individual back to be evaluated afresh."""
-        audit = self._audits.get(lease.individual)
+        audit = self.held_audits.get(lease.individual)
         self.counters["audit_evaluations"] += 1
         if audit is None:  # settled meanwhile
             return ReportOutcome("audited")
@@ -470,7 +466,7 @@ class Scheduler:
         audit.votes.append((lease.worker, fitness, components))
         agreed = next((v for i, v in enumerate(audit.votes) for w in audit.votes[i + 1:] if self._agree(v[1], w[1])), None)
         if agreed is not None:
-            del self._audits[lease.individual]
+            del self.held_audits[lease.individual]
             self.counters["audits_agreed"] += 1
             for worker, value, _ in audit.votes:
                 if not self._agree(value, agreed[1]):
@@ -478,7 +474,7 @@ class Scheduler:
             outcome = self._apply(lease.individual, agreed[0], agreed[1], agreed[2], now)
             return ReportOutcome("audited", outcome.tell, outcome.finished)
         if len(audit.votes) >= 3:
-            del self._audits[lease.individual]
+            del self.held_audits[lease.individual]
             self.counters["audits_unsettled"] += 1
             self.strategy.requeue(lease.individual)
             self.event(now, f"individual {lease.individual}: three evaluations disagree "
@@ -493,15 +489,15 @@ class Scheduler:
         """Held results that can no longer be the best count as they are (they were held while
         the best was lower, or none: early in a run)."""
         best = self.best_fitness
-        for audit in [a for a in self._audits.values() if not a.leased and a.votes and a.votes[0][1] <= best]:
-            del self._audits[audit.individual]
+        for audit in [a for a in self.held_audits.values() if not a.leased and a.votes and a.votes[0][1] <= best]:
+            del self.held_audits[audit.individual]
             self.counters["audits_released"] += 1
             worker, fitness, components = audit.votes[0]
             self._apply(audit.individual, worker, fitness, components, now)
 
     def _unaudited(self, lease: Lease, outcome: str) -> ReportOutcome:
         """An audit's lease ended without a vote: the held result waits for another auditor."""
-        audit = self._audits.get(lease.individual)
+        audit = self.held_audits.get(lease.individual)
         if audit is not None:
             audit.leased = False
         return ReportOutcome(outcome)
@@ -524,10 +520,10 @@ class Scheduler:
                 self.strategy.requeue(lease.individual)
         if info is not None:
             info.state, info.task_id = "untrusted", None
-        for other in list(self._audits.values()):
+        for other in list(self.held_audits.values()):
             other.votes = [v for v in other.votes if v[0] != worker]
             if not other.votes and not other.leased:
-                del self._audits[other.individual]
+                del self.held_audits[other.individual]
                 self.strategy.requeue(other.individual)
         self.event(now, f"worker {worker} reported {value:.6g} for individual {ind} where two evaluations found "
                         f"{agreed:.6g}: untrusted, it gets no more tasks")
@@ -536,10 +532,10 @@ class Scheduler:
         """Held results that no other worker could audit for ``wait_s`` count as they are (a farm
         whose other workers left); their outcomes."""
         out = []
-        for audit in [a for a in self._audits.values() if not a.leased and now - a.since > wait_s]:
+        for audit in [a for a in self.held_audits.values() if not a.leased and now - a.since > wait_s]:
             if self._auditors({v[0] for v in audit.votes}):
                 continue
-            del self._audits[audit.individual]
+            del self.held_audits[audit.individual]
             self.counters["unaudited"] += 1
             worker, fitness, components = audit.votes[0]
             self.event(now, f"individual {audit.individual}: no other worker to audit its result for {wait_s:.0f} s; "
@@ -744,71 +740,3 @@ class Scheduler:
 
     def elapsed(self, now: float) -> float:
         return self.elapsed_before + now - self.started
-
-    def status(self, now: float, farm: str, experiment: str, events_after: int = 0,
-               workers_from: int = 0) -> dict[str, Any]:
-        """The farm's state: the fields `evofarm status --json` prints (SPEC 8) and the
-        dashboard's feed shows (SPEC 7). Events are those numbered above ``events_after``;
-        workers are a page of `STATUS_WORKERS` from ``workers_from`` (of ``workers_total``)."""
-        s = self.strategy
-        best = s.best
-        leased = {lease.individual for lease in self.leases.values()}
-        states = s.cell_states()
-        cells = []
-        budget = STATUS_DETAILS_BYTES  # however many cells, their details stay within the wire cap
-        for ind, state in zip(s.cells(), states):
-            if state == "out":
-                state = "evaluating" if ind.id in leased else "pending"
-            size = len(msgpack.packb(ind.details, use_bin_type=True)) if ind.details else 0
-            budget -= size
-            cell = {"id": ind.id, "state": state, "fitness": ind.fitness, "parents": list(ind.parents),
-                    "born": ind.born, "details": ind.details if budget >= 0 else None}
-            view = s.view_fields(ind)
-            if view:
-                cell["view"] = view
-            cells.append(cell)
-        stride = max(1, -(-len(self.history) // HISTORY_POINTS))
-        history = self.history[::-1][::stride][::-1]  # thinned, always ending at the latest row
-        st = self.stop
-        out = {
-            "farm": farm,
-            "experiment": experiment,
-            "evaluations": s.evaluations,
-            "tournaments": s.steps,  # the strategy's steps: tournaments of the grid (see "unit")
-            "unit": s.unit,
-            "pending": s.pending,
-            "in_flight": len(self.leases),
-            "paused": self.paused,
-            "drained": sorted(self.drained),
-            "finished": self.finished,
-            "elapsed_s": round(self.elapsed(now), 3),
-            "stop": {"tournaments": st.tournaments, "evaluations": st.evaluations,
-                     "wall_time_s": st.wall_time_s, "fitness": st.fitness},
-            "workers": [
-                {
-                    "id": w.id, "host": w.host, "state": w.state,
-                    "last_pong_s": None if w.last_pong is None else round(now - w.last_pong, 3),
-                    "evaluations": w.evaluations, "task_id": w.task_id, "frame": w.frame,
-                    "mean_eval_s": None if w.mean_eval_s is None else round(w.mean_eval_s, 4),
-                }
-                for w in itertools.islice(self.workers.values(), workers_from, workers_from + STATUS_WORKERS)
-            ],
-            "workers_from": workers_from,
-            "workers_total": len(self.workers),
-            "best": None if best is None else {"id": best.id, "fitness": best.fitness},
-            "grid": s.fitness_grid(),
-            "rows": s.rows,
-            "cols": s.cols,
-            "layout": s.layout,
-            "cells": cells,
-            "last_window": None if self.last_window is None else list(self.last_window),
-            "history": [[r.steps, r.evaluations, r.max_fitness, r.mean_fitness] for r in history],
-            "events": [[n, round(t, 3), text] for n, t, text in self.recent_events if n > events_after],
-            "event_count": self.event_count,
-            "counters": dict(self.counters),
-            "audit": {"on": self.audit, "held": len(self._audits), "untrusted": sorted(self.untrusted)[:100]},
-        }
-        archive = getattr(s, "archive_view", None)  # a strategy with an archive of elites (map-elites)
-        if archive is not None:
-            out["archive"] = archive()
-        return out

@@ -17,6 +17,7 @@ import pytest
 
 from evofarm.common import versions, wire
 from evofarm.server import journal
+from evofarm.server.status_view import farm_status
 
 from .farm_helpers import EVOFARM, SLOW, Probe, Proc, Sitter, children, endpoint, experiment_file, free_port, server, workers
 
@@ -63,7 +64,7 @@ def test_progress_lines_give_rates_of_this_session():
     progress.tty = True
 
     def status():
-        return sched.status(time.monotonic(), "f", "darwin-e16")
+        return farm_status(sched, time.monotonic(), "f", "darwin-e16")
 
     progress.tick(status)
     for _ in range(20):

@@ -7,6 +7,7 @@ from evofarm.common.genome import GenomeTemplate
 from evofarm.common.mutation import ConservativeGaussMutator
 from evofarm.common.wire import STATUS_WORKERS
 from evofarm.server.scheduler import LeaseTokens, Scheduler, Task
+from evofarm.server.status_view import farm_status
 from evofarm.server.selection import GridTournament
 from evofarm.server.stop import StopCondition
 
@@ -143,7 +144,7 @@ def test_status_has_the_spec_fields():
     s = make()
     t = s.request("a", "h", 0.0)
     pong(s, "a", t, 10, 1.0)
-    st = s.status(2.0, "farm", "exp")
+    st = farm_status(s, 2.0, "farm", "exp")
     assert st["in_flight"] == 1 and st["pending"] == 3 and st["grid"] == [[None, None], [None, None]]
     (w,) = st["workers"]
     assert w["id"] == "a" and w["state"] == "evaluating" and w["last_pong_s"] == 1.0 and w["frame"] == 10
@@ -171,7 +172,7 @@ def test_pause_stops_dispatch_and_resume_restarts_it():
 def test_status_marks_cells_and_numbers_events():
     s = make()
     t = s.request("a", "h", 0.0)
-    status = s.status(0.5, "f", "e")
+    status = farm_status(s, 0.5, "f", "e")
     states = [c["state"] for c in status["cells"]]
     assert states.count("evaluating") == 1 and states.count("pending") == 3
     assert status["cells"][[c["id"] for c in status["cells"]].index(t.individual)]["state"] == "evaluating"
@@ -179,12 +180,12 @@ def test_status_marks_cells_and_numbers_events():
     while s.strategy.tournaments < 4:
         task = s.request("b", "h", 1.0)
         s.report(result(task, worker="b", fitness=float(task.individual)), 1.0)
-    status = s.status(2.0, "f", "e")
+    status = farm_status(s, 2.0, "f", "e")
     assert status["last_window"] is not None and len(status["last_window"]) == 4, "a tournament was held"
     assert status["history"], "a 2x2 grid writes a progress row every 4 tournaments"
     numbers = [n for n, _, _ in status["events"]]
     assert numbers == list(range(1, status["event_count"] + 1))
-    later = s.status(2.0, "f", "e", events_after=numbers[-2])
+    later = farm_status(s, 2.0, "f", "e", events_after=numbers[-2])
     assert [n for n, _, _ in later["events"]] == numbers[-1:]
 
 
@@ -192,16 +193,16 @@ def test_every_status_fits_the_schema_dashboards_check():
     """Dashboards refuse a status that does not fit `wire.STATUS` whole; the server's own, at any
     moment of a run (fresh, in flight, after tournaments, finished), fits."""
     s = make(stop=StopCondition(tournaments=4))
-    wire.check_status(s.status(0.0, "f", "e"))
+    wire.check_status(farm_status(s, 0.0, "f", "e"))
     t = s.request("a", "h", 0.0)
     pong(s, "a", t, 3, 0.2)
-    wire.check_status(s.status(0.5, "f", "e"))
+    wire.check_status(farm_status(s, 0.5, "f", "e"))
     s.report(result(t), 1.0)
     while not s.finished:
         task = s.request("b", "h", 1.0)
         s.report(result(task, worker="b", fitness=float(task.individual)), 1.0)
-    wire.check_status({**s.status(2.0, "f", "e"), "server_session": "abcd"})
-    assert s.status(2.0, "f", "e")["finished"]
+    wire.check_status({**farm_status(s, 2.0, "f", "e"), "server_session": "abcd"})
+    assert farm_status(s, 2.0, "f", "e")["finished"]
 
 
 def test_a_worker_may_hold_its_share_of_a_third_of_the_grid_and_two_while_the_workers_fit_half_of_it():
@@ -292,18 +293,18 @@ def test_only_registered_workers_get_leases_or_entries_and_entries_leave_after_a
     for i in range(12):
         assert s.report(dict(result(t), worker=f"stranger-{i}", task_id=999), 1.0).status == "unknown"
         assert s.request(f"stranger-{i}", "h", 1.0) == "unregistered"
-    assert [w["id"] for w in s.status(1.0, "f", "e")["workers"]] == ["a"]
+    assert [w["id"] for w in farm_status(s, 1.0, "f", "e")["workers"]] == ["a"]
     assert len(s.leases) == 1
     s.register("late", 1.5)  # its token came after its first request: now it may have work
     assert isinstance(s.request("late", "h", 1.5), Task)
     s.worker_gone("late", 2.0)
     pong(s, "a", t, 5, 50.0)
     s.expire(62.0)  # a's lease keeps it; "late" left and said nothing for a minute
-    assert [w["id"] for w in s.status(62.0, "f", "e")["workers"]] == ["a"]
+    assert [w["id"] for w in farm_status(s, 62.0, "f", "e")["workers"]] == ["a"]
     s.report(result(t), 63.0)
     s.worker_gone("a", 63.0)
     s.expire(200.0)  # a holds nothing now and has been silent too
-    assert s.status(200.0, "f", "e")["workers"] == []
+    assert farm_status(s, 200.0, "f", "e")["workers"] == []
 
 
 def test_a_lease_that_times_out_before_its_first_pong_is_no_attempt_but_a_closed_session_is():
@@ -353,9 +354,9 @@ def test_the_status_carries_a_page_of_workers():
     for i in range(STATUS_WORKERS + 20):
         s.register(f"w{i:04d}", 0.0)
         s.seen(f"w{i:04d}", "h", 0.0)
-    first = s.status(1.0, "f", "e")
+    first = farm_status(s, 1.0, "f", "e")
     assert len(first["workers"]) == STATUS_WORKERS and first["workers_total"] == STATUS_WORKERS + 20
-    rest = s.status(1.0, "f", "e", workers_from=STATUS_WORKERS)
+    rest = farm_status(s, 1.0, "f", "e", workers_from=STATUS_WORKERS)
     assert [w["id"] for w in rest["workers"]] == [f"w{i:04d}" for i in range(STATUS_WORKERS, STATUS_WORKERS + 20)]
     wire.check_status(rest)
 
@@ -400,7 +401,7 @@ def test_an_audit_outvotes_a_worker_that_inflates_its_fitness_and_it_gets_no_mor
     # An honest first result becomes the best only once another worker's evaluation agrees; what
     # came meanwhile and is below it then counts as it is.
     assert s.report(result(ta, "a", fitness=2.0), 1.0).status == "held"
-    assert s.best_fitness is None and s.status(1.0, "f", "e")["audit"] == {"on": True, "held": 1, "untrusted": []}
+    assert s.best_fitness is None and farm_status(s, 1.0, "f", "e")["audit"] == {"on": True, "held": 1, "untrusted": []}
     assert s.report(result(tb, "b", fitness=0.5), 1.0).status == "held"
     audit = s.request("c", "h", 2.0)
     assert audit.individual == ta.individual and np.array_equal(audit.genome.values, ta.genome.values)
@@ -420,7 +421,7 @@ def test_an_audit_outvotes_a_worker_that_inflates_its_fitness_and_it_gets_no_mor
     assert s.report(result(second, "c", fitness=3.0), 7.0).status == "audited"
     assert s.best_fitness == 3.0, "the value two workers agree on"
     assert s.untrusted == {"a"} and s.workers["a"].state == "untrusted"
-    assert s.request("a", "h", 8.0) == "none" and s.status(8.0, "f", "e")["audit"]["untrusted"] == ["a"]
+    assert s.request("a", "h", 8.0) == "none" and farm_status(s, 8.0, "f", "e")["audit"]["untrusted"] == ["a"]
     assert any("worker a reported 30 for individual" in text for _, text in s.events)
 
 

@@ -9,6 +9,7 @@ from evofarm.common.genome import GenomeTemplate
 from evofarm.common.wire import pong_proof
 from evofarm.common.mutation import ConservativeGaussMutator
 from evofarm.server.scheduler import Scheduler, Task
+from evofarm.server.status_view import farm_status
 from evofarm.server.selection import GridTournament
 from evofarm.server.stop import StopCondition
 
@@ -42,7 +43,7 @@ def farm_state(workers: int = 6, results: int = 400, hosts: int = 3, seed: int =
     s.workers[names[-1][0]].state = "lost"
     s.drained.add(names[0][1])
     s.event(now, f"machine {names[0][1]} drained: its workers get no new tasks")
-    status = s.status(now + 1.0, "demo-farm", "darwin-e16")
+    status = farm_status(s, now + 1.0, "demo-farm", "darwin-e16")
     for i, e in enumerate(status["events"]):  # wall times fixed: snapshots must not move
         e[1] = 1_800_000_000.0 + i
     return status
