@@ -34,7 +34,7 @@ from evofarm.common import wire
 from evofarm.common.wire import pong_proof
 
 from . import records
-from .selection import ProgressRow, Step, Strategy, TellOutcome
+from .selection import ProgressRow, Strategy, TellOutcome
 from .stop import StopCondition
 
 RECENT_EVALUATIONS = 200  # results whose evaluation times decide a lease's life

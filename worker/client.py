@@ -2,10 +2,9 @@
 
 A worker serves one farm (``--farm``) or every farm it finds on the router (each server holds a
 liveliness token ``evofarm/<farm>/server``), taking tasks from them in turn. It fetches each
-experiment once by hash and keeps one evaluator per experiment. While it simulates, its ping
+experiment once by hash and keeps one evaluator per experiment (`experiments`). While it simulates, its ping
 queryable (``evofarm/*/ping/<worker>``) answers the server with the task and frame reached.
-Results go back in batches of about BATCH_S of evaluation; a report's first reply carries the
-next tasks, its second the acknowledgements; reports are retried until acknowledged. On
+Results go back in batches of about BATCH_S of evaluation (the report protocol: `reports`). On
 SIGTERM or Ctrl-C the results made are sent and the tasks held (the current one included) are
 handed back ("released"), so they are requeued at once.
 """
@@ -16,23 +15,19 @@ import logging
 import os
 import socket
 import time
-import tomllib
 from collections import deque
 from typing import Any, Callable
 
 import zenoh
 
 from evofarm.common import keys, versions, wire
-from evofarm.common.errors import ConfigError, EvofarmError, ValidationError
-from evofarm.common.experiment import Experiment, experiment_from_dict
-from evofarm.robots import catalog
+from evofarm.common.errors import ValidationError
 
-from .evaluation import Evaluator
+from .experiments import Experiments, UnloadableExperiment
+from .reports import GET_TIMEOUT_S, STOP_REPORT_S, Pending, Reports
 
 log = logging.getLogger("evofarm.worker")
 
-GET_TIMEOUT_S = 10.0  # above the server's longest long poll
-REPORT_GIVE_UP_S = 600.0  # a report no server has acknowledged this long after it was first sent is given up
 SETTLE_S = 3.0  # at the end of a turn a worker waits this long for a farm's acknowledgements; it re-sends the rest in the background
 # A farm that answers no task query within its long poll and this is skipped for a while (not
 # shorter: a server that answers later hands out tasks nobody receives, stranded until the pong
@@ -42,7 +37,6 @@ AWAY_FIRST_S, AWAY_MAX_S = 30.0, 300.0  # how long: doubling from the first to t
 FARM_GONE_S = 15.0  # with --once, a farm gone from the router this long counts as over (or never seen: given up)
 FARM_MISSING_S = 3.0  # no farm to serve this long after the start is said, once
 FARM_TURN_S = 2.0  # serving several farms, a worker takes tasks from one for this long, then the next
-STOP_REPORT_S = 10.0  # a stopping worker waits this long for its last acknowledgements
 BATCH_S = 0.1  # a report carries about this much evaluation time (see batch_size)
 MAX_RESULTS = 16  # results per report, at most (the wire allows wire.MAX_BATCH)
 LEASES_KEPT = 1024  # lease tokens a worker answers pings for (it holds a few at a time)
@@ -69,7 +63,6 @@ class Worker:
         # every frame during one; the spawner kills a process whose count stops (a stuck simulation).
         self.heartbeat = heartbeat
         self._beats = 0
-        self.ack_log = ack_log  # a file that gets one line per result the server acknowledged as applied
         self.prefetch = prefetch  # tasks held ahead of the one being evaluated
         self.host = socket.gethostname()
         self.stopping = False
@@ -79,11 +72,10 @@ class Worker:
         self.seen_farms: set[str] = set()
         self.refused_farms: set[str] = set()  # farms of another evaluation version, or whose experiment does not load here
         self.farm_last_seen: dict[str, float] = {}
-        self.experiments: dict[str, Experiment] = {}
-        self.evaluators: dict[str, Evaluator] = {}
+        self.experiments = Experiments(self._query)
         self.tokens: dict[str, Any] = {}
         self.evaluations = 0
-        self.unacked: list[_Pending] = []  # reports not yet acknowledged
+        self.reports = Reports(session, worker_id, self.host, self._on_tasks, self.done_farms.add, ack_log)
         self.batch_s = batch_s  # evaluation time a report carries, about
         self._eval_s: float | None = None  # recent evaluation time (a moving average)
         self._cap = MAX_RESULTS + prefetch  # tasks the server lets this worker hold (it says so with each batch)
@@ -128,6 +120,11 @@ class Worker:
         while len(self._proofs) > LEASES_KEPT:
             del self._proofs[next(iter(self._proofs))]
 
+    def _on_tasks(self, msg: dict[str, Any]) -> None:
+        """A report's reply brought tasks: their leases are answered for, the server's cap kept."""
+        self._holding(msg["tasks"])
+        self._cap = msg.get("hold", self._cap)
+
     def _on_presence(self, sample: zenoh.Sample) -> None:
         """Runs on a Zenoh thread: a farm's server came or went."""
         farm = keys.farm_of(sample.key_expr)
@@ -146,8 +143,7 @@ class Worker:
             token.undeclare()
         self._pinger.undeclare()
         self._presence.undeclare()
-        for ev in self.evaluators.values():
-            ev.close()
+        self.experiments.close()
 
     # ---- discovery -------------------------------------------------------------------------
 
@@ -166,7 +162,7 @@ class Worker:
     def _all_done(self) -> bool:
         """Every farm seen has said it is done, or has been gone from the router for a while."""
         now = time.monotonic()
-        owed = {q.farm for q in self.unacked}  # a farm whose server is away still gets its results
+        owed = self.reports.owing()  # a farm whose server is away still gets its results
         return bool(self.seen_farms) and all(
             f in self.done_farms or f in self.refused_farms
             or (now - self.farm_last_seen.get(f, now) > FARM_GONE_S and f not in owed)
@@ -178,7 +174,7 @@ class Worker:
         lately (`_away`), nor one that owes acknowledgements for longer than SETTLE_S (its server is
         away; its reports are sent again meanwhile, and it is served again once it answers)."""
         now = time.monotonic()
-        owing = {q.farm for q in self.unacked if now - q.first_sent > SETTLE_S}
+        owing = self.reports.owing(SETTLE_S)
         return [f for f in farms if f not in owing and self._away.get(f, (0.0, 0.0))[0] <= now]
 
     # ---- the loop --------------------------------------------------------------------------
@@ -200,10 +196,10 @@ class Worker:
                     log.warning("worker %s: %s on the router yet: waiting for it%s", self.id, what,
                                 f" (with --once, {FARM_GONE_S:.0f} s)" if self.once and self.only_farm else "")
                     said_missing = True
-            self._retry_reports()
+            self.reports.retry()
             farms = self._servable(present)
             if self.once and self._all_done():
-                self._settle(wait_s=STOP_REPORT_S)
+                self.reports.settle(wait_s=STOP_REPORT_S, stopping=self.stopping)
                 log.info("worker %s: nothing left to serve (finished: %s; refused for their evaluation version: %s), "
                          "exiting", self.id, ", ".join(sorted(self.done_farms)) or "none",
                          ", ".join(sorted(self.refused_farms)) or "none")
@@ -231,7 +227,7 @@ class Worker:
                 time.sleep(0.05)
             if worked:
                 idle_since = time.monotonic()
-        self._settle()
+        self.reports.settle(stopping=self.stopping)
         return 0
 
     def _query(self, key: str, payload: bytes, timeout: float = GET_TIMEOUT_S,
@@ -308,10 +304,10 @@ class Worker:
         self._holding(first["tasks"])
         ready = deque((first["experiment"], t) for t in first["tasks"])
         done: list[tuple[int, dict[str, Any]]] = []  # (individual, result) not yet sent
-        waiting: list[_Pending] = []  # reports whose tasks have not come yet
+        waiting: list[Pending] = []  # reports whose tasks have not come yet
         owed = 0  # tasks asked for in those reports
         while not self.stopping:
-            self._poll_reports()
+            self.reports.poll()
             for p in [p for p in waiting if p.answered]:
                 waiting.remove(p)
                 owed -= p.wanted
@@ -323,7 +319,7 @@ class Worker:
                 over = (self.stopping or (turn_ends is not None and time.monotonic() > turn_ends)
                         or (farms is not None and set(self.farms()) != farms) or farm in self.refused_farms)
                 want = 0 if over else max(0, self._hold() - len(ready) - owed)
-                pending = self._report(farm, done, want)
+                pending = self.reports.send(farm, done, want)
                 done = []
                 if want:
                     waiting.append(pending)
@@ -331,17 +327,17 @@ class Worker:
                 continue
             if not waiting:
                 break  # the farm had nothing more: back to asking
-            self._take(waiting[0], until="answered")  # tasks are coming: they fill the batch
+            self.reports.take(waiting[0], until="answered")  # tasks are coming: they fill the batch
         # Stopping: results made are sent; tasks held or still coming are handed back.
         if done:
-            self._report(farm, done, 0)
+            self.reports.send(farm, done, 0)
         for p in waiting:
-            self._take(p, until="answered")
+            self.reports.take(p, until="answered")
             ready.extend(p.next)
         if ready:
-            self._report(farm, [(t["individual"], {"task_id": t["task_id"], "lease": t["lease"], "outcome": "released"})
+            self.reports.send(farm, [(t["individual"], {"task_id": t["task_id"], "lease": t["lease"], "outcome": "released"})
                                 for _, t in ready], 0)
-        self._settle(farm, wait_s=None if self.stopping else SETTLE_S)
+        self.reports.settle(farm, wait_s=None if self.stopping else SETTLE_S, stopping=self.stopping)
 
     def _evaluate(self, farm: str, experiment: str, task: dict[str, Any]) -> tuple[int, dict[str, Any]]:
         """Evaluates one task: (its individual, its result for the report)."""
@@ -349,10 +345,10 @@ class Worker:
         self.current, self.frame = (farm, task["task_id"]), 0
         t0 = time.perf_counter()
         try:
-            exp = self._experiment(farm, experiment)
+            exp = self.experiments.get(farm, experiment)
             self._beat()  # from here on the spawner watches for progress (building an evaluator loads a model)
             genome = exp.template().from_wire(task["genome"])
-            outcome = self._evaluator(exp).evaluate(genome.values, progress=self._progress)
+            outcome = self.experiments.evaluator(exp).evaluate(genome.values, progress=self._progress)
             eval_s = time.perf_counter() - t0
             result.update(outcome="result", fitness=outcome.fitness, components=_plain(outcome.to_dict()), eval_s=eval_s)
             self._eval_s = eval_s if self._eval_s is None else 0.8 * self._eval_s + 0.2 * eval_s
@@ -376,139 +372,6 @@ class Worker:
                 self.heartbeat.value = 0
         return task["individual"], result
 
-    def _report(self, farm: str, done: list[tuple[int, dict[str, Any]]], want: int) -> "_Pending":
-        """Sends results (and asks for ``want`` tasks in return); the tasks arrive on the returned report."""
-        pending = _Pending(farm, done, want, {"worker": self.id, "host": self.host,
-                                              "results": [r for _, r in done], "next": want})
-        self.unacked.append(pending)
-        self._send(pending)
-        return pending
-
-    def _send(self, pending: "_Pending") -> None:
-        """Sends a report without waiting. Its replies (the next tasks at once, then the
-        acknowledgements once the results are on the server's disk) wait in the query's channel
-        until `_take` reads them on this thread: a channel costs ~0.4 ms less CPU per report
-        than a callback handler, which starts a thread per query (measured, zenoh-python 1.10).
-        A report whose query ends without an acknowledgement is sent again (`_settle`,
-        `_retry_reports`)."""
-        payload = wire.encode("report", **pending.report)
-        pending.answered = pending.ended = False
-        try:
-            pending.replies = self.session.get(
-                keys.of(pending.farm, "result"), zenoh.handlers.FifoChannel(4), payload=payload,
-                timeout=GET_TIMEOUT_S, consolidation=zenoh.ConsolidationMode.NONE)
-        except Exception as err:
-            log.debug("report failed to send: %s", err)
-            pending.replies, pending.answered, pending.ended = None, True, True
-
-    def _poll_reports(self) -> None:
-        """Reads, without waiting, whatever replies have arrived for the reports in flight."""
-        for pending in list(self.unacked):
-            self._take(pending)
-
-    def _take(self, pending: "_Pending", until: str = "now") -> None:
-        """Handles a report's replies: those there ("now"), or waits until the next tasks or the
-        acknowledgement have come ("answered"), or until the query has ended ("ended")."""
-        while not pending.ended:
-            if until == "answered" and pending.answered:
-                return
-            try:
-                reply = pending.replies.try_recv() if until == "now" else pending.replies.recv()
-            except Exception:  # the channel is closed: the query is over
-                pending.replies, pending.answered, pending.ended = None, True, True
-                return
-            if reply is None:
-                return
-            self._on_report_reply(pending, reply)
-
-    def _on_report_reply(self, pending: "_Pending", reply: zenoh.Reply) -> None:
-        if reply.ok is None:
-            return  # an error reply (timeout): the end of the query follows
-        try:
-            msg = wire.decode(reply.ok.payload.to_bytes(), ("tasks", "ack", "error"))
-        except ValidationError as err:
-            log.warning("worker %s: invalid reply to a report ignored: %s", self.id, err)
-            return
-        if msg["type"] == "tasks":
-            pending.next = [(msg["experiment"], t) for t in msg["tasks"]]
-            self._holding(msg["tasks"])
-            self._cap = msg.get("hold", self._cap)
-        elif msg["type"] == "ack":
-            self._acked(pending, msg["acks"])
-        else:
-            log.warning("worker %s: server refused a report: %s", self.id, msg["error"])
-            self._acked(pending, [])  # retrying the same bytes cannot help
-        pending.answered = True
-
-    def _acked(self, pending: "_Pending", acks: list[dict[str, Any]]) -> None:
-        if pending in self.unacked:
-            self.unacked.remove(pending)
-        pending.acked = True
-        individuals = {r["task_id"]: (ind, r) for ind, r in pending.done}
-        lines, after_end = [], 0
-        for ack in acks:
-            status, task_id = ack["status"], ack["task_id"]
-            if status == "finished":  # the usual end of a run: results that came after it, said once
-                self.done_farms.add(pending.farm)
-                after_end += 1
-            elif status == "applied" and self.ack_log and task_id in individuals:
-                ind, result = individuals[task_id]
-                lines.append(f"{pending.farm} {ind} {result['fitness']!r}\n")
-            elif status not in ("applied", "failed", "retry", "released"):
-                log.info("worker %s: task %d acknowledged as %s", self.id, task_id, status)
-        if after_end:
-            log.info("worker %s: %d result(s) came after farm %s finished (not applied)", self.id, after_end, pending.farm)
-        if lines:
-            with open(self.ack_log, "a") as f:  # short lines in one append: whole lines across processes
-                f.write("".join(lines))
-
-    def _settle(self, farm: str | None = None, wait_s: float | None = None) -> None:
-        """Waits until every report (of ``farm``, or all) is acknowledged, re-sending those whose
-        query ended without one, for ``wait_s`` at most (by default STOP_REPORT_S when stopping:
-        then what is left is given up). Otherwise what is left stays, and `_retry_reports` sends
-        it again while the worker serves other farms."""
-        deadline = time.monotonic() + (STOP_REPORT_S if wait_s is None else wait_s)
-        while True:
-            self._give_up_old()
-            waiting = [q for q in self.unacked if farm is None or q.farm == farm]
-            if not waiting:
-                return
-            if time.monotonic() > deadline:
-                if self.stopping:
-                    for q in waiting:
-                        self._give_up(q)
-                return
-            for q in waiting:
-                self._take(q, until="ended")  # let a query in flight end (ack, or no answer)
-                if not q.acked and q in self.unacked:
-                    time.sleep(q.delay)  # the server is away: back off before asking again
-                    self._resend(q)
-
-    def _retry_reports(self) -> None:
-        """Without waiting: reads the replies that came, sends again each report whose query
-        ended without an acknowledgement once its backoff is over, gives up the oldest."""
-        self._poll_reports()
-        self._give_up_old()
-        now = time.monotonic()
-        for q in list(self.unacked):
-            if q.ended and not q.acked and now >= q.next_try:
-                self._resend(q)
-
-    def _resend(self, q: "_Pending") -> None:
-        q.delay = min(q.delay * 2, 2.0)
-        q.next_try = time.monotonic() + q.delay
-        q.report["next"] = 0
-        self._send(q)
-
-    def _give_up_old(self) -> None:
-        now = time.monotonic()
-        for q in [q for q in self.unacked if now - q.first_sent > REPORT_GIVE_UP_S]:
-            self._give_up(q)
-
-    def _give_up(self, q: "_Pending") -> None:
-        log.warning("worker %s: gave up reporting task(s) %s", self.id, ", ".join(str(r["task_id"]) for r in q.report["results"]))
-        self.unacked.remove(q)
-
     def _progress(self, frame: int) -> None:
         self.frame = frame
         self._beat()
@@ -519,49 +382,6 @@ class Worker:
         if self.heartbeat is not None:
             self._beats += 1
             self.heartbeat.value = self._beats
-
-    # ---- experiments -----------------------------------------------------------------------
-
-    def _experiment(self, farm: str, digest: str) -> Experiment:
-        exp = self.experiments.get(digest)
-        if exp is not None:
-            return exp
-        answer = self._query(keys.of(farm, "experiment"), wire.encode("get_experiment", hash=digest))
-        if answer is None or answer["type"] != "experiment":
-            raise EvofarmError(f"farm {farm} did not send experiment {digest}")
-        try:
-            exp = experiment_from_dict(tomllib.loads(answer["toml"]), catalog(), source=f"{farm}:{digest}")
-        except ConfigError as err:  # a farm of another evofarm (a field, preset or plug-in this one lacks)
-            raise UnloadableExperiment(str(err)) from None
-        if exp.hash != digest:
-            raise EvofarmError(f"experiment from farm {farm} hashes to {exp.hash}, not {digest}")
-        self.experiments[digest] = exp
-        return exp
-
-    def _evaluator(self, exp: Experiment) -> Evaluator:
-        ev = self.evaluators.get(exp.hash)
-        if ev is None:
-            ev = self.evaluators[exp.hash] = Evaluator(exp)
-        return ev
-
-
-class UnloadableExperiment(EvofarmError):
-    """A farm's experiment that this evofarm cannot load."""
-
-
-class _Pending:
-    """A report (a batch of results) and its query's reply channel (read by the worker's own thread)."""
-
-    def __init__(self, farm: str, done: list[tuple[int, dict[str, Any]]], wanted: int, report: dict[str, Any]):
-        self.farm, self.done, self.wanted, self.report = farm, done, wanted, report
-        self.next: list[tuple[str, dict[str, Any]]] = []  # (experiment hash, task) sent in return
-        self.acked = False
-        self.replies = None  # the query's channel while it runs
-        self.answered = False  # the next tasks, the acknowledgement, or the end of the query has come
-        self.ended = True  # no query in flight
-        self.first_sent = time.monotonic()
-        self.delay = 0.1  # before it is sent again (doubling, see Worker._resend)
-        self.next_try = self.first_sent + self.delay
 
 
 def batch_size(eval_s: float | None, batch_s: float = BATCH_S) -> int:

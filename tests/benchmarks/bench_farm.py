@@ -370,8 +370,9 @@ def synthetic_worker_main(argv=None) -> int:
     from evofarm.net.session import make_config, open_session
 
     class Synthetic(client_mod.Worker):
-        def _evaluator(self, exp):
-            return self
+        def __init__(self, *a, **kw):
+            super().__init__(*a, **kw)
+            self.experiments.evaluator = lambda exp: self  # experiments are fetched as usual, never simulated
 
         def evaluate(self, values, progress=None, **kw):
             end = time.perf_counter() + args.eval_ms / 1000.0
