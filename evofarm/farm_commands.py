@@ -252,20 +252,27 @@ def _serve(args: argparse.Namespace, out: TextIO, mode: str, listen, connect, sp
         else:
             reason = service.serve(on_tick=tick)
     finally:
-        if thread is not None and thread.is_alive():  # the dashboard failed: one thread serves from here
-            service.stop_requested.set()
-            thread.join()
-        progress.tick(lambda: service.status(time.monotonic()), force=True)
-        progress.done()
-        if spawner is not None:  # local workers hand their tasks back while the server still answers
-            spawner.terminate()
-            service.serve_while(spawner.any_alive, STOP_WAIT_S)
-            spawner.stop()
-        service.close()  # final checkpoint
-        run.journal.close()
-        session.close()
-        for s, handler in old.items():
-            signal.signal(s, handler)
+        # Each step is tried even when one before it raises (a plug-in's bug in the server's loop
+        # raises again here): the workers stop and the session closes, or Zenoh's threads would
+        # keep the process alive after its traceback.
+        try:
+            if thread is not None and thread.is_alive():  # the dashboard failed: one thread serves from here
+                service.stop_requested.set()
+                thread.join()
+            progress.tick(lambda: service.status(time.monotonic()), force=True)
+            progress.done()
+            if spawner is not None:  # local workers hand their tasks back while the server still answers
+                spawner.terminate()
+                try:
+                    service.serve_while(spawner.any_alive, STOP_WAIT_S)
+                finally:
+                    spawner.stop()
+            service.close()  # final checkpoint
+        finally:
+            run.journal.close()
+            session.close()
+            for s, handler in old.items():
+                signal.signal(s, handler)
     if interrupted:
         out.write(f"farm {run.farm} stopped by signal; run directory {run.store.path}\n")
         return ExitStatus.CTRL_C

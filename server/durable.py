@@ -11,7 +11,7 @@ from typing import Any, Callable
 from .journal import JournalError
 from .population import individual_record
 from .run_store import encode_checkpoint
-from .scheduler import ReportOutcome
+from .leases import ReportOutcome
 from .service_log import log
 
 EVENTS_KEPT = 10_000  # events.log lines kept while the disk is full

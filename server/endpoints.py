@@ -11,7 +11,7 @@ import zenoh
 from evofarm.common import versions, wire
 from evofarm.common.errors import ValidationError
 
-from .scheduler import Task
+from .leases import Task
 from .status_view import farm_status
 from .service_log import log
 

@@ -22,8 +22,6 @@ Pure and single-threaded: the service calls it from one thread with the current 
 
 from __future__ import annotations
 
-import math
-import os
 import secrets
 import time
 from collections import Counter, deque
@@ -31,16 +29,15 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 from evofarm.common import wire
-from evofarm.common.wire import pong_proof
 
 from . import records
+from .audits import Audits
+from .leases import Audit, Lease, LeaseTokens, ReportOutcome, Task, WorkerInfo
+from .lease_watch import LeaseWatch
 from .selection import ProgressRow, Strategy, TellOutcome
 from .stop import StopCondition
 
 RECENT_EVALUATIONS = 200  # results whose evaluation times decide a lease's life
-THROTTLE_FIRST_S, THROTTLE_MAX_S = 30.0, 3600.0  # no tasks after an overrun: 30 s, doubling
-
-WORKER_EXPIRE_S = 60.0  # a worker holding nothing and not heard of this long leaves the status
 EVENT_BURST = 5  # lines of one kind a client can cause at will, shown per minute (then summarised)
 BURST_WINDOW_S = 60.0
 RECENT_EVENTS = 200  # events the status carries (the run directory's events.log has them all)
@@ -75,85 +72,8 @@ class Bursts:
         return out
 
 
-class LeaseTokens:
-    """Lease tokens: 8 random bytes each, as hex, from the system's CSPRNG read 4 KB at a time
-    (`secrets.token_hex` makes a system call per token: 1 % of a no-op farm's server)."""
-
-    def __init__(self):
-        self._bytes, self._at = b"", 0
-
-    def __call__(self) -> str:
-        if self._at >= len(self._bytes):
-            self._bytes, self._at = os.urandom(4096), 0
-        self._at += 8
-        return self._bytes[self._at - 8:self._at].hex()
-
-
 @dataclass
-class Lease:
-    task_id: int
-    individual: int
-    worker: str
-    token: str
-    issued: float
-    last_pong: float
-    frame: int = 0
-    ponged: bool = False  # its holder has answered a ping since it was issued
-    current_since: float | None = None  # when its holder began evaluating it (its earlier ones done)
-    genome: Any = None  # what it evaluates (an audit evaluates it again)
-    audit: bool = False  # a second opinion on a held result (`Audit`)
-
-
-@dataclass
-class Audit:
-    """A result that would be the run's best, held until another worker's evaluation agrees with
-    it: each vote (worker, fitness, components); two that agree decide, a worker whose vote
-    disagrees with them is untrusted."""
-
-    individual: int
-    genome: Any
-    votes: list[tuple[str, float, dict[str, Any] | None]]
-    since: float
-    leased: bool = False
-
-
-@dataclass
-class WorkerInfo:
-    id: str
-    host: str
-    first_seen: float
-    last_seen: float
-    last_pong: float | None = None
-    state: str = "idle"  # idle, evaluating, lost, gone, untrusted
-    evaluations: int = 0
-    eval_s_total: float = 0.0
-    task_id: int | None = None
-    frame: int = 0
-    overruns: int = 0  # times its evaluation outlived the lease's life (`Scheduler.lease_life_s`)
-    throttled_until: float = 0.0  # no tasks for it before this
-
-    @property
-    def mean_eval_s(self) -> float | None:
-        return self.eval_s_total / self.evaluations if self.evaluations else None
-
-
-@dataclass
-class Task:
-    task_id: int
-    individual: int
-    token: str
-    genome: Any  # a Genome
-
-
-@dataclass
-class ReportOutcome:
-    status: str  # applied, failed, retry, released, late, duplicate, forged, unknown, held, audited
-    tell: TellOutcome | None = None
-    finished: str | None = None
-
-
-@dataclass
-class Scheduler:
+class Scheduler(Audits, LeaseWatch):
     """Leases over a strategy.
 
     Args:
@@ -436,136 +356,6 @@ class Scheduler:
         self.check_stop(now)
         return ReportOutcome("applied", tell, self.finished)
 
-    # ---- audits ----------------------------------------------------------------------------
-
-    def _auditors(self, voters: set[str]) -> bool:
-        """Whether a live worker that is not among ``voters`` (nor untrusted) could audit."""
-        return any(w.id not in voters and w.id in self.registered and w.state not in ("lost", "gone", "untrusted")
-                   for w in self.workers.values())
-
-    def _audit_for(self, worker: str) -> Audit | None:
-        """A held result that ``worker`` has not evaluated, to evaluate again (the oldest first)."""
-        for audit in self.held_audits.values():
-            if not audit.leased and all(v[0] != worker for v in audit.votes):
-                audit.leased = True
-                return audit
-        return None
-
-    def _agree(self, a: float, b: float) -> bool:
-        return math.isclose(a, b, rel_tol=self.audit_tolerance, abs_tol=1e-12)
-
-    def _vote(self, lease: Lease, fitness: float, components: dict[str, Any] | None, now: float) -> ReportOutcome:
-        """An audit's evaluation came back (NaN: it failed). Two votes that agree decide: that
-        result counts, under the first worker that gave it, and whoever voted otherwise is
-        untrusted; three that all differ send the individual back to be evaluated afresh."""
-        audit = self.held_audits.get(lease.individual)
-        self.counters["audit_evaluations"] += 1
-        if audit is None:  # settled meanwhile
-            return ReportOutcome("audited")
-        audit.leased = False
-        audit.votes.append((lease.worker, fitness, components))
-        agreed = next((v for i, v in enumerate(audit.votes) for w in audit.votes[i + 1:] if self._agree(v[1], w[1])), None)
-        if agreed is not None:
-            del self.held_audits[lease.individual]
-            self.counters["audits_agreed"] += 1
-            for worker, value, _ in audit.votes:
-                if not self._agree(value, agreed[1]):
-                    self._distrust(worker, lease.individual, value, agreed[1], now)
-            outcome = self._apply(lease.individual, agreed[0], agreed[1], agreed[2], now)
-            return ReportOutcome("audited", outcome.tell, outcome.finished)
-        if len(audit.votes) >= 3:
-            del self.held_audits[lease.individual]
-            self.counters["audits_unsettled"] += 1
-            self.strategy.requeue(lease.individual)
-            self.event(now, f"individual {lease.individual}: three evaluations disagree "
-                            f"({', '.join(f'{v[1]:.6g}' for v in audit.votes)}); evaluated afresh", kind="audit")
-        else:
-            self.counters["audit_disagreements"] += 1
-            self.event(now, f"individual {lease.individual}: {lease.worker} found {fitness:.6g} where "
-                            f"{audit.votes[0][0]} reported {audit.votes[0][1]:.6g}; a third worker decides", kind="audit")
-        return ReportOutcome("audited")
-
-    def _release_below_best(self, now: float) -> None:
-        """Held results that can no longer be the best count as they are (they were held while
-        the best was lower, or none: early in a run)."""
-        best = self.best_fitness
-        for audit in [a for a in self.held_audits.values() if not a.leased and a.votes and a.votes[0][1] <= best]:
-            del self.held_audits[audit.individual]
-            self.counters["audits_released"] += 1
-            worker, fitness, components = audit.votes[0]
-            self._apply(audit.individual, worker, fitness, components, now)
-
-    def _unaudited(self, lease: Lease, outcome: str) -> ReportOutcome:
-        """An audit's lease ended without a vote: the held result waits for another auditor."""
-        audit = self.held_audits.get(lease.individual)
-        if audit is not None:
-            audit.leased = False
-        return ReportOutcome(outcome)
-
-    def _distrust(self, worker: str, ind: int, value: float, agreed: float, now: float) -> None:
-        """An audit outvoted ``worker``: it gets no more tasks, what it holds is handed on, and its
-        votes in other audits are struck out."""
-        if worker in self.untrusted:
-            return
-        self.untrusted.add(worker)
-        self.counters["untrusted_workers"] += 1
-        info = self.workers.get(worker)
-        for task_id in list(self._held.get(worker, ())):  # handed on, no attempt counted against them
-            lease = self.leases.pop(task_id)
-            del self._held[worker][task_id]
-            self._revoked.add(task_id)
-            if lease.audit:
-                self._unaudited(lease, "lost")
-            else:
-                self.strategy.requeue(lease.individual)
-        if info is not None:
-            info.state, info.task_id = "untrusted", None
-        for other in list(self.held_audits.values()):
-            other.votes = [v for v in other.votes if v[0] != worker]
-            if not other.votes and not other.leased:
-                del self.held_audits[other.individual]
-                self.strategy.requeue(other.individual)
-        self.event(now, f"worker {worker} reported {value:.6g} for individual {ind} where two evaluations found "
-                        f"{agreed:.6g}: untrusted, it gets no more tasks")
-
-    def settle_audits(self, now: float, wait_s: float) -> list[ReportOutcome]:
-        """Held results that no other worker could audit for ``wait_s`` count as they are (a farm
-        whose other workers left); their outcomes."""
-        out = []
-        for audit in [a for a in self.held_audits.values() if not a.leased and now - a.since > wait_s]:
-            if self._auditors({v[0] for v in audit.votes}):
-                continue
-            del self.held_audits[audit.individual]
-            self.counters["unaudited"] += 1
-            worker, fitness, components = audit.votes[0]
-            self.event(now, f"individual {audit.individual}: no other worker to audit its result for {wait_s:.0f} s; "
-                            f"it counts as {worker} reported it")
-            out.append(self._apply(audit.individual, worker, fitness, components, now))
-        return out
-
-    def _attempt_failed(self, lease: Lease, reason: str, now: float) -> ReportOutcome:
-        failed = self._count_attempt(lease.individual, lease.worker, reason, now)
-        if failed is not None:
-            return failed
-        self.strategy.requeue(lease.individual)
-        self.counters["retries"] += 1
-        return ReportOutcome("retry")
-
-    def _count_attempt(self, ind: int, worker: str, reason: str, now: float) -> ReportOutcome | None:
-        """One more attempt of an individual; after ``max_attempts`` it is marked failed (the
-        outcome), else None."""
-        self._attempts[ind] += 1
-        self._tried_on.setdefault(ind, set()).add(worker)
-        if self._attempts[ind] < self.max_attempts:
-            return None
-        tell = self.strategy.tell_failed(ind, reason)
-        self._journal(records.Failed(ind, reason), tell, now)
-        self._clear_attempts(ind)
-        self.counters["marked_failed"] += 1
-        self.event(now, f"individual {ind} marked failed after {self.max_attempts} attempts ({reason})")
-        self.check_stop(now)
-        return ReportOutcome("failed", tell, self.finished)
-
     def _journal(self, record: records.Result | records.Failed, tell: TellOutcome, now: float) -> None:
         """Queues what one tell did: the result, then each step with its offspring (and
         keeps the progress rows and the latest step's cells for the dashboard)."""
@@ -588,10 +378,6 @@ class Scheduler:
         self.journal_out.clear()
         return out
 
-    def _clear_attempts(self, ind: int) -> None:
-        self._attempts.pop(ind, None)
-        self._tried_on.pop(ind, None)
-
     def check_stop(self, now: float) -> None:
         """Finishes the run if a stop condition is reached (also called when a run resumes)."""
         if self.finished is None:
@@ -605,131 +391,6 @@ class Scheduler:
         if self.finished is None:
             self.finished = reason
             self.event(now, f"run finished: {reason}")
-
-    # ---- liveness --------------------------------------------------------------------------
-
-    def pong(self, worker: str, host: str, task_id: int | None, frame: int, now: float, proof: str) -> None:
-        """A worker answered a ping: every lease it holds is alive (a worker may hold a task
-        ahead of the one it evaluates); the frame is that of ``task_id``. A pong counts only with
-        the proof of one of its leases (`wire.pong_proof`): another client's pong is ignored."""
-        held = self._held.get(worker)
-        if not held or not any(pong_proof(self.leases[t].token) == proof for t in held):
-            self.counters["ignored_pongs"] += 1
-            return
-        info = self.seen(worker, host, now)
-        info.last_pong = now
-        for held in self._held.get(worker, ()):
-            lease = self.leases[held]
-            lease.last_pong, lease.ponged = now, True
-            if held == task_id:
-                lease.frame = info.frame = frame
-                info.task_id = task_id
-
-    def to_ping(self) -> dict[str, str]:
-        """Every lease holder, with the token of its oldest lease (the ping proves it comes
-        from the server that issued the lease: see `wire.ping_token`)."""
-        return {worker: self.leases[next(iter(held))].token for worker, held in self._held.items() if held}
-
-    def expire(self, now: float) -> list[Lease]:
-        """Revokes leases whose holder has been silent too long; returns them. Forgets workers
-        that hold nothing and have not been heard of for `WORKER_EXPIRE_S` (gone, or names that
-        only ever sent a report), so the status lists the fleet of now, not every name ever sent."""
-        lost = [lease for lease in self.leases.values() if now - lease.last_pong > self.pong_timeout_s]
-        for lease in lost:
-            self._revoke(lease, now, f"no pong for {now - lease.last_pong:.0f} s")
-        life = self.lease_life_s()
-        overran = [lease for lease in self.leases.values()
-                   if lease.current_since is not None and now - lease.current_since > life]
-        for lease in overran:
-            lost += self._overran(lease, life, now)
-        for worker, info in list(self.workers.items()):
-            if not self._held.get(worker) and now - max(info.last_seen, info.last_pong or info.last_seen) > WORKER_EXPIRE_S:
-                del self.workers[worker]
-                self._held.pop(worker, None)
-                self._unproven.pop(worker, None)
-        return lost
-
-    def stalled(self, gap_s: float, now: float) -> None:
-        """The server did not run for ``gap_s`` (stopped, swapped out, starved of CPU): its workers'
-        pongs and reports for that time wait unread in its queues, so the time is not counted
-        against them: every lease's silence and evaluation clocks move on by the gap."""
-        for lease in self.leases.values():
-            lease.last_pong += gap_s
-            if lease.current_since is not None:
-                lease.current_since += gap_s
-        for info in self.workers.values():
-            info.last_seen += gap_s
-            if info.last_pong is not None:
-                info.last_pong += gap_s
-        self.counters["server_stalls"] += 1
-        self.event(now, f"the server did not run for {gap_s:.1f} s (stopped, or starved of CPU): that time is not "
-                        f"counted against the {len(self.leases)} lease(s) it holds", kind="stall")
-
-    def lease_life_s(self) -> float:
-        """How long one evaluation may take: ``factor`` times the 95th percentile of the farm's
-        recent evaluation times, within [min_s, max_s] (before any result: factor times min_s): a
-        worker that answers every ping and never reports (a slowloris) holds its tasks no longer."""
-        factor, least, most = self.lease_life
-        recent = sorted(self._recent_eval_s)
-        if not recent:
-            return min(most, factor * least)
-        return min(most, max(least, factor * recent[int(0.95 * (len(recent) - 1))]))
-
-    def _overran(self, lease: Lease, life: float, now: float) -> list[Lease]:
-        """A worker's evaluation outlived its life: every lease it holds is revoked, and it gets no
-        task for a while, twice as long each time (a worker whose leases keep expiring is throttled)."""
-        worker = lease.worker
-        info = self.workers.get(worker)
-        held = [self.leases[t] for t in self._held.get(worker, ()) if t in self.leases]
-        if info is not None:
-            info.overruns += 1
-            info.throttled_until = now + min(THROTTLE_MAX_S, THROTTLE_FIRST_S * 2 ** (info.overruns - 1))
-        self.counters["overrun_leases"] += len(held)
-        self.event(now, f"worker {worker} evaluated task {lease.task_id} for {now - lease.current_since:.0f} s "
-                        f"(the farm's evaluations: under {life:.1f} s); its {len(held)} task(s) handed on, no new "
-                        f"ones for {(info.throttled_until - now) if info else 0:.0f} s", kind="lease overran")
-        for one in held:
-            self._revoke(one, now, f"evaluation overran {life:.1f} s")
-        return held
-
-    def worker_gone(self, worker: str, now: float) -> None:
-        """The worker's session closed (its liveliness token went away)."""
-        self.registered.discard(worker)
-        info = self.workers.get(worker)
-        for task_id in list(self._held.get(worker, ())):
-            self._revoke(self.leases[task_id], now, "its session closed", session_closed=True)
-        if info is not None and info.state != "lost":
-            info.state = "gone"
-            info.task_id = None
-
-    def _revoke(self, lease: Lease, now: float, why: str, session_closed: bool = False) -> None:
-        del self.leases[lease.task_id]
-        del self._held[lease.worker][lease.task_id]
-        self._revoked.add(lease.task_id)
-        info = self.workers.get(lease.worker)
-        if info is not None and info.state != "untrusted":
-            info.state, info.task_id = "lost", None
-        self.counters["lost_leases"] += 1
-        if lease.audit:
-            self._unaudited(lease, "lost")
-            return
-        self.event(now, f"worker {lease.worker} lost ({why}); individual {lease.individual} requeued",
-                   kind=None if lease.ponged else "unconfirmed lease lost")
-        # A loss is an attempt when the worker answered a ping on the lease (or its session closed
-        # mid-evaluation) and it has returned results, or it lost this individual before: a client
-        # that evaluates nothing (a token declared and dropped at once, a fresh name each time)
-        # fails no individual, and one that never returns a result tries each individual once
-        # while others can (a genome that kills its only worker still ends, a death later).
-        confirmed = lease.ponged or session_closed
-        unproven = self._unproven.setdefault(lease.worker, set()) if info is not None and not info.evaluations else None
-        if confirmed and (unproven is None or lease.individual in unproven):
-            self._attempt_failed(lease, f"worker lost: {why}", now)
-            return
-        self.counters["unconfirmed_losses"] += 1
-        self.strategy.requeue(lease.individual)
-        if confirmed:
-            unproven.add(lease.individual)
-            self._tried_on.setdefault(lease.individual, set()).add(lease.worker)  # others get it first
 
     # ---- reading ---------------------------------------------------------------------------
 

@@ -6,7 +6,8 @@ from evofarm.common import wire
 from evofarm.common.genome import GenomeTemplate
 from evofarm.common.mutation import ConservativeGaussMutator
 from evofarm.common.wire import STATUS_WORKERS
-from evofarm.server.scheduler import LeaseTokens, Scheduler, Task
+from evofarm.server.leases import LeaseTokens, Task
+from evofarm.server.scheduler import Scheduler
 from evofarm.server.status_view import farm_status
 from evofarm.server.selection import GridTournament
 from evofarm.server.stop import StopCondition

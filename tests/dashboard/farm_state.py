@@ -8,7 +8,8 @@ import numpy as np
 from evofarm.common.genome import GenomeTemplate
 from evofarm.common.wire import pong_proof
 from evofarm.common.mutation import ConservativeGaussMutator
-from evofarm.server.scheduler import Scheduler, Task
+from evofarm.server.leases import Task
+from evofarm.server.scheduler import Scheduler
 from evofarm.server.status_view import farm_status
 from evofarm.server.selection import GridTournament
 from evofarm.server.stop import StopCondition
