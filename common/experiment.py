@@ -527,22 +527,35 @@ def _toml_value(v: Any) -> str:
 # Presets and loading
 
 
-def preset_names() -> list[str]:
-    """Names of the shipped presets, in Table 4.1 order (files starting with '_' are hidden)."""
-    files = resources.files(__package__).joinpath("presets")
-    found = [p.name[:-5] for p in files.iterdir() if p.name.endswith(".toml") and not p.name.startswith("_")]
+def _preset_files() -> dict[str, Any]:
+    """Preset name -> its file: the shipped ones, then those of plug-ins (`plugins.add_presets`)
+    that do not reuse a shipped name. Files starting with '_' are hidden."""
+    from . import plugins
 
+    plugins.load()
+    found: dict[str, Any] = {}
+    for folder in [resources.files(__package__).joinpath("presets"), *plugins.PRESET_FOLDERS]:
+        if not folder.is_dir():
+            continue
+        for p in sorted(folder.iterdir(), key=lambda p: p.name):
+            if p.name.endswith(".toml") and not p.name.startswith("_"):
+                found.setdefault(p.name[:-5], p)
+    return found
+
+
+def preset_names() -> list[str]:
+    """Names of the presets there are (shipped and plug-ins'), in Table 4.1 order."""
     def order(name: str) -> tuple[str, int, str]:
         head, _, rest = name.partition("-e")
         digits = rest[: len(rest) - len(rest.lstrip("0123456789"))]
         return (head, int(digits) if digits else -1, rest)
 
-    return sorted(found, key=order)
+    return sorted(_preset_files(), key=order)
 
 
 def _preset_text(name: str) -> str | None:
-    path = resources.files(__package__).joinpath("presets", f"{name}.toml")
-    return path.read_text() if path.is_file() else None
+    path = _preset_files().get(name)
+    return path.read_text() if path is not None else None
 
 
 def _parse_toml(text: str, source: str) -> dict[str, Any]:

@@ -2,10 +2,11 @@
 fitness functions to the registries, without an edit of the farm's code.
 
 A plug-in is a module that registers what it brings when it is imported (for a strategy,
-``STRATEGIES["name"] = Class``). evofarm imports, once, before it reads a registry: every
-module named in the ``EVOFARM_PLUGINS`` environment variable (comma-separated) and every entry
-point of the ``evofarm.plugins`` group of the installed packages. Every process that needs
-them (server, workers) must see the same variable or packages.
+``STRATEGIES["name"] = Class``; for presets, `add_presets` with a folder of TOML files). evofarm
+imports, once, before it reads a registry: every module named in the ``EVOFARM_PLUGINS``
+environment variable (comma-separated) and every entry point of the ``evofarm.plugins`` group of
+the installed packages. Every process that needs them (server, workers) must see the same
+variable or packages.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from __future__ import annotations
 import importlib
 import os
 from importlib import metadata
+from pathlib import Path
 
 from typing import Mapping, TypeVar
 
@@ -23,6 +25,15 @@ T = TypeVar("T")
 ENV = "EVOFARM_PLUGINS"
 GROUP = "evofarm.plugins"
 _loaded = False
+PRESET_FOLDERS: list[Path] = []  # plug-ins' folders of presets, in the order they were added
+
+
+def add_presets(folder: str | Path) -> None:
+    """Offers the ``*.toml`` files of ``folder`` as presets (a plug-in calls it when imported);
+    a shipped preset of the same name wins."""
+    path = Path(folder).resolve()
+    if path not in PRESET_FOLDERS:
+        PRESET_FOLDERS.append(path)
 
 
 def load() -> None:

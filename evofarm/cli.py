@@ -29,11 +29,21 @@ def cmd_presets(args: argparse.Namespace, out: TextIO) -> int:
         check_experiment(exp)  # what `run` would refuse, refused here too
         out.write(exp.to_toml())
         return ExitStatus.SUCCESS
+    from evofarm.common.errors import ConfigError
+
     names = preset_names()
     width = max(map(len, names))
+    unloadable = []
     for name in names:
-        exp = load(name)
+        try:
+            exp = load(name)
+        except ConfigError as err:  # it names what no installed plug-in gives: said once, below
+            unloadable.append((name, err))
+            continue
         out.write(f"{name:<{width}}  {exp.summary()}\n")
+    if unloadable:
+        sys.stderr.write(f"evofarm: {len(unloadable)} preset(s) cannot be loaded here (a plug-in they need is not "
+                         "installed?): " + "; ".join(f"{n}: {e}" for n, e in unloadable) + "\n")
     return ExitStatus.SUCCESS
 
 

@@ -45,12 +45,11 @@ SPDOG = ["spdog-trot", "spdog-trot-es", "spdog-trot-es-small", "spdog-trot-es-sl
 NAO = ["nao-walk", "nao-keyframes", "nao-sines-ga", "nao-cpg", "nao-cpg-curve"]
 
 
-def test_all_presets_are_listed():
+def test_the_presets_are_listed_in_table_4_1_order_with_the_other_seeds_systems():
     names = preset_names()
-    assert sorted(names) == sorted([f"darwin-e{i}" for i in range(1, 18)] + [
-        "darwin-e16-f5", "darwin-e16-far", "darwin-e16-me", "darwin-e16-random", "darwin-e16-teacher", "darwin-e16-upright", "darwin-walk", "darwin-walk-evolved", *RHYTHM,
-        *SPDOG, *NAO])
+    assert {f"darwin-e{i}" for i in range(1, 18)} | {"darwin-e16-upright", "darwin-walk", *RHYTHM, *SPDOG, *NAO} <= set(names)
     assert names[0] == "darwin-e1" and names.index("darwin-e16-f5") == names.index("darwin-e16") + 1
+    assert names.index("darwin-e9") < names.index("darwin-e10"), "by the experiment's number, not as text"
 
 
 @pytest.mark.parametrize("e", sorted(TABLE_4_1))

@@ -141,3 +141,22 @@ def test_a_strategy_that_raises_in_the_servers_loop_ends_the_run_instead_of_hang
                "--listen", endpoint(free_port()), "--no-dashboard", env=env, timeout=90)
     assert done.returncode != 0 and "toy strategy bug" in done.stderr, done.stderr[-2000:]
     assert (tmp_path / "r" / "journal.bin").stat().st_size > 0, "the results before the bug are on disk"
+
+
+def test_a_plug_in_ships_presets_and_one_that_cannot_load_here_is_said_not_fatal(tmp_path):
+    toys = "tests.plugins.toy_robot,tests.plugins.toy_controller,tests.plugins.toy_fitness,tests.plugins.toy_strategy"
+    with_all = {"EVOFARM_PLUGINS": toys + ",tests.plugins.toy_presets", "PYTHONPATH": str(ROOT)}
+    listed = run("presets", env=with_all)
+    assert listed.returncode == 0 and listed.stderr == "", listed.stderr
+    names = [line.split()[0] for line in listed.stdout.splitlines()]
+    assert "toy-walk" in names and "darwin-e16" in names
+    shown = run("presets", "toy-walk", env=with_all)
+    assert shown.returncode == 0 and 'strategy = "toy-best-copies"' in shown.stdout, shown.stderr
+    # The presets' plug-in without the plug-ins its preset names: the others are listed, exit 0.
+    alone = run("presets", env={"EVOFARM_PLUGINS": "tests.plugins.toy_presets", "PYTHONPATH": str(ROOT)})
+    assert alone.returncode == 0 and "darwin-e16 " in alone.stdout and "toy-walk" not in alone.stdout
+    assert alone.stderr.count("\n") == 1 and "toy-walk" in alone.stderr and "toy-quad" in alone.stderr, alone.stderr
+    assert "Traceback" not in alone.stderr
+    done = run("run", "toy-walk", "--max-evaluations", "12", "--workers", "1", "--run-dir", str(tmp_path / "r"),
+               "--listen", endpoint(free_port()), env=with_all)
+    assert done.returncode == 0, done.stderr[-2000:]
