@@ -83,11 +83,13 @@ def test_no_project_code_uses_pickle():
             assert "import pickle" not in text and "from pickle" not in text, path
 
 
-def test_the_wheel_installed_into_a_fresh_venv_lists_every_preset_and_runs_an_evaluation(tmp_path):
+def test_the_wheel_installed_into_a_fresh_venv_lists_every_preset_runs_an_evaluation_and_takes_a_plug_in(tmp_path):
     """Package data that the wheel leaves out (presets, the URDF, the dashboard's stylesheet) is
     missed only by an install that is not editable: build the wheel, install it alone into a new
     venv (its dependencies seen through a path to this venv's site-packages, so nothing is
-    downloaded, and without this venv's editable finder), list the presets and run one evaluation."""
+    downloaded, and without this venv's editable finder), list the presets and run one evaluation.
+    Then the toy plug-in package of examples/ is installed beside it as a user would, found by
+    its entry point with its preset, and uninstalled again."""
     import os
     import sys
     import sysconfig
@@ -121,3 +123,18 @@ def test_the_wheel_installed_into_a_fresh_venv_lists_every_preset_and_runs_an_ev
     done = run("run", "darwin-e16", "--workers", "1", "--max-evaluations", "2", "--listen", endpoint(free_port()),
                "--run-dir", str(tmp_path / "run"))
     assert done.returncode == 0 and "2 evaluations reached" in done.stdout, done.stderr[-2000:]
+
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(wheels),
+                    str(root / "examples" / "toy-plugin")], check=True, capture_output=True, timeout=300, env=env)
+    (toys,) = wheels.glob("evofarm_toys-*.whl")
+    pip = [str(venv / "bin" / "python"), "-m", "pip"]
+    subprocess.run([*pip, "install", "-q", "--no-deps", "--no-index", str(toys)], check=True, capture_output=True,
+                   timeout=300, env=env)
+    listed = run("presets")
+    assert listed.returncode == 0 and "toy-walk" in listed.stdout and listed.stderr == "", listed.stderr
+    done = run("run", "toy-walk", "--workers", "1", "--max-evaluations", "4", "--listen", endpoint(free_port()),
+               "--run-dir", str(tmp_path / "toy-run"))
+    assert done.returncode == 0 and "4 evaluations reached" in done.stdout, done.stderr[-2000:]
+    subprocess.run([*pip, "uninstall", "-q", "-y", "evofarm-toys"], check=True, capture_output=True, timeout=300, env=env)
+    listed = run("presets")
+    assert listed.returncode == 0 and "toy-walk" not in listed.stdout and "darwin-e16 " in listed.stdout

@@ -19,6 +19,8 @@ from evofarm.server.selection import STRATEGIES, GridTournament, RandomSearch
 from .farm_helpers import EVOFARM, endpoint, experiment_file, free_port
 
 ROOT = Path(__file__).resolve().parents[1]
+# The toy plug-in package of examples/, loaded from its folder as an installed one would be.
+TOYS = {"EVOFARM_PLUGINS": "evofarm_toys", "PYTHONPATH": str(ROOT / "examples" / "toy-plugin")}
 
 
 def template(n=6):
@@ -106,8 +108,7 @@ def test_a_robot_a_controller_a_fitness_and_a_strategy_plugged_in_through_their_
         rows = 3
         cols = 4
     """)
-    env = {"EVOFARM_PLUGINS": "tests.plugins.toy_robot,tests.plugins.toy_controller,tests.plugins.toy_fitness,"
-                              "tests.plugins.toy_strategy", "PYTHONPATH": str(ROOT)}
+    env = TOYS
     run_dir = tmp_path / "toy-run"
     done = run("run", exp, "--max-evaluations", "120", "--workers", "1", "--run-dir", str(run_dir),
                "--listen", endpoint(free_port()), env=env)
@@ -144,8 +145,7 @@ def test_a_strategy_that_raises_in_the_servers_loop_ends_the_run_instead_of_hang
 
 
 def test_a_plug_in_ships_presets_and_one_that_cannot_load_here_is_said_not_fatal(tmp_path):
-    toys = "tests.plugins.toy_robot,tests.plugins.toy_controller,tests.plugins.toy_fitness,tests.plugins.toy_strategy"
-    with_all = {"EVOFARM_PLUGINS": toys + ",tests.plugins.toy_presets", "PYTHONPATH": str(ROOT)}
+    with_all = TOYS
     listed = run("presets", env=with_all)
     assert listed.returncode == 0 and listed.stderr == "", listed.stderr
     names = [line.split()[0] for line in listed.stdout.splitlines()]
@@ -153,7 +153,7 @@ def test_a_plug_in_ships_presets_and_one_that_cannot_load_here_is_said_not_fatal
     shown = run("presets", "toy-walk", env=with_all)
     assert shown.returncode == 0 and 'strategy = "toy-best-copies"' in shown.stdout, shown.stderr
     # The presets' plug-in without the plug-ins its preset names: the others are listed, exit 0.
-    alone = run("presets", env={"EVOFARM_PLUGINS": "tests.plugins.toy_presets", "PYTHONPATH": str(ROOT)})
+    alone = run("presets", env={"EVOFARM_PLUGINS": "tests.plugins.toy_presets_only", "PYTHONPATH": str(ROOT)})
     assert alone.returncode == 0 and "darwin-e16 " in alone.stdout and "toy-walk" not in alone.stdout
     assert alone.stderr.count("\n") == 1 and "toy-walk" in alone.stderr and "toy-quad" in alone.stderr, alone.stderr
     assert "Traceback" not in alone.stderr

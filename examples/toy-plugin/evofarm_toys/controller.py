@@ -1,4 +1,4 @@
-"""A toy controller kind, plugged in through the registry alone (EVOFARM_PLUGINS=tests.plugins.toy_controller):
+"""A toy controller kind, plugged in through the registry alone (evofarm_toys.controller):
 each driven servo swings about its initial angle, ``a sin(2 pi t / 0.64 s + phase)``; the genome
 is an amplitude (0-0.3 rad) and a phase per servo. Open loop: it reads nothing."""
 

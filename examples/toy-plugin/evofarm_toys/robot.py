@@ -1,4 +1,4 @@
-"""A toy robot, plugged in through the registry alone (EVOFARM_PLUGINS=tests.plugins.toy_robot):
+"""A toy robot, plugged in through the registry alone (evofarm_toys.robot):
 a 1 kg box on four legs, each a 0.12 m box on a hip-pitch servo, made as URDF text here."""
 
 import math

@@ -1,4 +1,4 @@
-"""A toy fitness, plugged in through the registry alone (EVOFARM_PLUGINS=tests.plugins.toy_fitness):
+"""A toy fitness, plugged in through the registry alone (evofarm_toys.fitness):
 forward distance (x) plus the mean height of the robot, two objectives."""
 
 from dataclasses import asdict, dataclass

@@ -1,4 +1,4 @@
-"""A toy strategy, plugged in through the registry alone (EVOFARM_PLUGINS=tests.plugins.toy_strategy):
+"""A toy strategy, plugged in through the registry alone (evofarm_toys.strategy):
 each result's cell gets a mutated copy of the best individual so far."""
 
 from evofarm.server.population import Individual
