@@ -26,6 +26,7 @@ ENV = "EVOFARM_PLUGINS"
 GROUP = "evofarm.plugins"
 _loaded = False
 PRESET_FOLDERS: list[Path] = []  # plug-ins' folders of presets, in the order they were added
+MODULES: list[str] = []  # the plug-in modules imported (a new run directory records them)
 
 
 def add_presets(folder: str | Path) -> None:
@@ -51,8 +52,16 @@ def load() -> None:
             importlib.import_module(name)
         except ImportError as err:
             raise ConfigError(ENV, name, f"an importable module ({err})") from None
+        MODULES.append(name)
     for entry in metadata.entry_points(group=GROUP):
         entry.load()
+        MODULES.append(entry.module)
+
+
+def missing(modules: list[str]) -> list[str]:
+    """Of ``modules`` (a run directory's record), those no plug-in loading here imported."""
+    load()
+    return [m for m in modules if m not in MODULES]
 
 
 def lookup(registry: Mapping[str, T], field: str, name: str) -> T:

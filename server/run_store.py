@@ -19,6 +19,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from evofarm.common import plugins
 from evofarm.common.errors import ConfigError, ValidationError
 from evofarm.common.experiment import Experiment
 from evofarm.common.genome import values_text
@@ -76,6 +77,18 @@ class RunStore:
     def experiment_file(self) -> Path:
         return self.path / "experiment.toml"
 
+    @property
+    def plugins_file(self) -> Path:
+        return self.path / "plugins.json"
+
+    def plugins(self) -> list[str]:
+        """The plug-in modules loaded when the run was made (none for a run of an older evofarm)."""
+        try:
+            found = json.loads(self.plugins_file.read_text())
+        except (OSError, ValueError):
+            return []
+        return [m for m in found if isinstance(m, str)] if isinstance(found, list) else []
+
     def exists(self) -> bool:
         return self.experiment_file.is_file()
 
@@ -85,6 +98,7 @@ class RunStore:
             raise ConfigError("--run-dir", str(self.path), "a directory that holds no other run (it holds one)")
         self.path.mkdir(parents=True, exist_ok=True)
         write_atomic(self.experiment_file, experiment.to_toml())
+        write_atomic(self.plugins_file, json.dumps(sorted(set(plugins.MODULES))) + "\n")
         with open(self.path / "stats.csv", "w", newline="") as f:
             csv.writer(f).writerow(STATS_COLUMNS)
 

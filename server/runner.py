@@ -237,7 +237,14 @@ def load_run_experiment(store: RunStore) -> Experiment:
     simulation = raw.setdefault("simulation", {})
     if isinstance(simulation, dict) and not set(SERVO_BEFORE_SETTINGS) & set(simulation):
         simulation.update(SERVO_BEFORE_SETTINGS)
-    return experiment_from_dict(raw, catalog(), str(store.experiment_file))
+    try:
+        return experiment_from_dict(raw, catalog(), str(store.experiment_file))
+    except ConfigError:
+        gone = plugins.missing(store.plugins())
+        if gone:  # the likely cause, in one line
+            raise ConfigError("RUN_DIR", str(store.path), f"its plug-in module(s) {', '.join(gone)} loaded: the run was "
+                              f"made with them (EVOFARM_PLUGINS={','.join(gone)}, or install their package)") from None
+        raise
 
 
 def _instead(store: RunStore, name: str) -> str:

@@ -122,6 +122,10 @@ def test_a_robot_a_controller_a_fitness_and_a_strategy_plugged_in_through_their_
     assert set(best["details"]) >= {"forward", "height"}, "every component travels with the result"
     shown = run("replay", str(run_dir), env=env)
     assert shown.returncode == 0 and "forward" in shown.stdout and "height" in shown.stdout, shown.stderr[-2000:]
+    assert json.loads((run_dir / "plugins.json").read_text()) == ["evofarm_toys"]
+    unplugged = run("replay", str(run_dir))  # the run directory says which plug-in it needs
+    assert unplugged.returncode == 2 and unplugged.stderr.count("\n") == 1, unplugged.stderr
+    assert "evofarm_toys" in unplugged.stderr and "EVOFARM_PLUGINS=evofarm_toys" in unplugged.stderr
     without = run("run", exp, "--max-evaluations", "10", "--listen", endpoint(free_port()))
     assert without.returncode == 2 and "robot.name" in without.stderr and "darwin-op" in without.stderr
     assert "Traceback" not in without.stderr
