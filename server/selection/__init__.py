@@ -1,7 +1,7 @@
 """Provides the selection strategies, by the name experiments give them (``evolution.strategy``)."""
 
 from .afpo import AgeFitnessPareto
-from .base import CellPopulation, ProgressRow, Step, Strategy, TellOutcome
+from .base import CellPopulation, Offspring, ProgressRow, Step, Strategy, TellOutcome
 from .es import EvolutionStrategy
 from .grid_tournament import GridTournament
 from .map_elites import MapElites
@@ -10,5 +10,5 @@ from .random_search import RandomSearch
 STRATEGIES: dict[str, type] = {"grid-tournament": GridTournament, "random-search": RandomSearch, "afpo": AgeFitnessPareto,
                                "es": EvolutionStrategy, "map-elites": MapElites}
 
-__all__ = ["AgeFitnessPareto", "CellPopulation", "EvolutionStrategy", "GridTournament", "MapElites", "ProgressRow", "RandomSearch", "STRATEGIES", "Step", "Strategy",
+__all__ = ["AgeFitnessPareto", "CellPopulation", "EvolutionStrategy", "GridTournament", "MapElites", "Offspring", "ProgressRow", "RandomSearch", "STRATEGIES", "Step", "Strategy",
            "TellOutcome"]

@@ -91,7 +91,7 @@ class AgeFitnessPareto(CellPopulation):
             return tuple(float(ind.details.get(k, low)) for k in self.objectives)
         return (-float(self.age(ind)), ind.rank_value)
 
-    def _after_evaluation(self, ind: Individual, outcome: TellOutcome) -> None:
+    def after_evaluation(self, ind: Individual, outcome: TellOutcome) -> None:
         if self._pending or self._in_flight or not all(c.evaluated for c in self._cells):
             return
         everyone = list(self._cells)
@@ -106,13 +106,9 @@ class AgeFitnessPareto(CellPopulation):
             if len(survivors) == self.size:
                 break
         self.steps += 1
-        genomes, drawn = self.mutator.draw([s.genome for s in survivors], self.rng)
-        self._unmade += drawn
-        children = []
-        for s, genome in zip(survivors, genomes):
-            children.append(Individual(self.next_id, genome, (s.id,), self.steps))
-            self._lineage[self.next_id] = self._lineage[s.id]
-            self.next_id += 1
+        children = self.offspring_of(survivors)
+        for s, child in zip(survivors, children):
+            self._lineage[child.id] = self._lineage[s.id]
         newcomer = Individual(self.next_id, self.template.random(self.rng), (), self.steps)
         self._lineage[newcomer.id] = self.steps
         self.next_id += 1
@@ -142,11 +138,11 @@ class AgeFitnessPareto(CellPopulation):
         rank = self._ranks[1].get(ind.id)
         return {"age": self.age(ind), **({"rank": rank} if rank is not None else {})}
 
-    def _extra_state(self) -> dict[str, Any]:
+    def extra_state(self) -> dict[str, Any]:
         return {"size": self.size, "objectives": list(self.objectives),
                 "lineage": [[i, g] for i, g in sorted(self._lineage.items())]}
 
-    def _restore_extra(self, state: dict[str, Any]) -> None:
+    def restore_extra(self, state: dict[str, Any]) -> None:
         self.size = state["size"]
         self.objectives = tuple(state["objectives"])
         self._lineage = {i: g for i, g in state["lineage"]}

@@ -137,7 +137,7 @@ class CellPopulation:
     """Individuals in ``rows x cols`` cells, handed out one at a time: the pending line (first
     the initial population, then offspring as steps make them; a lost evaluation goes first
     again), those out for evaluation, the best so far, the checkpoint state. Subclasses say
-    what a result does (`_after_evaluation`) and add their own state (`_extra_state`)."""
+    what a result does (`after_evaluation`) and add their own state (`extra_state`)."""
 
     unit: ClassVar[str] = "steps"
     step_kind: ClassVar[str] = "step"
@@ -291,23 +291,43 @@ class CellPopulation:
 
     def _evaluated(self, ind: Individual, outcome: TellOutcome) -> TellOutcome:
         self.evaluations += 1
-        self._after_evaluation(ind, outcome)
+        self.after_evaluation(ind, outcome)
         if not self._deferring:
             self.make_offspring()
         return outcome
 
-    def _after_evaluation(self, ind: Individual, outcome: TellOutcome) -> None:
-        """What the result of ``ind`` makes happen: steps appended to ``outcome``."""
+    def after_evaluation(self, ind: Individual, outcome: TellOutcome) -> None:
+        """What the result of ``ind`` makes happen: steps appended to ``outcome`` (count
+        `steps` up, make children with `offspring_of`, put them in cells with `place`, append
+        a `Step` of them, then `progress_point`)."""
         raise NotImplementedError
 
-    def _place(self, cell: int, child: Individual) -> None:
-        """Puts a new individual in a cell (its occupant leaves the population) and in line."""
+    def cell_of(self, ind_id: int) -> int:
+        """The cell a living individual is in."""
+        return self._cell_of[ind_id]
+
+    def offspring_of(self, parents: Sequence[Individual]) -> list[Individual]:
+        """One child of each parent by the strategy's mutator, in order, with the next ids, born
+        at the current step (`steps`, counted up first). Their genomes are made at once, or
+        with the other children of a report's results (`deferring`): until then NaN."""
+        genomes, drawn = self.mutator.draw([p.genome for p in parents], self.rng)  # as one call a parent would
+        self._unmade += drawn
+        children = []
+        for parent, genome in zip(parents, genomes):
+            children.append(Individual(self.next_id, genome, (parent.id,), self.steps))
+            self.next_id += 1
+        return children
+
+    def place(self, cell: int, child: Individual) -> Offspring:
+        """Puts a new individual in a cell (its occupant leaves the population) and in line;
+        what its step's journal record says of it."""
         del self._cell_of[self._cells[cell].id]
         self._cells[cell] = child
         self._cell_of[child.id] = cell
         self._pending.append(child.id)
+        return Offspring(child.id, cell, child.parents[0] if child.parents else None, child.genome)
 
-    def _progress_point(self, outcome: TellOutcome) -> None:
+    def progress_point(self, outcome: TellOutcome) -> None:
         """After a step: every population-size steps, a point of the progress curve."""
         if self.steps % len(self._cells) == 0:
             outcome.progress.append(self.progress())
@@ -352,10 +372,10 @@ class CellPopulation:
             "cells": [individual_record(c, compact=True) for c in self._cells],
             "pending": sorted(self._in_flight) + list(self._pending),
             "best": None if self.best is None else individual_record(self.best, compact=True),
-            **self._extra_state(),
+            **self.extra_state(),
         }
 
-    def _extra_state(self) -> dict[str, Any]:
+    def extra_state(self) -> dict[str, Any]:
         return {}
 
     @classmethod
@@ -375,9 +395,9 @@ class CellPopulation:
         self._pending = deque(state["pending"])
         self._in_flight = set()
         self._unmade, self._deferring = [], 0
-        self._restore_extra(state)
+        self.restore_extra(state)
         return self
 
-    def _restore_extra(self, state: dict[str, Any]) -> None:
+    def restore_extra(self, state: dict[str, Any]) -> None:
         pass
 

@@ -71,7 +71,7 @@ class EvolutionStrategy(CellPopulation):
             out.append(child)
         return out
 
-    def _after_evaluation(self, ind: Individual, outcome: TellOutcome) -> None:
+    def after_evaluation(self, ind: Individual, outcome: TellOutcome) -> None:
         if self._pending or self._in_flight or not all(c.evaluated for c in self._cells):
             return
         pool = self._cells if self.selection == "plus" else self._cells[self.mu :]
@@ -97,11 +97,11 @@ class EvolutionStrategy(CellPopulation):
         role = "parent" if self._cell_of.get(ind.id, self.mu) < self.mu else "offspring"
         return {"role": role, "sigma": float(np.mean(self._sigma[ind.id]))}
 
-    def _extra_state(self) -> dict[str, Any]:
+    def extra_state(self) -> dict[str, Any]:
         return {"mu": self.mu, "lambda": self.lam, "rho": self.rho, "selection": self.selection, "tau": self.tau,
                 "sigma": [[i, s.tolist()] for i, s in sorted(self._sigma.items())]}
 
-    def _restore_extra(self, state: dict[str, Any]) -> None:
+    def restore_extra(self, state: dict[str, Any]) -> None:
         self.mu, self.lam, self.rho = state["mu"], state["lambda"], state["rho"]
         self.selection, self.tau = state["selection"], state["tau"]
         self._sigma = {i: np.array(s, dtype=np.float64) for i, s in state["sigma"]}

@@ -16,7 +16,7 @@ import numpy as np
 from evofarm.common.genome import GenomeTemplate
 
 from ..population import Grid, Individual
-from .base import CellPopulation, Mutator, Offspring, Step, TellOutcome
+from .base import CellPopulation, Mutator, Step, TellOutcome
 
 
 class GridTournament(CellPopulation):
@@ -44,9 +44,9 @@ class GridTournament(CellPopulation):
     def tournaments(self) -> int:
         return self.steps
 
-    def _after_evaluation(self, ind: Individual, outcome: TellOutcome) -> None:
+    def after_evaluation(self, ind: Individual, outcome: TellOutcome) -> None:
         grid = self.grid
-        ready = sorted([a for a in grid.windows_of(self._cell_of[ind.id]) if grid.window_ready(a)])
+        ready = sorted([a for a in grid.windows_of(self.cell_of(ind.id)) if grid.window_ready(a)])
         while ready:
             # integers(1) draws nothing (numpy returns the low end): skipping it keeps the stream
             anchor = ready.pop(int(self.rng.integers(len(ready))) if len(ready) > 1 else 0)
@@ -54,7 +54,7 @@ class GridTournament(CellPopulation):
             outcome.steps.append(step)
             replaced = {o.cell for o in step.offspring}
             ready = [a for a in ready if not replaced.intersection(grid.window(a))]
-            self._progress_point(outcome)
+            self.progress_point(outcome)
 
     def _tournament(self, anchor: int) -> Step:
         grid = self.grid
@@ -65,16 +65,9 @@ class GridTournament(CellPopulation):
         loser_cells = [cells[k] for k in order[2:]]
         losers = [grid.cells[c].id for c in loser_cells]
         self.steps += 1
-        offspring = []
-        genomes, drawn = self.mutator.draw([w.genome for w in winners], self.rng)  # as two calls would, in one
-        self._unmade += drawn
-        for parent, cell, genome in zip(winners, loser_cells, genomes):
-            child = Individual(self.next_id, genome, (parent.id,), self.steps)
-            self.next_id += 1
-            offspring.append(Offspring(child.id, cell, parent.id, child.genome))
-            self._place(cell, child)
+        offspring = [self.place(cell, child) for cell, child in zip(loser_cells, self.offspring_of(winners))]
         return Step("tournament", self.steps, cells, tuple(offspring), (
             ("anchor", anchor), ("winners", [winners[0].id, winners[1].id]), ("losers", losers)))
 
-    def _restore_extra(self, state: dict[str, Any]) -> None:
+    def restore_extra(self, state: dict[str, Any]) -> None:
         self.grid = Grid(self.rows, self.cols, self._cells)

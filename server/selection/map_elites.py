@@ -29,7 +29,7 @@ from evofarm.common.descriptors import Dim, describer_for
 from evofarm.common.genome import GenomeTemplate
 
 from ..population import Individual, individual_from_record, individual_record
-from .base import CellPopulation, Mutator, Offspring, ProgressRow, Step, TellOutcome
+from .base import CellPopulation, Mutator, ProgressRow, Step, TellOutcome
 
 NOT_FILED, IMPROVED, NEW = 0, 1, 2  # ribs' add statuses; NOT_FILED also for a result the archive never sees
 
@@ -100,24 +100,19 @@ class MapElites(CellPopulation):
 
     # ---- telling ---------------------------------------------------------------------------
 
-    def _after_evaluation(self, ind: Individual, outcome: TellOutcome) -> None:
+    def after_evaluation(self, ind: Individual, outcome: TellOutcome) -> None:
         status, index = self._file(ind)
-        cell = self._cell_of[ind.id]
+        cell = self.cell_of(ind.id)
         self.steps += 1
         if self.elites:
             ids = self._ids
-            parent = self.elites[ids[int(self.rng.integers(len(ids)))] if len(ids) > 1 else ids[0]]
-            genomes, drawn = self.mutator.draw([parent.genome], self.rng)
-            self._unmade += drawn
-            child = Individual(self.next_id, genomes[0], (parent.id,), self.steps)
+            (child,) = self.offspring_of([self.elites[ids[int(self.rng.integers(len(ids)))] if len(ids) > 1 else ids[0]]])
         else:
             child = Individual(self.next_id, self.template.random(self.rng), (), self.steps)
-        self.next_id += 1
-        self._place(cell, child)
-        outcome.steps.append(Step("insertion", self.steps, (cell,), (
-            Offspring(child.id, cell, child.parents[0] if child.parents else None, child.genome),), (
+            self.next_id += 1
+        outcome.steps.append(Step("insertion", self.steps, (cell,), (self.place(cell, child),), (
             ("individual", ind.id), ("status", status), ("archive_cell", index))))
-        self._progress_point(outcome)
+        self.progress_point(outcome)
 
     def _file(self, ind: Individual) -> tuple[int, int]:
         """Offers a result to the archive: ribs' status and the archive cell (-1: not filed)."""
@@ -219,12 +214,12 @@ class MapElites(CellPopulation):
 
     # ---- state -----------------------------------------------------------------------------
 
-    def _extra_state(self) -> dict[str, Any]:
+    def extra_state(self) -> dict[str, Any]:
         return {"dims": [[d.name, d.lo, d.hi] for d in self.dims], "bins": self.bins, "min_frames": self.min_frames,
                 "unfiled": self.unfiled, "elites": [individual_record(e, compact=True) for _, e in self.elite_cells()],
                 **({"centroids": self.archive.centroids.tolist()} if self.cvt else {})}
 
-    def _restore_extra(self, state: dict[str, Any]) -> None:
+    def restore_extra(self, state: dict[str, Any]) -> None:
         self.dims = [Dim(str(n), float(lo), float(hi)) for n, lo, hi in state["dims"]]
         self.bins = [int(b) for b in state["bins"]]
         self.min_frames, self.unfiled = int(state["min_frames"]), int(state["unfiled"])

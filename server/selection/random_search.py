@@ -14,7 +14,7 @@ from collections import deque
 from typing import Any
 
 from ..population import Individual
-from .base import CellPopulation, Offspring, ProgressRow, Step, TellOutcome
+from .base import CellPopulation, ProgressRow, Step, TellOutcome
 
 
 class RandomSearch(CellPopulation):
@@ -26,24 +26,23 @@ class RandomSearch(CellPopulation):
         super().__init__(*args, **kwargs)
         self._recent: deque[float] = deque(maxlen=len(self._cells))  # fitness of the last results
 
-    def _after_evaluation(self, ind: Individual, outcome: TellOutcome) -> None:
+    def after_evaluation(self, ind: Individual, outcome: TellOutcome) -> None:
         if ind.fitness is not None:
             self._recent.append(ind.fitness)
-        cell = self._cell_of[ind.id]
+        cell = self.cell_of(ind.id)
         self.steps += 1
         child = Individual(self.next_id, self.template.random(self.rng), (), self.steps)
         self.next_id += 1
-        self._place(cell, child)
-        outcome.steps.append(Step("draw", self.steps, (cell,), (Offspring(child.id, cell, None, child.genome),)))
-        self._progress_point(outcome)
+        outcome.steps.append(Step("draw", self.steps, (cell,), (self.place(cell, child),)))
+        self.progress_point(outcome)
 
     def progress(self) -> ProgressRow:
         best = None if self.best is None or self.best.fitness is None else self.best.fitness
         mean = sum(self._recent) / len(self._recent) if self._recent else None
         return ProgressRow(self.steps, self.evaluations, best, mean)
 
-    def _extra_state(self) -> dict[str, Any]:
+    def extra_state(self) -> dict[str, Any]:
         return {"recent": list(self._recent)}
 
-    def _restore_extra(self, state: dict[str, Any]) -> None:
+    def restore_extra(self, state: dict[str, Any]) -> None:
         self._recent = deque(state["recent"], maxlen=len(self._cells))
