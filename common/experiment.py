@@ -254,8 +254,8 @@ class FitnessSection:
 @dataclass(frozen=True)
 class EvolutionSection:
     strategy: str = spec("grid-tournament", text(), "selection strategy: grid-tournament, random-search, afpo, es (the server's registry)")
-    rows: int = spec(7, integer(2, 1000), "population grid rows")
-    cols: int = spec(8, integer(2, 1000), "population grid columns")
+    rows: int = spec(7, integer(1, 1000), "population rows (the grid tournament's 2x2 windows need 2 or more)")
+    cols: int = spec(8, integer(1, 1000), "population columns (the grid tournament's: 2 or more)")
     seed: int | None = spec(None, optional(integer(0, 2**63 - 1)), "RNG seed; drawn and stored if unset")
     mutation_rate: float = spec(0.2, number(0.0, 1.0), "probability that a mutable locus mutates")
     p_small: float = spec(0.6, number(0.0, 1.0), "probability of the +-small uniform case")

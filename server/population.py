@@ -74,7 +74,8 @@ class Grid:
 
     def __init__(self, rows: int, cols: int, cells: list[Individual]):
         if rows < 2 or cols < 2:
-            raise ValueError(f"a grid needs at least 2x2 cells for its windows, got {rows}x{cols}")
+            raise ValueError(f"a grid tournament needs evolution.rows and cols of 2 or more for its 2x2 "
+                             f"windows, got {rows}x{cols}")
         if len(cells) != rows * cols:
             raise ValueError(f"{rows}x{cols} grid needs {rows * cols} cells, got {len(cells)}")
         self.rows, self.cols, self.cells = rows, cols, cells

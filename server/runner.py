@@ -170,10 +170,9 @@ def fresh_strategy(exp: Experiment, first: list | None = None):
             raise ConfigError("evolution.descriptors", list(e.descriptors), str(err), exp.source) from None
     try:
         return cls(template, mutator_of(exp), e.rows, e.cols, np.random.default_rng(e.seed), **options)
-    except ValueError as err:
-        if made is None:
-            raise
-        raise ConfigError("evolution", e.strategy, str(err), exp.source) from None
+    except ValueError as err:  # what the strategy refuses of the experiment (the grid: fewer than 2x2 cells)
+        raise ConfigError("evolution.strategy", e.strategy, f"a strategy that takes these settings ({err})",
+                          exp.source) from None
 
 
 def population_of_run(exp: Experiment) -> tuple[list, int]:

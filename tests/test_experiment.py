@@ -149,7 +149,7 @@ def test_the_ctrnn_settings_are_refused_on_another_controller(robots, tmp_path):
     "body, field, words",
     [
         ('[evolution]\nrowz = 7\n', "evolution.rowz", "a known key"),
-        ('[evolution]\nrows = 1\n', "evolution.rows", "an integer from 2"),
+        ('[evolution]\nrows = 0\n', "evolution.rows", "an integer from 1"),
         ('[evolution]\nrows = "7"\n', "evolution.rows", "an integer"),
         ('[fitness]\nversion = "F9"\n', "fitness.version", "one of 'F1'"),
         ('[robot]\nname = "hexapod"\n', "robot.name", "'darwin-op'"),
@@ -373,6 +373,7 @@ def test_every_commands_help_fits_a_screen_and_ends_with_an_example():
 @pytest.mark.parametrize("extra, field", [
     ('[evolution]\nstrategy = "no-such-strategy"\n', "evolution.strategy"),
     ("[evolution]\noffspring = 7\n", "evolution.offspring"),  # the ES's, on a grid experiment
+    ("[evolution]\nrows = 1\n", "2x2"),  # the grid's windows; random search takes one row (below)
     ('[evolution]\nstrategy = "es"\ndescriptors = ["duty-factor"]\n', "evolution.descriptors"),
     ('[fitness]\nversion = "no-such-fitness"\n', "fitness.version"),
 ])
@@ -388,3 +389,12 @@ def test_presets_file_refuses_what_run_refuses(tmp_path, extra, field):
         done = subprocess.run([EVOFARM, *args], capture_output=True, text=True, timeout=120, stdin=subprocess.DEVNULL)
         assert done.returncode == 2 and field in done.stderr and "Traceback" not in done.stderr, (args[0], done.stderr)
         assert not (tmp_path / "run").exists()
+
+
+def test_one_row_is_a_population_for_a_strategy_without_windows(tmp_path):
+    from .farm_helpers import EVOFARM
+
+    path = tmp_path / "line.toml"
+    path.write_text('preset = "darwin-e16"\n[evolution]\nstrategy = "random-search"\nrows = 1\ncols = 5\n')
+    done = subprocess.run([EVOFARM, "presets", str(path)], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0 and "rows = 1" in done.stdout, done.stderr
