@@ -26,7 +26,7 @@ from evofarm.common.genome import values_text
 
 from .selection import ProgressRow
 
-STATS_COLUMNS = ["tournaments", "evaluations", "max_fitness", "mean_fitness", "wall_time_s"]
+STATS_COLUMNS = ["steps", "evaluations", "max_fitness", "mean_fitness", "wall_time_s"]  # "tournaments" first before
 CHECKPOINT = "checkpoint.json.gz"
 PREVIOUS_CHECKPOINT = "checkpoint.prev.json.gz"
 CHECKPOINT_VERSION = 3  # 3: cells as `individual_record`s; 2 (values as text at the top) and 1 (lists) are read
@@ -146,10 +146,11 @@ class RunStore:
         try:
             with open(self.path / "stats.csv", newline="") as f:
                 for r in csv.DictReader(f):
+                    r.setdefault("steps", r.get("tournaments"))  # the first column's name before
                     if None in (r.get(k) for k in STATS_COLUMNS[:4]):
                         continue  # a line cut short
                     try:
-                        rows.append((ProgressRow(int(r["tournaments"]), int(r["evaluations"]),
+                        rows.append((ProgressRow(int(r["steps"]), int(r["evaluations"]),
                                                  num(r["max_fitness"]), num(r["mean_fitness"])),
                                      num(r.get("wall_time_s"))))
                     except (TypeError, ValueError, KeyError):

@@ -404,7 +404,7 @@ def test_a_server_killed_before_its_first_560_tournaments_still_leaves_a_checkpo
         time.sleep(0.2)
     srv.kill()
     state = RunStore(run_dir).checkpoints()[0][1]
-    assert 0 < state["strategy"]["tournaments"] < 560
+    assert 0 < state["strategy"]["steps"] < 560
 
 
 def test_a_journal_shorter_than_the_newest_checkpoint_loses_nothing_the_checkpoint_holds(finished_run, tmp_path):
@@ -432,7 +432,7 @@ def test_a_journal_shorter_than_the_newest_checkpoint_loses_nothing_the_checkpoi
 def test_throughput_reads_wall_times_and_leaves_out_a_torn_line_and_an_old_files_rows(tmp_path):
     """`evofarm plot`'s evaluations per second come from stats.csv's wall times."""
     (tmp_path / "stats.csv").write_text(
-        "tournaments,evaluations,max_fitness,mean_fitness,wall_time_s\n"
+        "steps,evaluations,max_fitness,mean_fitness,wall_time_s\n"
         "56,112,1.0,0.5,10.000\n112,212,2.0,0.7,20.000\n168,512,2.5,0.9,30.000\n224,6")
     store = RunStore(tmp_path)
     assert [r.steps for r in store.progress_rows()] == [56, 112, 168]

@@ -34,7 +34,7 @@ def test_run_finishes_by_itself_and_leaves_progress_rows(tmp_path):
     assert done.returncode == 0, done.stderr[-3000:]
     assert "150 evaluations reached" in done.stdout
     rows = list(csv.DictReader(open(run_dir / "stats.csv")))
-    assert rows and int(rows[0]["tournaments"]) == 56
+    assert rows and int(rows[0]["steps"]) == 56
     assert float(rows[0]["max_fitness"]) >= float(rows[0]["mean_fitness"])
     best = json.loads((run_dir / "best.json").read_text())
     assert best["fitness"] is not None and len(best["genome"]["values"]) == 385

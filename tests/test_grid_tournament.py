@@ -242,7 +242,7 @@ def test_a_state_snapshot_does_not_change_as_the_run_goes_on():
     before = json.dumps(snapshot)
     for _ in range(4):
         evaluate_all_pending(s)
-    assert s.tournaments > snapshot["tournaments"]
+    assert s.tournaments > snapshot["steps"]
     assert json.dumps(snapshot) == before
 
 

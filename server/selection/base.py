@@ -366,7 +366,7 @@ class CellPopulation:
             "rows": self.rows,
             "cols": self.cols,
             "next_id": self.next_id,
-            self.unit: self.steps,
+            "steps": self.steps,
             "evaluations": self.evaluations,
             "rng": self.rng.bit_generator.state,
             "cells": [individual_record(c, compact=True) for c in self._cells],
@@ -388,7 +388,7 @@ class CellPopulation:
         self.rows, self.cols = state["rows"], state["cols"]
         self._cells = [individual_from_record(template, c) for c in state["cells"]]
         self.next_id = state["next_id"]
-        self.steps = state[cls.unit]
+        self.steps = state["steps"] if "steps" in state else state[cls.unit]  # named by the unit before
         self.evaluations = state["evaluations"]
         self.best = None if state["best"] is None else individual_from_record(template, state["best"])
         self._cell_of = {ind.id: i for i, ind in enumerate(self._cells)}

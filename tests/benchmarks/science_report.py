@@ -57,7 +57,7 @@ def report(run_dir: Path) -> dict:
     ev.close()
     c = result.components[0]
     return {
-        "run": str(run_dir), "seed": exp.evolution.seed, "tournaments": int(last.get("tournaments", 0)),
+        "run": str(run_dir), "seed": exp.evolution.seed, "tournaments": int(last.get("steps", last.get("tournaments", 0))),
         "evaluations": evals, "wall_time_s": wall, "evaluations_per_s": evals / wall if wall else None,
         "best_id": best["id"], "best_fitness_stored": best["fitness"], "best_fitness_replayed": result.fitness,
         "components": c.to_dict(), "distance_m": gait.distance_m, "duration_s": gait.duration_s,
