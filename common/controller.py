@@ -354,23 +354,14 @@ class WalkingEngineKind:
 
 
 WALKING_ENGINE = "walking-engine"
-CONTROLLERS: dict[str, ControllerKind] = {"ctrnn": CTRNNKind(), WALKING_ENGINE: WalkingEngineKind(),
+CONTROLLERS: plugins.Registry[ControllerKind] = plugins.Registry("controller.kind", {"ctrnn": CTRNNKind(), WALKING_ENGINE: WalkingEngineKind(),
                                           metronome.KIND: metronome.MetronomeKind(), hopf_controller.KIND: hopf_controller.HopfKind(),
                                           sines_controller.KIND: sines_controller.SinesKind(),
-                                          keyframes.KIND: keyframes.KeyframesKind(), cpg_controller.KIND: cpg_controller.CpgKind()}
-
-
-def controller_kind(name: str) -> ControllerKind:
-    """The kind an experiment names (after the plug-ins are loaded).
-
-    Raises:
-        ConfigError: no controller of that kind.
-    """
-    return plugins.lookup(CONTROLLERS, "controller.kind", name)
+                                          keyframes.KIND: keyframes.KeyframesKind(), cpg_controller.KIND: cpg_controller.CpgKind()})
 
 
 def controller_maker(experiment: Experiment, robot: RobotInfo, sensors: Sequence[str]):
     """The wiring of an experiment's controller kind to a robot's readings, and the function that
     makes a genome's controller from it: ``make(values)``."""
-    return controller_kind(experiment.controller.kind).maker(experiment, robot, sensors)
+    return CONTROLLERS.lookup(experiment.controller.kind).maker(experiment, robot, sensors)
 

@@ -124,22 +124,13 @@ class UprightTime:
         return [(len(record.positions) - 1) * record.frame_s]
 
 
-DESCRIPTORS: dict[str, Descriptor] = {
+DESCRIPTORS: plugins.Registry[Descriptor] = plugins.Registry("evolution.descriptors", {
     "duty-factor": DutyFactor(),
     "torso-height": TorsoHeight(),
     "step-frequency": StepFrequency(),
     "final-offset": FinalOffset(),
     "upright-time": UprightTime(),
-}
-
-
-def descriptor(name: str) -> Descriptor:
-    """The descriptor of this name (after the plug-ins are loaded).
-
-    Raises:
-        ConfigError: no descriptor of that name.
-    """
-    return plugins.lookup(DESCRIPTORS, "evolution.descriptors", name)
+})
 
 
 class Describer:
@@ -148,7 +139,7 @@ class Describer:
 
     def __init__(self, names: Sequence[str], setting: Setting):
         self.names = tuple(names)
-        self.parts = [descriptor(n) for n in self.names]
+        self.parts = [DESCRIPTORS.lookup(n) for n in self.names]
         self.dims = [d for part in self.parts for d in part.dims(setting)]
         self.reads_contacts = any(part.reads_contacts for part in self.parts)
         self._lo = np.array([d.lo for d in self.dims])
@@ -163,6 +154,6 @@ class Describer:
 
 def describer_for(exp: Any, model: Any) -> Describer:
     """The descriptors an experiment names (``evolution.descriptors``) on its robot model
-    (`evofarm.robots.robot`: the feet are its touch sensors, or the contacts it reports)."""
+    (`evofarm.robots.ROBOTS`: the feet are its touch sensors, or the contacts it reports)."""
     feet = tuple(n for n, _ in getattr(model, "touch", ())) or tuple(n for n, _ in getattr(model, "contacts", ()))
     return Describer(exp.evolution.descriptors, Setting(feet, exp.simulation.frames * exp.simulation.frame_s))

@@ -24,9 +24,9 @@ import numpy as np
 
 from .ctrnn import CTRNNShape
 from .errors import ConfigError
-from .controller import CONTROLLERS, CTRNN_SETTINGS, WALKING_ENGINE, controller_kind
-from .descriptors import descriptor
-from .fitness import fitness_function
+from .controller import CONTROLLERS, CTRNN_SETTINGS, WALKING_ENGINE
+from .descriptors import DESCRIPTORS
+from .fitness import FITNESSES
 from .genome import GenomeTemplate, layout_id, plain
 from . import hopf, walking_engine as engine
 from .robot_info import CPG, RobotInfo
@@ -450,7 +450,7 @@ class Experiment:
     @property
     def controller_kind(self):
         """The `controller.ControllerKind` of ``controller.kind``."""
-        return controller_kind(self.controller.kind)
+        return CONTROLLERS.lookup(self.controller.kind)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain data of every section (what the hash covers and the run directory stores); a
@@ -677,7 +677,7 @@ def _check_consistency(exp: Experiment, catalog: Mapping[str, RobotInfo], source
     c = exp.controller
     try:
         kind = exp.controller_kind
-        fitness_function(exp.fitness.version)
+        FITNESSES.lookup(exp.fitness.version)
     except ConfigError as err:
         raise ConfigError(err.field, err.value, err.allowed, source) from None
     kind.check(exp, robot, source)
@@ -701,7 +701,7 @@ def _check_consistency(exp: Experiment, catalog: Mapping[str, RobotInfo], source
     e = exp.evolution
     try:
         for name in e.descriptors:
-            descriptor(name)
+            DESCRIPTORS.lookup(name)
     except ConfigError as err:
         raise ConfigError(err.field, err.value, err.allowed, source) from None
     if e.strategy == "map-elites" and not e.descriptors:

@@ -421,7 +421,7 @@ def servo_follow(targets: np.ndarray, start: np.ndarray, settings: Any) -> np.nd
     return out
 
 
-FITNESSES: dict[str, Fitness] = {version: SeedFitness(version) for version in WEIGHTS}
+FITNESSES: plugins.Registry[Fitness] = plugins.Registry("fitness.version", {v: SeedFitness(v) for v in WEIGHTS})
 FITNESSES["upright"] = UprightFitness(distance_w=10.0, step_w=0.0)
 FITNESSES["stepping"] = UprightFitness(distance_w=0.0, step_w=1.0)
 FITNESSES["upright-far"] = UprightFitness(distance_w=30.0, step_w=0.0)
@@ -435,19 +435,10 @@ FITNESSES["rhythm"] = RhythmFitness(movement=True)
 FITNESSES["rhythm-no-move"] = RhythmFitness(movement=False)
 
 
-def fitness_function(version: str) -> Fitness:
-    """The fitness an experiment names (after the plug-ins are loaded).
-
-    Raises:
-        ConfigError: no fitness of that name.
-    """
-    return plugins.lookup(FITNESSES, "fitness.version", version)
-
-
 def fitness_for(exp: Any, robot: Any) -> Fitness:
     """The fitness an experiment names, with its settings (a fitness that has any takes them by
     ``configured(experiment, robot)``, the robot its `RobotInfo`)."""
-    function = fitness_function(exp.fitness.version)
+    function = FITNESSES.lookup(exp.fitness.version)
     configured = getattr(function, "configured", None)
     return configured(exp, robot) if configured is not None else function
 

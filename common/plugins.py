@@ -64,13 +64,23 @@ def missing(modules: list[str]) -> list[str]:
     return [m for m in modules if m not in MODULES]
 
 
-def lookup(registry: Mapping[str, T], field: str, name: str) -> T:
-    """What a registry holds under the name an experiment's ``field`` gives (plug-ins loaded first).
+class Registry(dict[str, T]):
+    """One kind of plug-in: what each name an experiment may give stands for. The farm's robots,
+    controller kinds, fitness functions, strategies and behaviour descriptors are each one
+    (`ROBOTS`, `CONTROLLERS`, `FITNESSES`, `STRATEGIES`, `DESCRIPTORS`); a plug-in adds to one
+    as to a dict (``STRATEGIES["name"] = Class``), and the farm reads them with `lookup`."""
 
-    Raises:
-        ConfigError: no such name there.
-    """
-    load()
-    if name not in registry:
-        raise ConfigError(field, name, "one of " + ", ".join(repr(n) for n in registry))
-    return registry[name]
+    def __init__(self, field: str, entries: Mapping[str, T] | None = None):
+        super().__init__(entries or {})
+        self.field = field  # the experiment field that names an entry ("evolution.strategy")
+
+    def lookup(self, name: str) -> T:
+        """The entry of that name, the plug-ins loaded first.
+
+        Raises:
+            ConfigError: no such name: the field, the name and the names there are.
+        """
+        load()
+        if name not in self:
+            raise ConfigError(self.field, name, "one of " + ", ".join(repr(n) for n in self))
+        return self[name]

@@ -99,7 +99,8 @@ def _plan(args: argparse.Namespace):
     the server opens its session, whatever listens where it would."""
     from evofarm.robots import load
     from evofarm.server.runner import (check_farm_name, check_new_run_dir, is_run_dir, new_run, population_of_run,
-                                       resume_run, strategy_class)
+                                       resume_run)
+    from evofarm.server.selection import STRATEGIES
 
     for name in ("max_evaluations", "max_tournaments", "workers"):
         _positive("--" + name.replace("_", "-"), getattr(args, name, None))
@@ -116,7 +117,7 @@ def _plan(args: argparse.Namespace):
         if not is_run_dir(args.from_run):
             raise ConfigError("--from", str(args.from_run), "a run directory (with experiment.toml)")
         exp = replace(exp, evolution=replace(exp.evolution, init="run", init_run=str(args.from_run)))
-    strategy_class(exp.evolution.strategy)
+    STRATEGIES.lookup(exp.evolution.strategy)
     check_new_run_dir(args.run_dir)
     first = population_of_run(exp) if exp.evolution.init == "run" else None
     return lambda: new_run(exp, args.run_dir, args.farm, args.seed, args.max_evaluations, args.max_tournaments,

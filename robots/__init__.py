@@ -11,17 +11,8 @@ from evofarm.common.robot_info import RobotInfo, RobotModel
 
 from . import darwin_op, nao, quadrupeds, spdog
 
-ROBOTS: dict[str, RobotModel] = {darwin_op.NAME: darwin_op.MODEL, **{m.name: m for m in quadrupeds.MODELS},
-                                 spdog.NAME: spdog.MODEL, nao.NAME: nao.MODEL}
-
-
-def robot(name: str) -> RobotModel:
-    """The model of the robot an experiment names.
-
-    Raises:
-        ConfigError: no robot of that name.
-    """
-    return plugins.lookup(ROBOTS, "robot.name", name)
+ROBOTS: plugins.Registry[RobotModel] = plugins.Registry("robot.name", {darwin_op.NAME: darwin_op.MODEL, **{m.name: m for m in quadrupeds.MODELS},
+                                 spdog.NAME: spdog.MODEL, nao.NAME: nao.MODEL})
 
 
 def load(spec: str):

@@ -13,7 +13,7 @@ import numpy as np
 from evofarm.common import plugins, versions
 from evofarm.common.errors import ConfigError
 from evofarm.common.experiment import Experiment
-from evofarm.common.fitness import fitness_function
+from evofarm.common.fitness import FITNESSES
 from evofarm.common.mutation import ConservativeGaussMutator
 
 from . import records
@@ -92,7 +92,7 @@ def new_run(exp: Experiment, run_dir: Path | None = None, farm: str | None = Non
 
 def _scheduler(exp: Experiment, strategy, now: float | None, elapsed_before: float = 0.0, epoch: int = 0) -> Scheduler:
     s, e = exp.stop, exp.evolution
-    fitness = fitness_function(exp.fitness.version)
+    fitness = FITNESSES.lookup(exp.fitness.version)
     bounds = getattr(fitness, "bounds", None)
     return Scheduler(
         strategy,
@@ -105,15 +105,6 @@ def _scheduler(exp: Experiment, strategy, now: float | None, elapsed_before: flo
         next_task_id=epoch * TASK_IDS_PER_EPOCH + 1,
         fitness_bounds=None if bounds is None else bounds(exp.simulation.frames, exp.simulation.frame_s),
     )
-
-
-def strategy_class(name: str) -> type:
-    """The strategy an experiment names (`selection.STRATEGIES`).
-
-    Raises:
-        ConfigError: no strategy of that name.
-    """
-    return plugins.lookup(STRATEGIES, "evolution.strategy", name)
 
 
 def strategy_settings(cls: type) -> tuple[str, ...]:
@@ -132,8 +123,8 @@ def check_experiment(exp: Experiment) -> None:
     from evofarm.common.experiment import EvolutionSection
 
     e = exp.evolution
-    cls = strategy_class(e.strategy)
-    fitness_function(exp.fitness.version)
+    cls = STRATEGIES.lookup(e.strategy)
+    FITNESSES.lookup(exp.fitness.version)
     if e.init != "run":  # a first population from another run is read when the run is made
         fresh_strategy(exp)
     own, unset = set(strategy_settings(cls)), EvolutionSection()
@@ -149,7 +140,7 @@ def fresh_strategy(exp: Experiment, first: list | None = None):
     """The experiment's strategy before its first result; ``first``: the genomes of its first
     population with ``evolution.init = "run"`` (`population_of_run`, or the run directory's copy)."""
     e = exp.evolution
-    cls = strategy_class(e.strategy)
+    cls = STRATEGIES.lookup(e.strategy)
     options = {name: getattr(e, name) for name in getattr(cls, "options", ())}
     if e.init != "random" and "init" not in options:
         raise ConfigError("evolution.init", e.init, f"random (strategy {e.strategy} draws its own individuals)",
@@ -266,7 +257,7 @@ def rebuild(store: RunStore, exp: Experiment, journal_records: list, notes: list
             held = int(state["journal_records"])
             if held < 0:
                 raise ValueError(f"journal_records {held}")
-            strategy = strategy_class(exp.evolution.strategy).from_state(exp.template(), mutator_of(exp),
+            strategy = STRATEGIES.lookup(exp.evolution.strategy).from_state(exp.template(), mutator_of(exp),
                                                                          state["strategy"])
         except (KeyError, TypeError, ValueError, IndexError, AttributeError) as err:  # valid JSON, not a whole state
             notes.append(f"checkpoint {name} is damaged ({type(err).__name__}: {err}); {_instead(store, name)}")

@@ -26,10 +26,10 @@ def experiment(tmp_path, keyframes: str):
 
 
 def controller(exp):
-    from evofarm.common.controller import controller_kind
+    from evofarm.common.controller import CONTROLLERS
 
     robot = catalog()[exp.robot.name]
-    _, make = controller_kind(exp.controller.kind).maker(exp, robot, robot.servos)
+    _, make = CONTROLLERS.lookup(exp.controller.kind).maker(exp, robot, robot.servos)
     return make(np.zeros(0))
 
 

@@ -85,7 +85,7 @@ class Evaluator:
     def __init__(self, experiment: Experiment, robot: RobotInfo | None = None, world: RobotWorld | None = None,
                  gui: bool = False):
         self.experiment = experiment
-        self.model = robots.robot(experiment.robot.name)
+        self.model = robots.ROBOTS.lookup(experiment.robot.name)
         self.robot = robot or self.model.info
         self._world_args = (experiment.simulation, self.model, gui, self.rigid_servos(experiment, self.robot))
         self.world = world or RobotWorld(*self._world_args)

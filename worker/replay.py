@@ -21,5 +21,5 @@ def replay(exp: Experiment, record: dict[str, Any], evaluator: Evaluator | None 
 def gait_of(exp: Experiment, evaluation: Evaluation) -> Gait:
     """The gait analysis of an evaluation's first trace, over the leg servos the controller drives."""
     tr = evaluation.traces[0]
-    legs = [n for n in exp.controller.outputs if n in robots.robot(exp.robot.name).legs]
+    legs = [n for n in exp.controller.outputs if n in robots.ROBOTS.lookup(exp.robot.name).legs]
     return analyse(tr.column("time"), tr.rows[:, 2:4], {n: tr.column(n) for n in legs})

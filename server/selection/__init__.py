@@ -1,5 +1,7 @@
 """Provides the selection strategies, by the name experiments give them (``evolution.strategy``)."""
 
+from evofarm.common.plugins import Registry
+
 from .afpo import AgeFitnessPareto
 from .base import CellPopulation, Offspring, ProgressRow, Step, Strategy, TellOutcome
 from .es import EvolutionStrategy
@@ -7,8 +9,8 @@ from .grid_tournament import GridTournament
 from .map_elites import MapElites
 from .random_search import RandomSearch
 
-STRATEGIES: dict[str, type] = {"grid-tournament": GridTournament, "random-search": RandomSearch, "afpo": AgeFitnessPareto,
-                               "es": EvolutionStrategy, "map-elites": MapElites}
+STRATEGIES: Registry[type] = Registry("evolution.strategy", {"grid-tournament": GridTournament, "random-search": RandomSearch, "afpo": AgeFitnessPareto,
+                               "es": EvolutionStrategy, "map-elites": MapElites})
 
 __all__ = ["AgeFitnessPareto", "CellPopulation", "EvolutionStrategy", "GridTournament", "MapElites", "Offspring", "ProgressRow", "RandomSearch", "STRATEGIES", "Step", "Strategy",
            "TellOutcome"]

@@ -96,7 +96,7 @@ class MapElites(CellPopulation):
         from evofarm import robots
 
         frames = math.ceil(exp.evolution.min_upright_s / exp.simulation.frame_s - 1e-9)
-        return {"dims": describer_for(exp, robots.robot(exp.robot.name)).dims, "min_frames": frames}
+        return {"dims": describer_for(exp, robots.ROBOTS.lookup(exp.robot.name)).dims, "min_frames": frames}
 
     # ---- telling ---------------------------------------------------------------------------
 
