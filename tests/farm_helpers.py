@@ -50,12 +50,13 @@ SLOW = """
 class Proc:
     """A command in its own process group, its output in files."""
 
-    def __init__(self, args: list[str], tmp_path: Path, name: str, netns: str | None = None):
+    def __init__(self, args: list[str], tmp_path: Path, name: str, netns: str | None = None,
+                 env: dict[str, str] | None = None):
         self.name = name
         self.out_path, self.err_path = tmp_path / f"{name}.out", tmp_path / f"{name}.err"
         self.proc = subprocess.Popen(  # in a network namespace: `ip netns exec` execs it, same process
             [*(["ip", "netns", "exec", netns] if netns else []), EVOFARM, *args], stdout=open(self.out_path, "w"), stderr=open(self.err_path, "w"),
-            stdin=subprocess.DEVNULL, start_new_session=True, env={**os.environ, "PYTHONUNBUFFERED": "1"},
+            stdin=subprocess.DEVNULL, start_new_session=True, env={**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})},
         )
 
     @property

@@ -131,20 +131,24 @@ def test_a_robot_a_controller_a_fitness_and_a_strategy_plugged_in_through_their_
     assert "Traceback" not in without.stderr
 
 
-def test_a_strategy_that_raises_in_the_servers_loop_ends_the_run_instead_of_hanging_it(tmp_path):
+def test_a_strategy_that_raises_in_the_servers_loop_ends_the_server_instead_of_hanging_it(procs, tmp_path):
     """A plug-in's bug that raises in the server's loop (outside a message's handler, which logs
-    and goes on) used to leave `evofarm run` alive for ever after its traceback: the shutdown
-    raised again before the session was closed, and Zenoh's threads kept the process. Now the
-    traceback is printed, the local workers are stopped, and it exits."""
+    and goes on) used to leave the server alive for ever after its traceback: the shutdown raised
+    again before the session was closed, and Zenoh's threads kept the process. Now it prints the
+    traceback and exits (`run` and `server` share that path)."""
+    from .farm_helpers import Proc, workers
+
     exp = experiment_file(tmp_path, "breaks", """
         preset = "darwin-e16"
         [evolution]
         strategy = "toy-breaks"
     """)
-    env = {"EVOFARM_PLUGINS": "tests.plugins.broken_strategy", "PYTHONPATH": str(ROOT)}
-    done = run("run", exp, "--max-evaluations", "500", "--workers", "1", "--run-dir", str(tmp_path / "r"),
-               "--listen", endpoint(free_port()), "--no-dashboard", env=env, timeout=90)
-    assert done.returncode != 0 and "toy strategy bug" in done.stderr, done.stderr[-2000:]
+    port = free_port()
+    srv = Proc(["server", exp, "--farm", "breaks", "--run-dir", str(tmp_path / "r"), "--listen", endpoint(port)],
+               tmp_path, "server", env={"EVOFARM_PLUGINS": "tests.plugins.broken_strategy", "PYTHONPATH": str(ROOT)})
+    procs.append(srv)
+    workers(procs, tmp_path, port, 1)
+    assert srv.wait(60) != 0 and "toy strategy bug" in srv.text()
     assert (tmp_path / "r" / "journal.bin").stat().st_size > 0, "the results before the bug are on disk"
 
 
