@@ -218,7 +218,16 @@ class Worker:
                 if answer is None:
                     continue
                 if answer["type"] == "tasks":
-                    self._work(farm, answer, None if len(present) == 1 else FARM_TURN_S, set(present))
+                    turn_s = None if len(present) == 1 else FARM_TURN_S
+                    if turn_s is not None and len(farms) == 1:
+                        # Every other farm is skipped (it left a query unanswered): no turns to
+                        # share until the first of them may be asked again (a turn's end drains
+                        # the batch in hand, a third of the rate at 2 s turns).
+                        now = time.monotonic()
+                        skipped = [self._away.get(f, (0.0, 0.0))[0] - now for f in present if f != farm]
+                        if skipped and min(skipped) > 0:
+                            turn_s = max(FARM_TURN_S, min(skipped))
+                    self._work(farm, answer, turn_s, set(present))
                     worked = True
                 elif answer["type"] == "done":
                     log.info("worker %s: farm %s is done (%s)", self.id, farm, answer["reason"])
