@@ -193,7 +193,8 @@ def test_hung_worker_is_lost_after_the_pong_timeout(procs, tmp_path):
         os.kill(child, signal.SIGSTOP)  # what a network cut or a stuck simulator looks like
         t0 = time.monotonic()
         probe.wait_status("hung", lambda s: s["counters"].get("lost_leases", 0) >= 1, timeout=10, what="the lost lease")
-        assert 2.5 < time.monotonic() - t0 < 6.0
+        # The last pong came up to a ping interval (0.5 s) and its latency before the stop.
+        assert 2.0 < time.monotonic() - t0 < 6.0
         os.kill(child, signal.SIGCONT)
     finally:
         probe.close()
