@@ -7,7 +7,9 @@ a run-time failure exit status 1; Ctrl-C 130. ``--traceback`` shows the Python t
 from __future__ import annotations
 
 import argparse
+import faulthandler
 import os
+import signal
 import sys
 from typing import Sequence, TextIO
 
@@ -102,6 +104,8 @@ def main(argv: Sequence[str] | None = None, out: TextIO | None = None) -> int:
     """Runs one command; returns its exit status."""
     from evofarm.common.errors import EvofarmError
 
+    if argv is None:  # a program, not a call from Python: `kill -USR1 PID` prints where every thread is
+        faulthandler.register(signal.SIGUSR1, all_threads=True)
     out = out or sys.stdout
     argv = list(sys.argv[1:] if argv is None else argv)
     show_traceback = "--traceback" in argv

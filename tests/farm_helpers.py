@@ -51,11 +51,11 @@ class Proc:
     """A command in its own process group, its output in files."""
 
     def __init__(self, args: list[str], tmp_path: Path, name: str, netns: str | None = None,
-                 env: dict[str, str] | None = None):
+                 env: dict[str, str] | None = None, program: list[str] | None = None):
         self.name = name
         self.out_path, self.err_path = tmp_path / f"{name}.out", tmp_path / f"{name}.err"
         self.proc = subprocess.Popen(  # in a network namespace: `ip netns exec` execs it, same process
-            [*(["ip", "netns", "exec", netns] if netns else []), EVOFARM, *args], stdout=open(self.out_path, "w"), stderr=open(self.err_path, "w"),
+            [*(["ip", "netns", "exec", netns] if netns else []), *(program or [EVOFARM]), *args], stdout=open(self.out_path, "w"), stderr=open(self.err_path, "w"),
             stdin=subprocess.DEVNULL, start_new_session=True, env={**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})},
         )
 
@@ -80,7 +80,9 @@ class Proc:
         try:
             return self.proc.wait(timeout)
         except subprocess.TimeoutExpired:
-            raise AssertionError(f"{self.name} still running after {timeout} s:\n{self.text()[-3000:]}") from None
+            self.signal(signal.SIGUSR1)  # evofarm prints every thread's stack: where it hangs
+            time.sleep(1)
+            raise AssertionError(f"{self.name} still running after {timeout} s:\n{self.text()[-6000:]}") from None
 
     def signal(self, sig: int) -> None:
         if self.proc.poll() is None:

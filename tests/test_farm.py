@@ -811,24 +811,20 @@ def test_a_farm_whose_experiment_does_not_load_here_is_not_served_and_its_indivi
              "e.SECTIONS['evolution'] = e.EvolutionSection = make_dataclass('EvolutionSection', "
              "[('novelty', int, spec(3, integer(0), 'a field of a newer evofarm'))], bases=(e.EvolutionSection,), frozen=True); "
              "from evofarm.cli import main; sys.exit(main())")
-    srv = subprocess.Popen(
-        [str(Path(EVOFARM).with_name("python")), "-c", newer, "server", "darwin-e16", "--farm", "newer",
-         "--run-dir", str(tmp_path / "newer"), "--listen", endpoint(port)],
-        stdout=subprocess.DEVNULL, stderr=open(tmp_path / "newer.err", "w"), stdin=subprocess.DEVNULL,
-        start_new_session=True)
-    try:
-        time.sleep(3)
-        assert "novelty = 3" in (tmp_path / "newer" / "experiment.toml").read_text(), (tmp_path / "newer.err").read_text()
-        worker = workers(procs, tmp_path, port, 1, "--farm", "newer", "--once")
-        assert worker.wait(90) == 0
-        text = worker.text()
-        assert "not serving farm newer: its experiment does not load with this evofarm" in text and "evolution.novelty" in text
-        assert "failed" not in text
-        records = journal.read(tmp_path / "newer" / "journal.bin").records
-        assert not [r for r in records if r.get("k") in ("result", "failed")]
-    finally:
-        os.killpg(srv.pid, signal.SIGTERM)
-        srv.wait(20)
+    srv = Proc(["server", "darwin-e16", "--farm", "newer", "--run-dir", str(tmp_path / "newer"), "--listen", endpoint(port)],
+               tmp_path, "newer", program=[str(Path(EVOFARM).with_name("python")), "-c", newer])
+    procs.append(srv)
+    srv.wait_for("control token in")
+    assert "novelty = 3" in (tmp_path / "newer" / "experiment.toml").read_text()
+    worker = workers(procs, tmp_path, port, 1, "--farm", "newer", "--once")
+    assert worker.wait(90) == 0
+    text = worker.text()
+    assert "not serving farm newer: its experiment does not load with this evofarm" in text and "evolution.novelty" in text
+    assert "failed" not in text
+    records = journal.read(tmp_path / "newer" / "journal.bin").records
+    assert not [r for r in records if r.get("k") in ("result", "failed")]
+    srv.signal(signal.SIGTERM)
+    assert srv.wait(60) == 130
 
 
 def test_reports_with_huge_names_are_refused_and_status_stays_small(procs, tmp_path):
