@@ -18,8 +18,12 @@ install: $(STAMP)
 run: $(STAMP)
 	$(BIN)/evofarm run darwin-e16
 
+# Most tests wait on processes more than they compute: they run TEST_JOBS at a time (pytest-xdist);
+# those that bound a time or a rate (marked serial) run alone afterwards.
+TEST_JOBS ?= 2
 test: $(STAMP)
-	$(BIN)/python -m pytest -q -m "not slow" --durations=15
+	$(BIN)/python -m pytest -q -m "not slow and not serial" -n $(TEST_JOBS) --durations=15
+	$(BIN)/python -m pytest -q -m "serial and not slow" --durations=5
 
 # Debian's Chromium for the browser test of `evofarm web` (tests/test_web.py), as root (`.ci/run`
 # calls it); without it that one test is skipped and says why.

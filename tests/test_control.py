@@ -92,6 +92,7 @@ def test_checkpoint_and_stop_from_the_command_line(tmp_path, procs):
     assert "finished: stopped on request" in srv.text()
 
 
+@pytest.mark.serial
 def test_the_state_feed_is_sent_only_while_someone_listens(tmp_path, procs):
     port = free_port()
     exp = experiment_file(tmp_path, "slow", SLOW.format(timeout=5))

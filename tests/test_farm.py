@@ -77,6 +77,7 @@ def test_progress_lines_give_rates_of_this_session():
     assert 0 < rates[1] <= 20 / 1.05 + 0.1 and 0 < rates[2] <= 20 / 1.05 + 0.1, rates  # 20 results in >= 1.05 s
 
 
+@pytest.mark.serial
 def test_status_json_of_a_live_run(procs, tmp_path):
     port = free_port()
     exp = experiment_file(tmp_path, "slow", SLOW.format(timeout=20))
@@ -137,6 +138,7 @@ def _farm_with_a_victim(procs, tmp_path, farm, pong_timeout, evaluations):
     return srv, victim, Probe(port)
 
 
+@pytest.mark.serial
 def test_killed_worker_is_lost_and_its_individual_evaluated_by_another(procs, tmp_path):
     srv, victim, probe = _farm_with_a_victim(procs, tmp_path, "kill", pong_timeout=5, evaluations=20)
     try:
@@ -184,6 +186,7 @@ def test_a_killed_worker_holding_a_batch_loses_none_of_it(procs, tmp_path):
     assert len(applied) == len(set(applied)) == 600  # each counted once
 
 
+@pytest.mark.serial
 def test_hung_worker_is_lost_after_the_pong_timeout(procs, tmp_path):
     # 30 evaluations: the other worker alone must not reach the stop condition before the
     # pong timeout (with 10, ~0.35 s each, it did in ~3 s: the run ended before the loss).
@@ -222,6 +225,7 @@ def test_a_server_stopped_longer_than_the_pong_timeout_revokes_nothing_when_woke
     assert "no pong for" not in events and "did not run for" in events, events[-3000:]
 
 
+@pytest.mark.serial
 def test_a_stuck_evaluation_gets_its_process_killed_and_restarted(procs, tmp_path):
     """A simulation stuck in PyBullet's C code holds the GIL: the process cannot help itself and
     stops answering pings, and a spawner that only watched for deaths would keep it for good.
@@ -325,6 +329,7 @@ def test_workers_started_before_their_router_are_restarted_and_then_connect(proc
         spawner.stop()
 
 
+@pytest.mark.serial
 def test_a_fleet_waiting_for_its_router_says_so_and_stops_at_once(procs, tmp_path):
     port = free_port()
     fleet = Proc(["worker", "--procs", "2", "--connect", endpoint(port)], tmp_path, "fleet")
@@ -337,6 +342,7 @@ def test_a_fleet_waiting_for_its_router_says_so_and_stops_at_once(procs, tmp_pat
     assert time.monotonic() - t0 < 5.0, "a stop waited for the children's kill timeout"
 
 
+@pytest.mark.serial
 def test_a_server_waiting_for_its_router_says_so_stops_at_once_or_goes_on_when_it_comes(procs, tmp_path):
     port = free_port()
     waiting = Proc(["server", "darwin-e16", "--connect", endpoint(port), "--run-dir", str(tmp_path / "never")],
@@ -590,6 +596,7 @@ def test_a_busy_fleet_picks_up_a_farm_that_starts_later_and_drops_one_that_vanis
     assert "Traceback" not in fleet.text()
 
 
+@pytest.mark.serial
 def test_a_fleet_serves_on_within_seconds_of_a_farms_death_and_past_a_farm_that_never_answers(procs, tmp_path):
     """A fleet serving farms A and B gave B nothing for 90 s after A's server died (each worker
     re-sent A's unacknowledged reports for up to 600 s and served nothing else), and a fake farm

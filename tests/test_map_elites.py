@@ -238,7 +238,8 @@ def test_a_farm_killed_mid_run_resumes_to_the_unbroken_runs_archive(tmp_path):
     from .farm_helpers import killed_and_resumed
 
     exp = tmp_path / "me.toml"
-    exp.write_text('preset = "darwin-e16-me"\n[evolution]\nrows = 2\ncols = 3\n')
+    # 5 s evaluations: what is tested is the archive's resume, not the walk.
+    exp.write_text('preset = "darwin-e16-me"\n[evolution]\nrows = 2\ncols = 3\n[simulation]\nframes = 160\n')
     resumed, unbroken = killed_and_resumed(tmp_path, exp, generations=80, kill_at_results=40, total=80,
                                            unit="insertions")
     assert resumed == unbroken

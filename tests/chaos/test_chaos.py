@@ -20,6 +20,7 @@ def test_kills_of_server_workers_and_router_lose_no_acknowledged_result(tmp_path
     assert events.count("resumed at") == 3
 
 
+@pytest.mark.serial
 def test_a_hostile_flood_crashes_nothing_changes_nothing_and_costs_little(tmp_path):
     # At 1,000 messages a second: faster, the flooding client takes one of this machine's two
     # cores itself and the rate says more about the machine than the farm (docs/reliability.md).
@@ -56,6 +57,7 @@ def test_a_full_disk_stops_the_farm_until_space_returns_and_loses_nothing(tmp_pa
     assert out["resume_exit"] == 0, "the run resumes once the disk has room"
 
 
+@pytest.mark.serial
 def test_hosts_cut_off_by_the_network_lose_nothing_and_the_farm_is_back_within_seconds(tmp_path):
     """A router, a server and two worker hosts in network namespaces of their own on veth links:
     a worker host cut off (its link down) longer than the pong timeout, then the server, then a
