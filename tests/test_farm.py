@@ -944,12 +944,15 @@ def test_a_flood_of_forged_reports_writes_a_few_lines_not_one_per_result(procs, 
     port = free_port()
     exp = experiment_file(tmp_path, "slow", SLOW.format(timeout=60))
     srv = server(procs, tmp_path, exp, "flood", port)
-    workers(procs, tmp_path, port, 1)
+    fleet = workers(procs, tmp_path, port, 1)
     probe = Probe(port)
     name = "intruder-" + "x" * 280
     try:
         held = probe.wait_status("flood", lambda s: s["workers"] and s["workers"][0]["task_id"] is not None,
                                  timeout=60, what="a task in evaluation")["workers"][0]["task_id"]
+        # The worker stopped (its lease outlives the flood: pong timeout 60 s): every report below
+        # is for a live lease, never for a finished task.
+        os.killpg(fleet.pid, signal.SIGSTOP)
         before = len(srv.text())
         for _ in range(100):
             forged = wire.encode("report", worker=name, host="h" * 300, results=[
@@ -957,6 +960,7 @@ def test_a_flood_of_forged_reports_writes_a_few_lines_not_one_per_result(procs, 
             probe.raw_get("evofarm/flood/result", forged)
             probe.raw_get("evofarm/flood/task", b"garbage" * 100)
         status = probe.status("flood")
+        os.killpg(fleet.pid, signal.SIGCONT)
         assert status["counters"]["forged_results"] == 100 * 64
         assert status["counters"]["invalid_messages"] >= 100
         assert status["best"] is None or status["best"]["fitness"] < 1e9
