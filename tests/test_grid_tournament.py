@@ -150,6 +150,20 @@ def test_requeue_puts_the_individual_first_in_line():
     assert a.id == 0
 
 
+def test_tasks_handed_back_together_are_handed_out_again_in_their_order():
+    """A stopping worker hands back what it holds, oldest first, in one report: each went to the
+    front of the line, so they came out again newest first, and a resumed one-worker study
+    (whose worker's hand-back raced its server's stop) ended with another table than an
+    unbroken one."""
+    s = make()
+    held = [s.ask() for _ in range(3)]
+    for ind in held:
+        s.requeue(ind.id)
+    assert [s.ask().id for _ in range(4)] == [ind.id for ind in held] + [3]
+    s.requeue(held[1].id)  # one lost alone is first again
+    assert s.ask().id == held[1].id
+
+
 def test_failed_individuals_lose_every_tournament():
     s = make(seed=2)
     g = s.grid

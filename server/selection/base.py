@@ -10,6 +10,7 @@ only `Strategy`; a new strategy is a module here and a line in `STRATEGIES`.
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections import deque
 from contextlib import contextmanager
@@ -197,7 +198,10 @@ class CellPopulation:
         return self.individual(ind_id)
 
     def requeue(self, ind_id: int) -> None:
-        """Puts a handed-out individual first in line again (its evaluation was lost).
+        """Puts a handed-out individual back in line before every younger one (its evaluation was
+        lost, or handed back). Individuals are made and handed out in the order of their ids, so
+        the line stays in that order: tasks handed back together are handed out again as first,
+        and a run of one worker is the same whenever its tasks come back.
 
         Raises:
             KeyError: the individual is not out for evaluation.
@@ -205,7 +209,7 @@ class CellPopulation:
         if ind_id not in self._in_flight:
             raise KeyError(f"individual {ind_id} is not out for evaluation")
         self._in_flight.discard(ind_id)
-        self._pending.appendleft(ind_id)
+        self._pending.insert(bisect.bisect_left(self._pending, ind_id), ind_id)
 
     def requeue_all(self) -> None:
         """Every individual out for evaluation goes back to the front of the line."""
