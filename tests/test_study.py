@@ -121,6 +121,16 @@ def test_a_mistake_in_a_study_file_is_named_and_nothing_starts(tmp_path, body, f
     assert not (tmp_path / "d").exists()
 
 
+@pytest.mark.parametrize("path", sorted((ROOT / "studies").glob("*.toml")), ids=lambda p: p.name)
+def test_every_shipped_study_loads_with_its_experiments(path):
+    """A study file is read when it starts, hours before its last experiment would run: each one
+    shipped, and every experiment file it names, must load."""
+    from evofarm.study.spec import load_study
+
+    plan = load_study(path)
+    assert plan.experiments
+
+
 def read_rows(directory: Path) -> list[dict]:
     return list(csv.DictReader(open(directory / "runs.csv")))
 
