@@ -200,8 +200,8 @@ class CellPopulation:
     def requeue(self, ind_id: int) -> None:
         """Puts a handed-out individual back in line before every younger one (its evaluation was
         lost, or handed back). Individuals are made and handed out in the order of their ids, so
-        the line stays in that order: tasks handed back together are handed out again as first,
-        and a run of one worker is the same whenever its tasks come back.
+        the line keeps that order: tasks handed back together go out again in the order they first
+        went out, and a run of one worker is the same whenever its tasks come back.
 
         Raises:
             KeyError: the individual is not out for evaluation.
