@@ -5,7 +5,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: run test install browser clean
+.PHONY: run test install docs browser clean
 
 $(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
@@ -24,6 +24,10 @@ TEST_JOBS ?= 2
 test: $(STAMP)
 	$(BIN)/python -m pytest -q -m "not slow and not serial" -n $(TEST_JOBS) --durations=15
 	$(BIN)/python -m pytest -q -m "serial and not slow" --durations=5
+
+# The generated reference page (tests/test_docs.py fails when it is stale).
+docs: $(STAMP)
+	$(BIN)/evofarm presets --fields > docs/experiment-fields.md
 
 # Debian's Chromium for the browser test of `evofarm web` (tests/test_web.py), as root (`.ci/run`
 # calls it); without it that one test is skipped and says why.

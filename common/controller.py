@@ -13,8 +13,8 @@ sets another rate than 0.1 radians a frame).
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, fields
-from typing import TYPE_CHECKING, Any, Callable, Protocol, Sequence
+from dataclasses import asdict, fields, make_dataclass
+from typing import TYPE_CHECKING, Any, Callable, Mapping, Protocol, Sequence
 
 import numpy as np
 
@@ -22,6 +22,7 @@ from . import cpg_controller, hopf_controller, keyframes, metronome, plugins, si
 from .errors import ConfigError
 from .genome import GenomeTemplate, plain
 from .robot_info import CPG, RobotInfo
+from .settings import boolean, names, number, spec
 
 if TYPE_CHECKING:
     from .experiment import Experiment
@@ -262,7 +263,7 @@ class Controller(Protocol):
 class ControllerKind(Protocol):
     """What a ``controller.kind`` brings: its genome layout, its checks, its controllers."""
 
-    sections: tuple[str, ...]  # the experiment's sections it owns (allowed with it only)
+    sections: Mapping[str, type]  # the experiment's sections it owns (allowed with it only): name -> dataclass
 
     def layout(self, exp: Experiment) -> dict[str, Any]:
         """The plain data whose hash identifies its genome layout."""
@@ -283,7 +284,7 @@ class ControllerKind(Protocol):
 class CTRNNKind:
     """The seed's controller: a CTRNN over the named sensors and servos (with or without the CPG input)."""
 
-    sections = ()
+    sections: dict[str, type] = {}
 
     def layout(self, exp: Experiment) -> dict[str, Any]:
         return controller_identity(exp.controller)
@@ -312,10 +313,29 @@ class CTRNNKind:
         return f"{len(c.inputs)}/{c.hidden}/{len(c.outputs)}  CPG {'yes' if CPG in c.inputs else 'no'}"
 
 
+def _gait_section() -> type:
+    """The walking engine's parameters (`walking_engine.PARAMETERS`) as a section, and which of
+    them a genome evolves (each within its range; the others are fixed at their value)."""
+    defaults = walking_engine.GaitParameters()
+    items: list[tuple[str, type, Any]] = [
+        ("evolve", tuple, spec((), names(walking_engine.EVOLVABLE, empty=True),
+                               "parameters a genome evolves, each within its range; the others stay as set"))]
+    for name, (doc, (lo, hi)) in walking_engine.PARAMETERS.items():
+        value = getattr(defaults, name)
+        if isinstance(value, bool):
+            items.append((name, bool, spec(value, boolean(), doc)))
+        else:
+            items.append((name, float, spec(value, number(lo, hi), f"{doc}, {lo:g} to {hi:g}")))
+    return make_dataclass("GaitSection", items, frozen=True)
+
+
+GaitSection = _gait_section()
+
+
 class WalkingEngineKind:
     """The ROBOTIS walking engine, its parameters in the experiment's [gait] section."""
 
-    sections = ("gait",)
+    sections = {"gait": GaitSection}
 
     def layout(self, exp: Experiment) -> dict[str, Any]:
         return {"controller": controller_identity(exp.controller), "gait": plain(asdict(exp.gait))}

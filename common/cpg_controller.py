@@ -16,7 +16,7 @@ is empty. A target outside its servo's range is clipped.
 from __future__ import annotations
 
 import math
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from typing import Sequence
 
 import numpy as np
@@ -25,6 +25,7 @@ from . import adaptive_cpg
 from .errors import ConfigError
 from .open_loop import DrivenServos, OpenLoopController, PlaybackKind, check_open_loop
 from .robot_info import RobotInfo
+from .settings import integer, number, optional_numbers, spec
 
 KIND = "adaptive-cpg"
 # The turning rhythm, as the walking engine turns the NAO (a_move): the left hip yaw-pitch
@@ -94,9 +95,24 @@ class CpgController(OpenLoopController):
         return q
 
 
+@dataclass(frozen=True)
+class AdaptiveCpgSection:
+    oscillators: int = spec(4, integer(1, 16), "adaptive oscillators per servo (the seed: 4)")
+    omega: tuple[float, ...] = spec((), optional_numbers(0.0, 1000.0),
+                                    "learnt frequencies (rad/s), a row of oscillators per servo in controller.outputs "
+                                    "order, flattened (evofarm learn-cpg writes them)")
+    alpha: tuple[float, ...] = spec((), optional_numbers(-100.0, 100.0), "learnt amplitudes (rad), as omega")
+    phase: tuple[float, ...] = spec((), optional_numbers(-10.0, 10.0), "each oscillator's phase at the motion's start (rad), as omega")
+    offset: tuple[float, ...] = spec((), optional_numbers(-10.0, 10.0), "each servo's mean angle (rad)")
+    speed: float = spec(1.0, number(0.0, 10.0, lo_open=True), "every frequency times this (the seed's speed change)")
+    fade_in_s: float = spec(0.0, number(0.0, 60.0), "the targets move from the initial pose to the CPG's over this time (s)")
+    radius: float = spec(0.0, number(-1000.0, 1000.0), "the curvilinear walk's turning radius (m; > 0 turns left, < 0 right); 0 = straight")
+    turn_gain: float = spec(0.064, number(0.0, 10.0), "the hip yaw-pitch pair's turning rhythm is turn_gain / radius rad (the seed's AccX)")
+
+
 class CpgKind(PlaybackKind):
     kind = KIND
-    sections = ("adaptive_cpg",)
+    sections = {"adaptive_cpg": AdaptiveCpgSection}
 
     def check(self, exp, robot: RobotInfo, source: str) -> None:
         c, n = exp.adaptive_cpg, len(exp.controller.outputs)

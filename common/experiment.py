@@ -12,24 +12,26 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 import tomllib
-from dataclasses import asdict, dataclass, field, fields, make_dataclass
+from dataclasses import dataclass, field, fields
 from functools import cached_property
 from importlib import resources
 from pathlib import Path
-from typing import Any, Callable, Mapping
+from typing import Any, Mapping
 
-import numpy as np
-
+from . import plugins
 from .ctrnn import CTRNNShape
 from .errors import ConfigError
-from .controller import CONTROLLERS, CTRNN_SETTINGS, WALKING_ENGINE
+from .controller import CONTROLLERS, CTRNN_SETTINGS
 from .descriptors import DESCRIPTORS
 from .fitness import FITNESSES
 from .genome import GenomeTemplate, layout_id, plain
-from . import hopf, walking_engine as engine
 from .robot_info import CPG, RobotInfo
+from .settings import (STRATEGY_SETTINGS, Check, boolean, build, build_keyed, choice, flat, integer, interval, names,
+                       number, numbers, optional, spec, text)
+
+__all__ = ["Check", "ConfigError", "Experiment", "experiment_from_dict", "load_experiment", "merge", "preset_names",
+           "spec", "integer", "number", "choice", "boolean", "text"]
 
 # h_min and circle-of-death speed per fitness version (seed 002, 3.2.3 and 5.2.2).
 DEFAULT_H_MIN = {"F1": 0.17, "F2": 0.17, "F3": 0.17, "F4": 0.27, "F5": 0.27, "upright": 0.27, "stepping": 0.27,
@@ -44,137 +46,6 @@ IMU = ("accel_x", "accel_y", "accel_z", "gyro_x", "gyro_y", "gyro_z")
 INPUTS = {16: (*ARM_SERVOS, *LEG_SERVOS, *IMU), 14: (*LEG_SERVOS, *IMU), 7: (*IMU, CPG)}
 OUTPUTS = {10: (*ARM_SERVOS, *LEG_SERVOS), 8: LEG_SERVOS, 9: (*LEG_SERVOS, CPG)}
 E16_DRIVEN = OUTPUTS[10]
-
-
-class _Bad(Exception):
-    """Raised by a check with the text of what is allowed."""
-
-
-Check = Callable[[Any], Any]
-
-
-def _is_number(v: Any) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
-
-
-def choice(*options: str) -> Check:
-    def check(v: Any) -> str:
-        if v not in options:
-            raise _Bad("one of " + ", ".join(repr(o) for o in options))
-        return v
-    return check
-
-
-def text() -> Check:
-    def check(v: Any) -> str:
-        if not isinstance(v, str):
-            raise _Bad("a string")
-        return v
-    return check
-
-
-def integer(lo: int, hi: int | None = None) -> Check:
-    allowed = f"an integer from {lo} to {hi}" if hi is not None else f"an integer >= {lo}"
-
-    def check(v: Any) -> int:
-        if not isinstance(v, int) or isinstance(v, bool) or v < lo or (hi is not None and v > hi):
-            raise _Bad(allowed)
-        return v
-    return check
-
-
-def number(lo: float, hi: float | None = None, lo_open: bool = False) -> Check:
-    low = f"> {lo}" if lo_open else f">= {lo}"
-    allowed = f"a number {low} and <= {hi}" if hi is not None else f"a number {low}"
-
-    def check(v: Any) -> float:
-        if not _is_number(v) or not math.isfinite(v):
-            raise _Bad(allowed)
-        if (v <= lo if lo_open else v < lo) or (hi is not None and v > hi):
-            raise _Bad(allowed)
-        return float(v)
-    return check
-
-
-def boolean() -> Check:
-    def check(v: Any) -> bool:
-        if not isinstance(v, bool):
-            raise _Bad("true or false")
-        return v
-    return check
-
-
-def optional(inner: Check) -> Check:
-    def check(v: Any) -> Any:
-        return None if v is None else inner(v)
-    return check
-
-
-def names(among: tuple[str, ...] | None = None, empty: bool = False) -> Check:
-    def check(v: Any) -> tuple[str, ...]:
-        if not isinstance(v, (list, tuple)) or not (v or empty) or not all(isinstance(x, str) for x in v):
-            raise _Bad("a list of names" if empty else "a non-empty list of names")
-        if among is not None and not set(v) <= set(among):
-            raise _Bad("a list of names among: " + ", ".join(among))
-        if len(set(v)) != len(v):
-            raise _Bad("a list of names without repetitions")
-        return tuple(v)
-    return check
-
-
-def counts(lo: int, hi: int) -> Check:
-    """A non-empty list of integers from lo to hi."""
-    def check(v: Any) -> tuple[int, ...]:
-        if (not isinstance(v, (list, tuple)) or not v
-                or not all(isinstance(x, int) and not isinstance(x, bool) and lo <= x <= hi for x in v)):
-            raise _Bad(f"a non-empty list of integers from {lo} to {hi}")
-        return tuple(v)
-    return check
-
-
-def numbers(lo: float, hi: float) -> Check:
-    def check(v: Any) -> tuple[float, ...]:
-        if not isinstance(v, (list, tuple)) or not v:
-            raise _Bad(f"a non-empty list of numbers from {lo} to {hi}")
-        one = number(lo, hi)
-        try:
-            return tuple(one(x) for x in v)
-        except _Bad:
-            raise _Bad(f"a non-empty list of numbers from {lo} to {hi}") from None
-    return check
-
-
-def optional_numbers(lo: float, hi: float) -> Check:
-    """A list of numbers, possibly empty."""
-    many = numbers(lo, hi)
-
-    def check(v: Any) -> tuple[float, ...]:
-        if isinstance(v, (list, tuple)) and not v:
-            return ()
-        try:
-            return many(v)
-        except _Bad:
-            raise _Bad(f"a list of numbers from {lo} to {hi} (or [])") from None
-    return check
-
-
-def interval() -> Check:
-    def check(v: Any) -> tuple[float, float]:
-        if (
-            not isinstance(v, (list, tuple))
-            or len(v) != 2
-            or not all(_is_number(x) and math.isfinite(x) for x in v)
-            or not v[0] < v[1]
-            or not math.isfinite(float(v[1]) - float(v[0]))  # a span that overflows breaks sampling
-        ):
-            raise _Bad("a list [min, max] of two finite numbers with min < max and a finite span")
-        return (float(v[0]), float(v[1]))
-    return check
-
-
-def spec(default: Any, check: Check, doc: str) -> Any:
-    """A section field: its default, its check and one line of documentation."""
-    return field(default=default, metadata={"check": check, "doc": doc})
 
 
 @dataclass(frozen=True)
@@ -208,25 +79,6 @@ class ControllerSection:
                            "0.1 is the seed's (a 2.01 s period)")
 
 
-def _gait_section() -> type:
-    """The walking engine's parameters (`walking_engine.PARAMETERS`) as a section, and which of
-    them a genome evolves (each within its range; the others are fixed at their value)."""
-    defaults = engine.GaitParameters()
-    items: list[tuple[str, type, Any]] = [
-        ("evolve", tuple, spec((), names(engine.EVOLVABLE, empty=True),
-                               "parameters a genome evolves, each within its range; the others stay as set"))]
-    for name, (doc, (lo, hi)) in engine.PARAMETERS.items():
-        value = getattr(defaults, name)
-        if isinstance(value, bool):
-            items.append((name, bool, spec(value, boolean(), doc)))
-        else:
-            items.append((name, float, spec(value, number(lo, hi), f"{doc}, {lo:g} to {hi:g}")))
-    return make_dataclass("GaitSection", items, frozen=True)
-
-
-GaitSection = _gait_section()
-
-
 @dataclass(frozen=True)
 class FitnessSection:
     version: str = spec("F4", text(), "fitness function: F1-F5 (SPEC 4), upright, upright-far, upright-step, stepping "
@@ -237,11 +89,9 @@ class FitnessSection:
     cod_speed: float | None = spec(None, optional(number(0.0, 1.0)),
                                    "circle-of-death growth (m/s); default by version; 0 = off")
     cod_start_s: float = spec(1.0, number(0.0, 60.0), "circle-of-death checked from this time on (s)")
-    delta: str = spec("formula", choice("formula", "as-run"),
-                      "F1-F4's integrated distance Delta: every frame's step ('formula'), or the seed's code: "
-                      "every half second the step of that frame alone ('as-run', about 1/16)")
     slopes_deg: tuple[float, ...] = spec((0.0,), numbers(-30.0, 30.0), "one evaluation per ground slope (deg)")
     slope_aggregate: str = spec("mean", choice("mean", "min"), "how slope fitnesses combine")
+    settings: Any = None  # the version's own keys (its ``settings`` dataclass), None if it has none
 
     def __post_init__(self) -> None:
         # Resolve version-dependent defaults once, so the stored experiment is explicit.
@@ -253,7 +103,8 @@ class FitnessSection:
 
 @dataclass(frozen=True)
 class EvolutionSection:
-    strategy: str = spec("grid-tournament", text(), "selection strategy: grid-tournament, random-search, afpo, es (the server's registry)")
+    strategy: str = spec("grid-tournament", text(), "selection strategy: grid-tournament, random-search, afpo, es, "
+                                                    "map-elites, or a plug-in's (the server's registry); its own keys below")
     rows: int = spec(7, integer(1, 1000), "population rows (the grid tournament's 2x2 windows need 2 or more)")
     cols: int = spec(8, integer(1, 1000), "population columns (the grid tournament's: 2 or more)")
     seed: int | None = spec(None, optional(integer(0, 2**63 - 1)), "RNG seed; drawn and stored if unset")
@@ -264,13 +115,6 @@ class EvolutionSection:
     medium: float = spec(0.04, number(0.0, 1.0), "medium uniform step, fraction of the range")
     sigma: float = spec(0.10, number(0.0, 10.0), "Gaussian sigma, fraction of the range")
     max_attempts: int = spec(3, integer(1, 100), "evaluation attempts before an individual is marked failed")
-    objectives: tuple[str, ...] = spec((), names(empty=True),
-                                       "result components a Pareto strategy maximises (afpo: none = age and fitness)")
-    offspring: int = spec(100, integer(1, 100_000), "es: lambda, offspring per generation (the parents: rows x cols)")
-    mix: int = spec(2, integer(1, 1000), "es: rho, parents recombined into each offspring")
-    selection: str = spec("plus", choice("plus", "comma"), "es: the next parents from parents and offspring, or offspring only")
-    tau: float = spec(1.0, number(0.0, 10.0), "es: step sizes change by exp(tau N(0, 1)) per generation")
-    initial_sigma: float = spec(1.0, number(0.0, 1e6, lo_open=True), "es: every parameter's first step size")
     init: str = spec("random", choice("random", "start", "around", "run"),
                      "grid-tournament, es: the first population uniform in the ranges, all at the controller's "
                      "start genome, around it (spread), or another run's last population (init_run)")
@@ -281,10 +125,7 @@ class EvolutionSection:
     descriptors: tuple[str, ...] = spec((), names(empty=True),
                                         "behaviour descriptors each result reports (common/descriptors.py): duty-factor, "
                                         "torso-height, step-frequency, final-offset, upright-time; map-elites files by them")
-    bins: tuple[int, ...] = spec((10,), counts(1, 1000), "map-elites: archive cells per descriptor dimension (one number: each)")
-    cvt_cells: int = spec(1000, integer(2, 100_000), "map-elites over more than 3 descriptor dimensions: the CVT archive's cells")
-    min_upright_s: float = spec(0.0, number(0.0, 3600.0),
-                                "map-elites: a result that ended before this time is not filed (a minimal criterion)")
+    settings: Any = None  # the strategy's own keys (`settings.STRATEGY_SETTINGS`), None if it has none
 
 
 @dataclass(frozen=True)
@@ -311,54 +152,6 @@ class SimulationSection:
 # What a run's experiment file written before the servo settings existed was simulated with.
 SERVO_BEFORE_SETTINGS = {"servo_gain": 62.5, "servo_max_velocity": 5.76, "servo_acceleration": 0.0,
                          "joint_damping": 0.0}
-
-
-def _hopf_section() -> type:
-    """Seed 001's CPG (`hopf`): its gait, the six parameters (Table 1's by default) and which of
-    them a genome evolves, and how its outputs become hip angles."""
-    defaults = hopf.HopfParameters()
-    items: list[tuple[str, type, Any]] = [
-        ("gait", str, spec("trot", choice(*hopf.GAITS), "the coupling matrix: trot, pace, bound or walk")),
-        ("evolve", tuple, spec(hopf.NAMES, names(hopf.NAMES, empty=True),
-                               "parameters a genome evolves, each within its range; the others stay as set"))]
-    for name, (doc, (lo, hi)) in hopf.PARAMETERS.items():
-        items.append((name, float, spec(getattr(defaults, name), number(lo, hi), f"{doc}, {lo:g} to {hi:g}")))
-    items += [
-        ("speed", float, spec(1.0, number(0.0, 2.0), "c of every hip: the amplitude, hence the speed")),
-        ("turn", float, spec(0.0, number(-1.0, 1.0), "the fraction c is reduced by on the right (> 0) or left (< 0) side")),
-        ("amplitude_rad", float, spec(0.2, number(0.0, 1.5),
-                                      "the hip swing (rad) of x = sqrt(Table 1's mu) at c = 1: hip = amplitude_rad x c / sqrt(1.75)")),
-    ]
-    return make_dataclass("HopfSection", items, frozen=True)
-
-
-HopfSection = _hopf_section()
-
-
-@dataclass(frozen=True)
-class SinesSection:
-    terms: int = spec(8, integer(1, 64), "sines per servo (the seed: 8, 24 parameters a servo)")
-    start: tuple[float, ...] = spec((), optional_numbers(-1e6, 1e6),
-                                    "the start genome, (a, b, c) rows per servo in output order (evofarm fit-sines writes it); [] = none")
-    fade_in_s: float = spec(0.0, number(0.0, 60.0), "the targets move from the initial pose to the sines over this time (s)")
-    evolve_frequencies: bool = spec(True, boolean(), "a genome's frequencies (b) mutate; false: the start genome's stay")
-
-
-@dataclass(frozen=True)
-class KeyframesSection:
-    times: tuple[float, ...] = spec((), optional_numbers(0.0, 1e6),
-                                    "the keyframes' times (s, increasing from 0; evofarm record-keyframes writes them)")
-    angles: tuple[float, ...] = spec((), optional_numbers(-10.0, 10.0),
-                                     "servo targets (rad), a row per time in controller.outputs order, flattened")
-    loop_s: float = spec(0.0, number(0.0, 1e6), "repeat the motion with this period (s); 0 = play once, hold the last")
-    speed: float = spec(1.0, number(0.0, 100.0, lo_open=True), "playback speed factor")
-
-
-@dataclass(frozen=True)
-class MetronomeSection:
-    schedule: str = spec("training", choice("training", "slow", "silence"),
-                         "the stimulus (seed 003): training (2, 1.33, 1.66 Hz), slow (1, 1.25, 2.5 Hz), "
-                         "silence (1.33 Hz, silence, 2 Hz); 20 pulses each")
 
 
 @dataclass(frozen=True)
@@ -388,48 +181,60 @@ class FarmSection:
                                                         "steps (s), besides every 10 x the grid's cells")
 
 
-@dataclass(frozen=True)
-class AdaptiveCpgSection:
-    oscillators: int = spec(4, integer(1, 16), "adaptive oscillators per servo (the seed: 4)")
-    omega: tuple[float, ...] = spec((), optional_numbers(0.0, 1000.0),
-                                    "learnt frequencies (rad/s), a row of oscillators per servo in controller.outputs "
-                                    "order, flattened (evofarm learn-cpg writes them)")
-    alpha: tuple[float, ...] = spec((), optional_numbers(-100.0, 100.0), "learnt amplitudes (rad), as omega")
-    phase: tuple[float, ...] = spec((), optional_numbers(-10.0, 10.0), "each oscillator's phase at the motion's start (rad), as omega")
-    offset: tuple[float, ...] = spec((), optional_numbers(-10.0, 10.0), "each servo's mean angle (rad)")
-    speed: float = spec(1.0, number(0.0, 10.0, lo_open=True), "every frequency times this (the seed's speed change)")
-    fade_in_s: float = spec(0.0, number(0.0, 60.0), "the targets move from the initial pose to the CPG's over this time (s)")
-    radius: float = spec(0.0, number(-1000.0, 1000.0), "the curvilinear walk's turning radius (m; > 0 turns left, < 0 right); 0 = straight")
-    turn_gain: float = spec(0.064, number(0.0, 10.0), "the hip yaw-pitch pair's turning rhythm is turn_gain / radius rad (the seed's AccX)")
-
-
+# The core's sections, which every experiment has; a controller kind adds those it owns ([gait]).
 SECTIONS: dict[str, type] = {
     "robot": RobotSection,
     "controller": ControllerSection,
-    "gait": GaitSection,
-    "metronome": MetronomeSection,
-    "hopf": HopfSection,
-    "sines": SinesSection,
-    "keyframes": KeyframesSection,
-    "adaptive_cpg": AdaptiveCpgSection,
     "fitness": FitnessSection,
     "evolution": EvolutionSection,
     "simulation": SimulationSection,
     "stop": StopSection,
     "farm": FarmSection,
 }
-TOP_LEVEL = ("preset", "description", *SECTIONS)
 NOT_IDENTITY = ("farm",)  # sections the experiment's hash leaves out
 
 
-def _owned() -> set[str]:
-    """Sections that belong to a controller kind ([gait]): written and allowed with it only."""
-    return {name for kind in CONTROLLERS.values() for name in kind.sections}
+def owned_sections() -> dict[str, type]:
+    """Section name -> its dataclass, of every section a controller kind owns ([gait] of the
+    walking engine): allowed and written with that kind only."""
+    plugins.load()
+    return {name: cls for kind in CONTROLLERS.values() for name, cls in sections_of(kind).items()}
 
 
-@dataclass(frozen=True)
+def sections_of(kind: Any) -> dict[str, type]:
+    """The sections a controller kind owns (a kind that owns none may say ``sections = ()``)."""
+    return dict(getattr(kind, "sections", None) or {})
+
+
+def top_level() -> tuple[str, ...]:
+    return ("preset", "description", *SECTIONS, *owned_sections())
+
+
+def fitness_settings(version: str) -> type | None:
+    """The [fitness] keys a fitness version has beyond the core's (its ``settings``)."""
+    plugins.load()
+    return getattr(FITNESSES.get(version), "settings", None)
+
+
+def strategy_settings(strategy: str) -> type | None:
+    """The [evolution] keys a strategy has beyond the core's."""
+    plugins.load()
+    return STRATEGY_SETTINGS.get(strategy)
+
+
+# Sections where a plug-in adds keys of its own: section -> (the key that names it, its settings,
+# the registry of names, what the message calls it).
+PLUGIN_KEYS: dict[str, tuple[str, Any, Mapping[str, Any], str]] = {
+    "evolution": ("strategy", strategy_settings, STRATEGY_SETTINGS, "strategy"),
+    "fitness": ("version", fitness_settings, FITNESSES, "fitness"),
+}
+
+
+@dataclass(frozen=True, init=False)
 class Experiment:
-    """A validated experiment; sections are frozen dataclasses."""
+    """A validated experiment; sections are frozen dataclasses. The sections its controller kind
+    owns are in ``sections`` and read as attributes (``exp.gait``); another kind's section
+    reads as its defaults."""
 
     description: str
     robot: RobotSection
@@ -439,13 +244,29 @@ class Experiment:
     simulation: SimulationSection
     stop: StopSection
     farm: FarmSection = FarmSection()
-    gait: Any = GaitSection()
-    metronome: MetronomeSection = MetronomeSection()
-    hopf: Any = HopfSection()
-    sines: SinesSection = SinesSection()
-    keyframes: KeyframesSection = KeyframesSection()
-    adaptive_cpg: AdaptiveCpgSection = AdaptiveCpgSection()
+    sections: Mapping[str, Any] = field(default_factory=dict, hash=False)
     source: str = field(default="", compare=False)
+
+    def __init__(self, description: str, robot: RobotSection, controller: ControllerSection, fitness: FitnessSection,
+                 evolution: EvolutionSection, simulation: SimulationSection, stop: StopSection,
+                 farm: FarmSection = FarmSection(), sections: Mapping[str, Any] | None = None, source: str = "",
+                 **owned: Any):
+        """``owned``: sections of the kind by name (``sines=...``), as `dataclasses.replace` gives them."""
+        values = dict(description=description, robot=robot, controller=controller, fitness=fitness,
+                      evolution=evolution, simulation=simulation, stop=stop, farm=farm, source=source,
+                      sections={**(sections or {}), **owned})
+        for name, value in values.items():
+            object.__setattr__(self, name, value)
+
+    def __getattr__(self, name: str) -> Any:
+        if name.startswith("__") or name == "sections":
+            raise AttributeError(name)
+        if name in self.sections:
+            return self.sections[name]
+        cls = owned_sections().get(name)
+        if cls is None:
+            raise AttributeError(f"an experiment has no section {name!r}")
+        return cls()
 
     @property
     def controller_kind(self):
@@ -453,13 +274,14 @@ class Experiment:
         return CONTROLLERS.lookup(self.controller.kind)
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain data of every section (what the hash covers and the run directory stores); a
-        section a controller kind owns ([gait]) only with that kind."""
-        out: dict[str, Any] = {"description": self.description}
-        owned = set(self.controller_kind.sections)
+        """Plain data of every section (what the hash covers and the run directory stores): the
+        core's, and those its controller kind owns ([gait])."""
+        out: dict[str, Any] = {"description": self.description, "robot": plain(flat(self.robot)),
+                               "controller": plain(flat(self.controller))}
+        for name in sections_of(self.controller_kind):
+            out[name] = plain(flat(getattr(self, name)))
         for name in SECTIONS:
-            if name not in _owned() or name in owned:
-                out[name] = plain(asdict(getattr(self, name)))
+            out.setdefault(name, plain(flat(getattr(self, name))))
         return out
 
     @cached_property  # the experiment is frozen; workers ask for it on every task
@@ -609,11 +431,12 @@ def merge(base: dict[str, Any], over: dict[str, Any], source: str = "") -> dict[
     old = kind_of(base, ControllerSection().kind)
     new = kind_of(over, old)
     if new != old:
-        keep = set(CONTROLLERS[new].sections) if new in CONTROLLERS else set()
-        for name in set(CONTROLLERS[old].sections if old in CONTROLLERS else ()) - keep:
+        keep = set(sections_of(CONTROLLERS[new])) if new in CONTROLLERS else set()
+        for name in set(sections_of(CONTROLLERS[old]) if old in CONTROLLERS else ()) - keep:
             out.pop(name, None)
+    tables = {*SECTIONS, *owned_sections()}
     for key, value in over.items():
-        if key in SECTIONS:
+        if key in tables:
             if not isinstance(value, dict):
                 raise ConfigError(key, value, "a [section] table", source)
             out.setdefault(key, {})
@@ -636,44 +459,58 @@ def load_experiment(spec_: str, catalog: Mapping[str, RobotInfo]) -> Experiment:
 
 def experiment_from_dict(raw: Mapping[str, Any], catalog: Mapping[str, RobotInfo], source: str = "") -> Experiment:
     """Validates plain data (a parsed TOML file without its ``preset`` key)."""
+    robot = raw.get("robot", {})
+    if isinstance(robot, dict):  # first: a robot not here (a plug-in's) explains what follows
+        _check_robot(build(RobotSection, robot, "robot", source), catalog, source)
+    allowed = top_level()
     for key in raw:
-        if key not in TOP_LEVEL:
-            raise ConfigError(key, raw[key], "a known key: " + ", ".join(TOP_LEVEL), source)
+        if key not in allowed:
+            raise ConfigError(key, raw[key], "a known key: " + ", ".join(allowed), source)
     description = raw.get("description", "")
     if not isinstance(description, str):
         raise ConfigError("description", description, "a string", source)
-    built: dict[str, Any] = {}
-    for name, cls in SECTIONS.items():
+    tables: dict[str, Mapping[str, Any]] = {}
+    for name in allowed[2:]:
         table = raw.get(name, {})
         if not isinstance(table, dict):
             raise ConfigError(name, table, "a [section] table", source)
-        built[name] = _build_section(name, cls, table, source)
-    exp = Experiment(description=description, source=source, **built)
+        tables[name] = table
+    built: dict[str, Any] = {}
+    for name, cls in SECTIONS.items():
+        if name in PLUGIN_KEYS:  # the plug-in a key names adds its own keys to the section
+            key, settings_of, registry, what = PLUGIN_KEYS[name]
+            built[name] = build_keyed(cls, tables[name], name, key, settings_of,
+                                      {n: settings_of(n) for n in list(registry)}, what, source)
+        else:
+            built[name] = build(cls, tables[name], name, source)
+    try:
+        kind = CONTROLLERS.lookup(built["controller"].kind)
+    except ConfigError as err:
+        raise ConfigError(err.field, err.value, err.allowed, source) from None
+    own = sections_of(kind)
+    owned = {name: build(cls, tables[name], name, source) for name, cls in own.items()}
+    for name, cls in owned_sections().items():
+        if name not in own and build(cls, tables[name], name, source) != cls():
+            owners = [k for k, v in CONTROLLERS.items() if name in sections_of(v)]
+            raise ConfigError(name, f"[{name}]", f"a section only with controller.kind = {' or '.join(map(repr, owners))}",
+                              source)
+    exp = Experiment(description=description, source=source, sections=owned, **built)
     _check_consistency(exp, catalog, source)
     return exp
 
 
-def _build_section(name: str, cls: type, table: Mapping[str, Any], source: str) -> Any:
-    known = {f.name: f for f in fields(cls)}
-    values = {}
-    for key, value in table.items():
-        if key not in known:
-            raise ConfigError(f"{name}.{key}", value, "a known key: " + ", ".join(known), source)
-        try:
-            values[key] = known[key].metadata["check"](value)
-        except _Bad as bad:
-            raise ConfigError(f"{name}.{key}", value, str(bad), source) from None
-    return cls(**values)
+def _check_robot(r: RobotSection, catalog: Mapping[str, RobotInfo], source: str) -> None:
+    robot = catalog.get(r.name)
+    if robot is None:
+        raise ConfigError("robot.name", r.name, "one of " + ", ".join(map(repr, catalog)), source)
+    if r.arms not in robot.arm_poses:
+        raise ConfigError("robot.arms", r.arms, "one of " + ", ".join(map(repr, robot.arm_poses)), source)
+    if r.legs not in robot.leg_poses:
+        raise ConfigError("robot.legs", r.legs, "one of " + ", ".join(map(repr, robot.leg_poses)), source)
 
 
 def _check_consistency(exp: Experiment, catalog: Mapping[str, RobotInfo], source: str) -> None:
-    robot = catalog.get(exp.robot.name)
-    if robot is None:
-        raise ConfigError("robot.name", exp.robot.name, "one of " + ", ".join(map(repr, catalog)), source)
-    if exp.robot.arms not in robot.arm_poses:
-        raise ConfigError("robot.arms", exp.robot.arms, "one of " + ", ".join(map(repr, robot.arm_poses)), source)
-    if exp.robot.legs not in robot.leg_poses:
-        raise ConfigError("robot.legs", exp.robot.legs, "one of " + ", ".join(map(repr, robot.leg_poses)), source)
+    robot = catalog[exp.robot.name]
     c = exp.controller
     try:
         kind = exp.controller_kind
@@ -686,18 +523,10 @@ def _check_consistency(exp: Experiment, catalog: Mapping[str, RobotInfo], source
             if f.name in CTRNN_SETTINGS and getattr(c, f.name) != f.default:
                 raise ConfigError(f"controller.{f.name}", getattr(c, f.name), "a setting only with controller.kind = 'ctrnn'",
                                   source)
-    for name in _owned() - set(kind.sections):
-        if getattr(exp, name) != SECTIONS[name]():
-            owners = [k for k, v in CONTROLLERS.items() if name in v.sections]
-            raise ConfigError(name, f"[{name}]", f"a section only with controller.kind = {' or '.join(map(repr, owners))}",
-                              source)
     for key, given, allowed in (("inputs", c.inputs, robot.input_names), ("outputs", c.outputs, robot.output_names)):
         for n in given:
             if n not in allowed:
                 raise ConfigError(f"controller.{key}", n, f"a {robot.name} name: " + ", ".join(allowed), source)
-    if exp.fitness.delta != "formula" and exp.fitness.version not in ("F1", "F2", "F3", "F4"):
-        raise ConfigError("fitness.delta", exp.fitness.delta, "'formula' (Delta as run is F1-F4's; F5 samples its own)",
-                          source)
     e = exp.evolution
     try:
         for name in e.descriptors:
@@ -709,3 +538,57 @@ def _check_consistency(exp: Experiment, catalog: Mapping[str, RobotInfo], source
                           source)
     if e.p_small + e.p_medium > 1.0:
         raise ConfigError("evolution.p_medium", e.p_medium, f"at most {1.0 - e.p_small:g} (p_small + p_medium <= 1)", source)
+
+
+# ------------------------------------------------------------------------------------------
+# The reference of every field
+
+
+def field_reference() -> str:
+    """Every experiment field as Markdown tables, from what the sections, the controller kinds,
+    the strategies and the fitness versions declare (plug-ins' included): `evofarm presets
+    --fields`, and docs/experiment-fields.md."""
+    from .settings import rows
+
+    plugins.load()
+
+    def table(cls: type, prefix: str) -> list[str]:
+        out = ["| field | default | meaning |", "|---|---|---|"]
+        for name, default, doc in rows(cls, prefix):
+            out.append(f"| `{name}` | {_shown(default)} | {doc.replace('|', '/')} |")
+        return out + [""]
+
+    lines = ["# Experiment fields", "",
+             "Every field an experiment file may set, with its default and what it means. Generated by",
+             "`evofarm presets --fields` from what each section, controller kind, strategy and fitness",
+             "declares (a plug-in's too, when it is loaded); [experiments](experiments.md) explains them.", "",
+             "## Every experiment", ""]
+    for name, cls in SECTIONS.items():
+        lines += [f"### `[{name}]`", ""] + table(cls, name)
+    lines += ["## The sections of a controller kind", "",
+              "Allowed, and written into a run's experiment, with that `controller.kind` only.", ""]
+    for kind_name, kind in CONTROLLERS.items():
+        for name, cls in sections_of(kind).items():
+            lines += [f"### `[{name}]` (`controller.kind = \"{kind_name}\"`)", ""] + table(cls, name)
+    lines += ["## The settings of a strategy", "",
+              "Keys of `[evolution]` that only the strategy `evolution.strategy` names has.", ""]
+    for name, cls in STRATEGY_SETTINGS.items():
+        lines += [f"### `evolution.strategy = \"{name}\"`", ""] + table(cls, "evolution")
+    lines += ["## The settings of a fitness", "", "Keys of `[fitness]` that only these `fitness.version`s have.", ""]
+    by_class: dict[type, list[str]] = {}
+    for name in list(FITNESSES):
+        cls = fitness_settings(name)
+        if cls is not None:
+            by_class.setdefault(cls, []).append(name)
+    for cls, versions in by_class.items():
+        lines += [f"### `fitness.version` {', '.join(versions)}", ""] + table(cls, "fitness")
+    return "\n".join(lines).rstrip() + "\n"
+
+
+def _shown(value: Any) -> str:
+    v = list(value) if isinstance(value, tuple) else value
+    if v is None:
+        return "unset"
+    if isinstance(v, list) and len(v) > 6:
+        return "`[" + ", ".join(_toml_value(x) for x in v[:3]) + f", …]` ({len(v)})"
+    return f"`{_toml_value(v)}`"

@@ -30,6 +30,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from . import plugins
+from .settings import choice, spec
 
 WEIGHTS = {
     "F1": (2.0, 2.0, 3.0, 15.0, 1.4),
@@ -138,6 +139,8 @@ class Fitness(Protocol):
     # without touch sensors (a query a frame); `Record.touch` then holds them.
     # Optional: bounds(frames, frame_s) -> (lowest, highest) fitness an evaluation of that many
     # frames can make (the torso at most MAX_SPEED_M_S); the server refuses a result outside them.
+    # Optional: settings, a dataclass of `settings.spec` fields: this version's own [fitness] keys
+    # (read as ``exp.fitness.settings``); configured(exp, robot) -> the fitness with them.
 
     def __call__(self, record: Record) -> Result: ...
 
@@ -147,6 +150,15 @@ def _reach(frames: int, frame_s: float) -> float:
     return MAX_SPEED_M_S * frames * frame_s
 
 
+@dataclass(frozen=True)
+class DeltaSettings:
+    """The [fitness] key of F1-F4 (F5 samples its own distance)."""
+
+    delta: str = spec("formula", choice("formula", "as-run"),
+                      "F1-F4's integrated distance Delta: every frame's step ('formula'), or the seed's code: "
+                      "every half second the step of that frame alone ('as-run', about 1/16)")
+
+
 class SeedFitness:
     """F1-F5 of seed 002 (`score`), Delta summed as ``delta`` says ("formula" or "as-run")."""
 
@@ -154,10 +166,11 @@ class SeedFitness:
 
     def __init__(self, version: str, delta: str = "formula"):
         self.version, self.delta = version, delta
+        self.settings = DeltaSettings if version in ("F1", "F2", "F3", "F4") else None
 
     def configured(self, exp: Any, robot: Any) -> SeedFitness:
         """This fitness with an experiment's [fitness] settings."""
-        delta = exp.fitness.delta
+        delta = exp.fitness.settings.delta if exp.fitness.settings is not None else "formula"
         return self if delta == self.delta else SeedFitness(self.version, delta)
 
     def bounds(self, frames: int, frame_s: float) -> tuple[float, float]:

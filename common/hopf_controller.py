@@ -12,7 +12,7 @@ is its [hopf] value; the start genome (`GenomeTemplate.start`) is the section's 
 from __future__ import annotations
 
 import math
-from dataclasses import asdict
+from dataclasses import asdict, make_dataclass
 from typing import Any, Sequence
 
 import numpy as np
@@ -22,6 +22,7 @@ from .errors import ConfigError
 from .genome import GenomeTemplate, plain
 from .open_loop import DrivenServos, check_open_loop
 from .robot_info import RobotInfo
+from .settings import choice, names, number, spec
 
 KIND = "hopf-cpg"
 TABLE_1_AMPLITUDE = math.sqrt(hopf.HopfParameters().mu)
@@ -58,8 +59,30 @@ class HopfController:
         return self._targets
 
 
+def _hopf_section() -> type:
+    """Seed 001's CPG (`hopf`): its gait, the six parameters (Table 1's by default) and which of
+    them a genome evolves, and how its outputs become hip angles."""
+    defaults = hopf.HopfParameters()
+    items: list[tuple[str, type, Any]] = [
+        ("gait", str, spec("trot", choice(*hopf.GAITS), "the coupling matrix: trot, pace, bound or walk")),
+        ("evolve", tuple, spec(hopf.NAMES, names(hopf.NAMES, empty=True),
+                               "parameters a genome evolves, each within its range; the others stay as set"))]
+    for name, (doc, (lo, hi)) in hopf.PARAMETERS.items():
+        items.append((name, float, spec(getattr(defaults, name), number(lo, hi), f"{doc}, {lo:g} to {hi:g}")))
+    items += [
+        ("speed", float, spec(1.0, number(0.0, 2.0), "c of every hip: the amplitude, hence the speed")),
+        ("turn", float, spec(0.0, number(-1.0, 1.0), "the fraction c is reduced by on the right (> 0) or left (< 0) side")),
+        ("amplitude_rad", float, spec(0.2, number(0.0, 1.5),
+                                      "the hip swing (rad) of x = sqrt(Table 1's mu) at c = 1: hip = amplitude_rad x c / sqrt(1.75)")),
+    ]
+    return make_dataclass("HopfSection", items, frozen=True)
+
+
+HopfSection = _hopf_section()
+
+
 class HopfKind:
-    sections = ("hopf",)
+    sections = {"hopf": HopfSection}
 
     def layout(self, exp) -> dict[str, Any]:
         return {"kind": KIND, "outputs": list(exp.controller.outputs), "hopf": plain(asdict(exp.hopf))}

@@ -14,6 +14,7 @@ evolves: the genome is empty. A target outside its servo's range is clipped.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
@@ -21,6 +22,7 @@ import numpy as np
 from .errors import ConfigError
 from .open_loop import DrivenServos, OpenLoopController, PlaybackKind, check_open_loop
 from .robot_info import RobotInfo
+from .settings import number, optional_numbers, spec
 
 KIND = "keyframes"
 
@@ -56,9 +58,19 @@ class KeyframesController(OpenLoopController):
         return q
 
 
+@dataclass(frozen=True)
+class KeyframesSection:
+    times: tuple[float, ...] = spec((), optional_numbers(0.0, 1e6),
+                                    "the keyframes' times (s, increasing from 0; evofarm record-keyframes writes them)")
+    angles: tuple[float, ...] = spec((), optional_numbers(-10.0, 10.0),
+                                     "servo targets (rad), a row per time in controller.outputs order, flattened")
+    loop_s: float = spec(0.0, number(0.0, 1e6), "repeat the motion with this period (s); 0 = play once, hold the last")
+    speed: float = spec(1.0, number(0.0, 100.0, lo_open=True), "playback speed factor")
+
+
 class KeyframesKind(PlaybackKind):
     kind = KIND
-    sections = ("keyframes",)
+    sections = {"keyframes": KeyframesSection}
 
     def check(self, exp, robot: RobotInfo, source: str) -> None:
         k, outputs = exp.keyframes, exp.controller.outputs

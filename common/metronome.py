@@ -20,6 +20,7 @@ Arithmetic in Python floats with libm's tanh, so every CPU gives the same number
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any, Sequence
 
 import numpy as np
@@ -28,6 +29,7 @@ from .errors import ConfigError
 from .genome import GenomeTemplate, plain
 from .rhythm import TESTS, TRAINING, Schedule
 from .robot_info import RobotInfo
+from .settings import choice, spec
 
 KIND = "metronome-rnn"
 SCHEDULES = {"training": TRAINING, **TESTS}
@@ -102,8 +104,15 @@ class MetronomeRNN:
         return self._targets
 
 
+@dataclass(frozen=True)
+class MetronomeSection:
+    schedule: str = spec("training", choice("training", "slow", "silence"),
+                         "the stimulus (seed 003): training (2, 1.33, 1.66 Hz), slow (1, 1.25, 2.5 Hz), "
+                         "silence (1.33 Hz, silence, 2 Hz); 20 pulses each")
+
+
 class MetronomeKind:
-    sections = ("metronome",)
+    sections = {"metronome": MetronomeSection}
 
     def layout(self, exp) -> dict[str, Any]:
         c = exp.controller

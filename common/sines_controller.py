@@ -14,6 +14,7 @@ outside its servo's range is clipped to it.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any, Sequence
 
 import numpy as np
@@ -22,6 +23,7 @@ from .errors import ConfigError
 from .genome import GenomeTemplate
 from .open_loop import DrivenServos, OpenLoopController, check_open_loop
 from .robot_info import RobotInfo
+from .settings import boolean, integer, number, optional_numbers, spec
 
 KIND = "sines"
 RANGES = ((0.0, math.pi), (0.0, 60.0), (-math.pi, math.pi))
@@ -50,8 +52,17 @@ class SinesController(OpenLoopController):
         return q
 
 
+@dataclass(frozen=True)
+class SinesSection:
+    terms: int = spec(8, integer(1, 64), "sines per servo (the seed: 8, 24 parameters a servo)")
+    start: tuple[float, ...] = spec((), optional_numbers(-1e6, 1e6),
+                                    "the start genome, (a, b, c) rows per servo in output order (evofarm fit-sines writes it); [] = none")
+    fade_in_s: float = spec(0.0, number(0.0, 60.0), "the targets move from the initial pose to the sines over this time (s)")
+    evolve_frequencies: bool = spec(True, boolean(), "a genome's frequencies (b) mutate; false: the start genome's stay")
+
+
 class SinesKind:
-    sections = ("sines",)
+    sections = {"sines": SinesSection}
 
     def layout(self, exp) -> dict[str, Any]:
         return {"kind": KIND, "outputs": list(exp.controller.outputs), "terms": exp.sines.terms}

@@ -21,9 +21,14 @@ class UsageError(Exception):
 
 
 def cmd_presets(args: argparse.Namespace, out: TextIO) -> int:
-    from evofarm.common.experiment import preset_names
+    from evofarm.common.experiment import field_reference, preset_names
     from evofarm.robots import load
 
+    if args.fields:
+        if args.name:
+            raise UsageError("evofarm presets: --fields lists every field; it takes no preset")
+        out.write(field_reference())
+        return ExitStatus.SUCCESS
     if args.name:
         from evofarm.server.runner import check_experiment
 
@@ -62,6 +67,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("presets", help="list the shipped experiments (or print one as TOML)")
     p.add_argument("name", nargs="?", help="a preset or TOML file to print fully resolved")
+    p.add_argument("--fields", action="store_true", help="print every experiment field with its default and meaning "
+                   "(Markdown: docs/experiment-fields.md), plug-ins' included")
     p.set_defaults(func=cmd_presets)
 
     from . import dashboard_commands, farm_commands, run_commands, study_commands

@@ -7,6 +7,7 @@ import secrets
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -107,33 +108,24 @@ def _scheduler(exp: Experiment, strategy, now: float | None, elapsed_before: flo
     )
 
 
-def strategy_settings(cls: type) -> tuple[str, ...]:
-    """The `[evolution]` settings a strategy reads beyond those every strategy has."""
-    return tuple(getattr(cls, "options", ())) + tuple(getattr(cls, "reads", ()))
-
-
 def check_experiment(exp: Experiment) -> None:
     """What a run refuses before it starts (`evofarm presets FILE` says the same): a strategy or
-    fitness no registry has, a setting of another strategy than the experiment's, and anything
-    its strategy refuses when it is made.
+    fitness no registry has, and anything its strategy refuses when it is made (each strategy's
+    and fitness' own settings are checked when the experiment loads).
 
     Raises:
         ConfigError: naming the field, its value and what is allowed.
     """
-    from evofarm.common.experiment import EvolutionSection
-
-    e = exp.evolution
-    cls = STRATEGIES.lookup(e.strategy)
+    STRATEGIES.lookup(exp.evolution.strategy)
     FITNESSES.lookup(exp.fitness.version)
-    if e.init != "run":  # a first population from another run is read when the run is made
+    if exp.evolution.init != "run":  # a first population from another run is read when the run is made
         fresh_strategy(exp)
-    own, unset = set(strategy_settings(cls)), EvolutionSection()
-    for name, other in STRATEGIES.items():
-        for key in strategy_settings(other):
-            if key not in own and getattr(e, key) != getattr(unset, key):
-                raise ConfigError(f"evolution.{key}", getattr(e, key),
-                                  f"unset: a setting of strategy {name}, not of {e.strategy} (its own: "
-                                  f"{', '.join(sorted(own)) or 'none'})", exp.source)
+
+
+def _option(e: Any, name: str) -> Any:
+    """An [evolution] setting a strategy's constructor takes: its own, or one every strategy has."""
+    own = e.settings
+    return getattr(own, name) if own is not None and hasattr(own, name) else getattr(e, name)
 
 
 def fresh_strategy(exp: Experiment, first: list | None = None):
@@ -141,7 +133,7 @@ def fresh_strategy(exp: Experiment, first: list | None = None):
     population with ``evolution.init = "run"`` (`population_of_run`, or the run directory's copy)."""
     e = exp.evolution
     cls = STRATEGIES.lookup(e.strategy)
-    options = {name: getattr(e, name) for name in getattr(cls, "options", ())}
+    options = {name: _option(e, name) for name in getattr(cls, "options", ())}
     if e.init != "random" and "init" not in options:
         raise ConfigError("evolution.init", e.init, f"random (strategy {e.strategy} draws its own individuals)",
                           exp.source)
@@ -411,11 +403,11 @@ def resume_run(run_dir: Path, farm: str | None = None, max_evaluations: int | No
     scheduler.check_stop(scheduler.started)  # a run resumed past its stop condition ends at once
     if checkpoint_state:
         scheduler.counters.update(checkpoint_state.get("counters", {}))
-    last_row = store.last_progress()
+    last_row = store.stats.last_steps()
     for row in done.progress:
         if row.steps > last_row:
-            store.progress(row, elapsed)
-    scheduler.history = store.progress_rows()
+            store.stats.append(row, elapsed)
+    scheduler.history = store.stats.rows()
     if strategy.best is not None:
         store.best(individual_record(strategy.best, strategy.steps, strategy.evaluations))
     other = other_versions_note(journal.records_on_open)

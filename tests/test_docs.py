@@ -27,3 +27,12 @@ def test_every_relative_link_points_at_a_file():
     for page in [ROOT / "README.md", *(ROOT / "docs").rglob("*.md")]:
         missing = [str(p) for p in links(page) if not p.exists()]
         assert not missing, f"{page.relative_to(ROOT)} links to nothing: {missing}"
+
+
+def test_the_field_reference_is_what_the_settings_declare():
+    """docs/experiment-fields.md is `evofarm presets --fields`: a field added, removed or
+    redocumented in code and not regenerated there fails here (`make docs` writes it)."""
+    from evofarm.common.experiment import field_reference
+
+    assert (ROOT / "docs" / "experiment-fields.md").read_text() == field_reference(), \
+        "docs/experiment-fields.md is stale: run `make docs`"

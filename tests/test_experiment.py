@@ -70,6 +70,7 @@ def test_e16_f5_differs_from_e16_only_in_the_fitness_version(robots):
     assert b.fitness.version == "F5"
     da, db = a.to_dict(), b.to_dict()
     da["fitness"].pop("version"), db["fitness"].pop("version"), da.pop("description"), db.pop("description")
+    assert da["fitness"].pop("delta") == "formula"  # F4's own setting: F5 samples its distance itself
     assert da == db
 
 
@@ -167,7 +168,7 @@ def test_the_ctrnn_settings_are_refused_on_another_controller(robots, tmp_path):
         ('preset = "darwin-e99"\n', "preset", "darwin-e16"),
         ('[evolution\nrows = 7\n', "toml", "valid TOML"),
         ('[fitness]\ndelta = "sampled"\n', "fitness.delta", "'as-run'"),
-        ('[fitness]\nversion = "F5"\ndelta = "as-run"\n', "fitness.delta", "F1-F4's"),
+        ('[fitness]\nversion = "F5"\ndelta = "as-run"\n', "fitness.delta", "a setting of fitness F1, F2, F3, F4, not of F5"),
         ('[controller]\ntau_unit = "ms"\n', "controller.tau_unit", "'s'"),
         ('[controller]\ntau_unit = "s"\ntau = [0.01, 1]\n', "controller.tau", "at least one frame"),
         ('[controller]\noutput_bias = "centre"\n', "controller.output_bias", "'centre-crossing'"),
@@ -374,7 +375,7 @@ def test_every_commands_help_fits_a_screen_and_ends_with_an_example():
     ('[evolution]\nstrategy = "no-such-strategy"\n', "evolution.strategy"),
     ("[evolution]\noffspring = 7\n", "evolution.offspring"),  # the ES's, on a grid experiment
     ("[evolution]\nrows = 1\n", "2x2"),  # the grid's windows; random search takes one row (below)
-    ('[evolution]\nstrategy = "es"\ndescriptors = ["duty-factor"]\n', "evolution.descriptors"),
+    ('[evolution]\nstrategy = "es"\nbins = [5]\n', "evolution.bins"),  # map-elites' own, on an ES experiment
     ('[fitness]\nversion = "no-such-fitness"\n', "fitness.version"),
 ])
 def test_presets_file_refuses_what_run_refuses(tmp_path, extra, field):
@@ -398,3 +399,21 @@ def test_one_row_is_a_population_for_a_strategy_without_windows(tmp_path):
     path.write_text('preset = "darwin-e16"\n[evolution]\nstrategy = "random-search"\nrows = 1\ncols = 5\n')
     done = subprocess.run([EVOFARM, "presets", str(path)], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0 and "rows = 1" in done.stdout, done.stderr
+
+
+def test_a_strategys_own_settings_are_its_and_an_old_run_dirs_keys_of_the_others_are_dropped(robots, tmp_path):
+    """The ES's keys belong to the ES (`exp.evolution.settings`); a run directory written before
+    the strategies owned their settings holds every strategy's keys at their defaults on a grid
+    experiment: it loads, and the keys that are not the grid's are no longer written."""
+    def _load(tmp_path, robots, body):
+        return load_experiment(write(tmp_path, 'preset = "darwin-e16"\n' + body), robots)
+
+    es = _load(tmp_path, robots, '[evolution]\nstrategy = "es"\noffspring = 7\n')
+    assert es.evolution.settings.offspring == 7 and es.evolution.settings.selection == "plus"
+    old = ('[evolution]\noffspring = 100\nmix = 2\nselection = "plus"\ntau = 1.0\ninitial_sigma = 1.0\n'
+           'objectives = []\nbins = [10]\ncvt_cells = 1000\nmin_upright_s = 0.0\n')
+    grid = _load(tmp_path, robots, old)
+    assert grid.evolution.settings is None and grid == load_experiment("darwin-e16", robots)
+    assert "offspring" not in grid.to_toml() and "bins" not in grid.to_toml()
+    with pytest.raises(ConfigError, match="a setting of strategy map-elites, not of grid-tournament"):
+        _load(tmp_path, robots, old.replace("bins = [10]", "bins = [4]"))

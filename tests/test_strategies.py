@@ -44,12 +44,12 @@ def test_random_search_draws_every_candidate_afresh_and_keeps_the_best():
         (step,) = out.steps
         (child,) = step.offspring
         assert child.parent is None and step.kind == "draw" and step.number == k + 1
-        assert s.individual(child.id).parents == () and not s.is_alive(ind.id)
+        assert s.individual(child.id).parents == () and ind.id not in {c.id for c in s.cells()}
         seen.append(ind.genome.values)
         best = fitness if best is None else max(best, fitness)
         assert s.best.fitness == best and out.new_best == (fitness == best and out.new_best)
     assert len({v.tobytes() for v in seen}) == 60, "no candidate is a copy of another"
-    assert s.steps == s.evaluations == 60 and s.pending == 12
+    assert s.steps == s.evaluations == 60 and len(s.line.waiting) == 12
     again = RandomSearch.from_state(template(), ConservativeGaussMutator(), json.loads(json.dumps(s.state_dict())))
     a, b = s.ask(), again.ask()
     assert a.id == b.id and a.genome == b.genome
@@ -105,8 +105,11 @@ def test_a_robot_a_controller_a_fitness_and_a_strategy_plugged_in_through_their_
         cod_speed = 0.0
         [evolution]
         strategy = "toy-best-copies"
+        parent = "own"
         rows = 3
         cols = 4
+        [toy_sines]
+        period_s = 0.4
     """)
     env = TOYS
     run_dir = tmp_path / "toy-run"
@@ -115,6 +118,8 @@ def test_a_robot_a_controller_a_fitness_and_a_strategy_plugged_in_through_their_
     assert done.returncode == 0, done.stderr[-2000:]
     events = (run_dir / "events.log").read_text()
     assert "120 evaluations reached" in events and "copies" in events and "failed" not in events
+    stored = (run_dir / "experiment.toml").read_text()  # the plug-ins' own settings, kept with the run
+    assert 'parent = "own"' in stored and "[toy_sines]\nperiod_s = 0.4" in stored
     replayed = run("replay", str(run_dir), "--json", env=env)
     assert replayed.returncode == 0, replayed.stderr[-2000:]
     best = json.loads((run_dir / "best.json").read_text())
@@ -129,6 +134,38 @@ def test_a_robot_a_controller_a_fitness_and_a_strategy_plugged_in_through_their_
     without = run("run", exp, "--max-evaluations", "10", "--listen", endpoint(free_port()))
     assert without.returncode == 2 and "robot.name" in without.stderr and "darwin-op" in without.stderr
     assert "Traceback" not in without.stderr
+
+
+@pytest.mark.parametrize("extra, words", [
+    ("[toy_sines]\nperiod_s = 0.0\n", "toy_sines.period_s = 0.0: a number >= 0.05 and <= 10.0"),
+    ("[toy_sines]\nperiod = 1.0\n", "toy_sines.period = 1.0: a known key: period_s"),
+    ('[evolution]\nparent = "worst"\n', "evolution.parent = 'worst': one of 'best', 'own'"),
+    ("[evolution]\noffspring = 7\n", "a setting of strategy es, not of toy-best-copies (its own: parent)"),
+])
+def test_a_plug_ins_own_settings_are_validated_by_presets_as_by_run(tmp_path, extra, words):
+    """A toy controller's section and a toy strategy's setting of their own, declared in the
+    plug-in alone: `presets FILE` refuses a bad value of them in one line, as `run` does."""
+    path = tmp_path / "bad.toml"
+    path.write_text('preset = "toy-walk"\n' + extra)
+    for args in (["presets", str(path)], ["run", str(path), "--workers", "1", "--max-evaluations", "1",
+                                          "--listen", endpoint(free_port()), "--run-dir", str(tmp_path / "run")]):
+        done = run(*args, env=TOYS)
+        assert done.returncode == 2 and done.stderr.count("\n") == 1 and words in done.stderr, (args[0], done.stderr)
+    assert not (tmp_path / "run").exists()
+
+
+def test_a_plug_ins_section_belongs_to_its_kind(tmp_path):
+    path = tmp_path / "bad.toml"
+    path.write_text('preset = "darwin-e16"\n[toy_sines]\nperiod_s = 1.0\n')
+    done = run("presets", str(path), env=TOYS)
+    assert done.returncode == 2 and "a section only with controller.kind = 'toy-sines'" in done.stderr, done.stderr
+    path.write_text('preset = "darwin-e16"\n[evolution]\nparent = "own"\n')
+    done = run("presets", str(path), env=TOYS)
+    assert done.returncode == 2 and "a setting of strategy toy-best-copies, not of grid-tournament" in done.stderr
+    fields = run("presets", "--fields", env=TOYS)  # the field reference is assembled from the registries
+    assert fields.returncode == 0 and "| `toy_sines.period_s` | `0.64` | the swing's period (s) |" in fields.stdout
+    assert '### `evolution.strategy = "toy-best-copies"`' in fields.stdout and "`evolution.parent`" in fields.stdout
+    assert "toy_sines" not in run("presets", "--fields").stdout
 
 
 def test_a_strategy_that_raises_in_the_servers_loop_ends_the_server_instead_of_hanging_it(procs, tmp_path):

@@ -66,7 +66,6 @@ class MapElites(CellPopulation):
     step_kind = "insertion"
     layout = "archive"
     options = ("bins", "cvt_cells")
-    reads = ("descriptors", "min_upright_s")  # through experiment_options
 
     def __init__(self, template: GenomeTemplate, mutator: Mutator, rows: int, cols: int, rng: np.random.Generator,
                  dims: Sequence[Dim] = (), bins: Sequence[int] = (10,), cvt_cells: int = 1000, min_frames: int = 0):
@@ -95,7 +94,7 @@ class MapElites(CellPopulation):
         criterion in frames."""
         from evofarm import robots
 
-        frames = math.ceil(exp.evolution.min_upright_s / exp.simulation.frame_s - 1e-9)
+        frames = math.ceil(exp.evolution.settings.min_upright_s / exp.simulation.frame_s - 1e-9)
         return {"dims": describer_for(exp, robots.ROBOTS.lookup(exp.robot.name)).dims, "min_frames": frames}
 
     # ---- telling ---------------------------------------------------------------------------

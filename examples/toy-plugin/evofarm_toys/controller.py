@@ -1,20 +1,27 @@
 """A toy controller kind, plugged in through the registry alone (evofarm_toys.controller):
-each driven servo swings about its initial angle, ``a sin(2 pi t / 0.64 s + phase)``; the genome
-is an amplitude (0-0.3 rad) and a phase per servo. Open loop: it reads nothing."""
+each driven servo swings about its initial angle, ``a sin(2 pi t / period_s + phase)``; the
+genome is an amplitude (0-0.3 rad) and a phase per servo. Open loop: it reads nothing. Its
+period is a setting of its own, in the experiment's ``[toy_sines]`` section."""
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
 from evofarm.common.controller import CONTROLLERS
 from evofarm.common.genome import GenomeTemplate, plain
+from evofarm.common.settings import number, spec
 
-PERIOD_FRAMES = 20  # 0.64 s at 32 ms a frame
+
+@dataclass(frozen=True)
+class ToySinesSection:
+    period_s: float = spec(0.64, number(0.05, 10.0), "the swing's period (s)")
 
 
 class Sines:
-    def __init__(self, pose, driven, driven_index, inputs, values):
+    def __init__(self, pose, driven, driven_index, inputs, period_frames, values):
         self.pose, self.driven, self.driven_index = pose, driven, driven_index
+        self.period_frames = period_frames
         n = len(driven)
         self.amplitude, self.phase = values[:n], values[n:]
         self.base = np.array([pose[s] for s in driven])
@@ -22,13 +29,13 @@ class Sines:
         self.last_outputs = np.zeros(n)
 
     def act(self, frame, readings):
-        swing = self.amplitude * np.sin(2 * math.pi * frame / PERIOD_FRAMES + self.phase)
+        swing = self.amplitude * np.sin(2 * math.pi * frame / self.period_frames + self.phase)
         self.last_outputs = swing / 0.3
         return self.base + swing
 
 
 class SinesKind:
-    sections = ()
+    sections = {"toy_sines": ToySinesSection}  # allowed, and written, with this kind only
 
     def layout(self, exp):
         return {"toy": "sines", **plain({"outputs": exp.controller.outputs})}
@@ -47,10 +54,11 @@ class SinesKind:
         driven = tuple(exp.controller.outputs)
         index = np.array([robot.servos.index(s) for s in driven], dtype=np.intp)
         inputs = len(exp.controller.inputs)
-        return None, lambda values: Sines(pose, driven, index, inputs, values)
+        period = exp.toy_sines.period_s / exp.simulation.frame_s
+        return None, lambda values: Sines(pose, driven, index, inputs, period, values)
 
     def summary(self, exp):
-        return f"toy sines on {len(exp.controller.outputs)} servos"
+        return f"toy sines on {len(exp.controller.outputs)} servos, {exp.toy_sines.period_s:g} s"
 
 
 CONTROLLERS["toy-sines"] = SinesKind()
