@@ -357,7 +357,7 @@ def cmd_plot(args: argparse.Namespace, out: TextIO) -> int:
     outdir.mkdir(parents=True, exist_ok=True)
     from evofarm.server.run_store import RunStore
 
-    rows = RunStore(args.run_dir).progress_rows()
+    rows = RunStore(args.run_dir).stats.rows()
     written = []
 
     fig, ax = plt.subplots(figsize=(7, 4))
@@ -374,7 +374,7 @@ def cmd_plot(args: argparse.Namespace, out: TextIO) -> int:
     ax.grid(alpha=0.3)
     written.append(_save(fig, outdir / "fitness.png", plt))
 
-    rates = RunStore(args.run_dir).throughput()
+    rates = RunStore(args.run_dir).stats.throughput()
     fig, ax = plt.subplots(figsize=(7, 3))
     ax.plot([t / 60 for t, _ in rates], [r for _, r in rates], color="tab:orange")
     ax.set_xlabel("run time (min)")

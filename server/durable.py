@@ -107,7 +107,7 @@ class Durable:
             return
         s = self.scheduler
         for row in tell.progress:  # a row not written is written again by a resume (from the journal)
-            self._write("stats.csv", self.store.progress, row, s.elapsed(now))
+            self._write("stats.csv", self.store.stats.append, row, s.elapsed(now))
         if tell.new_best and s.strategy.best is not None:
             self._best_record = individual_record(s.strategy.best, s.strategy.steps, s.strategy.evaluations)
             self._write("bests.jsonl", self.store.new_best, self._best_record)

@@ -80,7 +80,7 @@ class Endpoints:
         worker, host = msg["worker"], msg["host"]
         self.scheduler.counters["reports"] += 1
         acks = []
-        with self.scheduler.strategy.deferring():  # the report's offspring made in one pass, at the end
+        with self.scheduler.strategy.breeder.deferring():  # the report's offspring made in one pass, at the end
             for result in results:
                 outcome = self.scheduler.report({**result, "worker": worker, "host": host}, now)
                 self._record(outcome, now)
@@ -127,14 +127,14 @@ class Endpoints:
         if not self.waiting:
             return
         sched = self.scheduler
-        if not (sched.finished or (sched.strategy.pending and not sched.paused) or deadlines):
+        if not (sched.finished or (sched.strategy.line.waiting and not sched.paused) or deadlines):
             return
         still = []
         shared = len(self.waiting) > 1  # one task each while several wait: a batch to one would idle the others
         for i, (deadline, query, msg) in enumerate(self.waiting):
             if sched.finished:
                 answer = "done"
-            elif sched.strategy.pending and not sched.paused:
+            elif sched.strategy.line.waiting and not sched.paused:
                 answer = self._hand_out(msg["worker"], msg["host"], 1 if shared else msg.get("count", 1), now)
             elif not deadlines:  # nothing more to hand out: the rest wait as they were
                 still.extend(self.waiting[i:])

@@ -14,6 +14,13 @@ from .population import Individual, individual_record
 from .runner import Rebuilt, fresh_strategy
 
 
+def _living(strategy, ind_id: int) -> Individual | None:
+    try:
+        return strategy.individual(ind_id)
+    except KeyError:
+        return None
+
+
 def find_individual(run: Rebuilt, ind_id: int) -> dict[str, Any]:
     """The record of an individual, living or not: from the population, the journal's
     steps (offspring genomes) or the seeded initial population.
@@ -22,8 +29,9 @@ def find_individual(run: Rebuilt, ind_id: int) -> dict[str, Any]:
         ConfigError: no individual with that id in this run.
     """
     strategy = run.strategy
-    if strategy.is_alive(ind_id):
-        return individual_record(strategy.individual(ind_id))
+    living = _living(strategy, ind_id)
+    if living is not None:
+        return individual_record(living)
     told = {r.individual: r for r in map(records.read, run.journal_records)
             if isinstance(r, (records.Result, records.Failed))}.get(ind_id)
 
@@ -38,9 +46,8 @@ def find_individual(run: Rebuilt, ind_id: int) -> dict[str, Any]:
             for oid, _cell, parent, values in rec["offspring"]:
                 if oid == ind_id:
                     return evaluated(template.make(unpack_values(values)), () if parent < 0 else (parent,), rec["n"])
-    initial = fresh_strategy(run.experiment, run.first)
-    if initial.is_alive(ind_id):
-        first = initial.individual(ind_id)
+    first = _living(fresh_strategy(run.experiment, run.first), ind_id)
+    if first is not None:
         return evaluated(first.genome, first.parents, first.born)
     raise ConfigError("--id", ind_id, f"an individual of this run (ids 0 to {strategy.next_id - 1})")
 

@@ -10,7 +10,6 @@ for a run that starts from another's population, ``first-population.json``.
 from __future__ import annotations
 
 import base64
-import csv
 import gzip
 import json
 import os
@@ -24,9 +23,8 @@ from evofarm.common.errors import ConfigError, ValidationError
 from evofarm.common.experiment import Experiment
 from evofarm.common.genome import values_text
 
-from .selection import ProgressRow
+from .run_stats import StatsFile
 
-STATS_COLUMNS = ["steps", "evaluations", "max_fitness", "mean_fitness", "wall_time_s"]  # "tournaments" first before
 CHECKPOINT = "checkpoint.json.gz"
 PREVIOUS_CHECKPOINT = "checkpoint.prev.json.gz"
 CHECKPOINT_VERSION = 3  # 3: cells as `individual_record`s; 2 (values as text at the top) and 1 (lists) are read
@@ -50,6 +48,7 @@ class RunStore:
 
     def __init__(self, path: Path):
         self.path = Path(path)
+        self.stats = StatsFile(self.path / "stats.csv")  # the progress rows
         self._lock_fd: int | None = None
 
     def lock(self) -> None:
@@ -99,8 +98,7 @@ class RunStore:
         self.path.mkdir(parents=True, exist_ok=True)
         write_atomic(self.experiment_file, experiment.to_toml())
         write_atomic(self.plugins_file, json.dumps(sorted(set(plugins.MODULES))) + "\n")
-        with open(self.path / "stats.csv", "w", newline="") as f:
-            csv.writer(f).writerow(STATS_COLUMNS)
+        self.stats.create()
 
     @property
     def journal_path(self) -> Path:
@@ -130,52 +128,6 @@ class RunStore:
                     for g in data["genomes"]]
         except (OSError, ValueError, KeyError, TypeError, ValidationError) as err:
             raise ConfigError(FIRST_POPULATION, str(path), f"the run's first population, readable ({err})") from None
-
-    def last_progress(self) -> int:
-        """Steps (tournaments) of the last progress row (0 if none)."""
-        rows = self.progress_rows()
-        return rows[-1].steps if rows else 0
-
-    def _stats(self) -> list[tuple[ProgressRow, float | None]]:
-        """The rows of stats.csv with their wall times (a torn last line, from a crash
-        mid-write, is left out; a file of an older evofarm has no wall times)."""
-        def num(text: str | None) -> float | None:
-            return float(text) if text else None
-
-        rows = []
-        try:
-            with open(self.path / "stats.csv", newline="") as f:
-                for r in csv.DictReader(f):
-                    r.setdefault("steps", r.get("tournaments"))  # the first column's name before
-                    if None in (r.get(k) for k in STATS_COLUMNS[:4]):
-                        continue  # a line cut short
-                    try:
-                        rows.append((ProgressRow(int(r["steps"]), int(r["evaluations"]),
-                                                 num(r["max_fitness"]), num(r["mean_fitness"])),
-                                     num(r.get("wall_time_s"))))
-                    except (TypeError, ValueError, KeyError):
-                        continue
-        except OSError:
-            pass
-        return rows
-
-    def progress_rows(self) -> list[ProgressRow]:
-        """The rows of stats.csv."""
-        return [row for row, _ in self._stats()]
-
-    def throughput(self) -> list[tuple[float, float]]:
-        """(wall time in s, evaluations per second since the row before) over stats.csv's rows."""
-        timed = [(t, row.evaluations) for row, t in self._stats() if t is not None]
-        return [(t1, (e1 - e0) / (t1 - t0)) for (t0, e0), (t1, e1) in zip(timed, timed[1:]) if t1 > t0]
-
-    def progress(self, row: ProgressRow, wall_time_s: float) -> None:
-        with open(self.path / "stats.csv", "a", newline="") as f:
-            csv.writer(f).writerow([
-                row.steps, row.evaluations,
-                "" if row.max_fitness is None else f"{row.max_fitness:.6f}",
-                "" if row.mean_fitness is None else f"{row.mean_fitness:.6f}",
-                f"{wall_time_s:.3f}",
-            ])
 
     def best(self, record: dict[str, Any]) -> None:
         """Writes best.json (an `individual_record`). The journal is the truth: the server writes

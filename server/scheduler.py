@@ -372,8 +372,8 @@ class Scheduler(Audits, LeaseWatch):
     def take_journal(self) -> list[dict[str, Any]]:
         """The records for the journal queued since the last call, in order, as plain data.
         Steps wait in the queue as they are (their offspring may not be made yet: see
-        `CellPopulation.deferring`); they are made, then written, here."""
-        self.strategy.make_offspring()
+        `Breeder.deferring`); they are made, then written, here."""
+        self.strategy.breeder.make()
         out = [r if isinstance(r, dict) else r.record() for r in self.journal_out]
         self.journal_out.clear()
         return out

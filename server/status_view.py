@@ -11,9 +11,23 @@ import msgpack
 from evofarm.common.wire import STATUS_WORKERS
 
 from .scheduler import Scheduler
+from .selection import Strategy
 
 STATUS_DETAILS_BYTES = 256 * 1024  # the cells' details a status carries at most (the rest: None)
 HISTORY_POINTS = 400  # points of the progress curve the status carries (evenly thinned)
+
+
+def cell_states(s: Strategy) -> list[str]:
+    """Each cell's state, row-major: "pending", "out" (handed out), "done" or "failed"."""
+    waiting, out = set(s.line.waiting), s.line.out
+    return ["failed" if c.failed else "done" if c.fitness is not None else
+            "out" if c.id in out else "pending" if c.id in waiting else "done" for c in s.cells()]
+
+
+def fitness_grid(s: Strategy) -> list[list[float | None]]:
+    """Rows of fitness (None where not evaluated or failed)."""
+    cells = s.cells()
+    return [[c.fitness for c in cells[r * s.cols : (r + 1) * s.cols]] for r in range(s.rows)]
 
 
 def farm_status(scheduler: Scheduler, now: float, farm: str, experiment: str, events_after: int = 0,
@@ -24,7 +38,7 @@ def farm_status(scheduler: Scheduler, now: float, farm: str, experiment: str, ev
     s = scheduler.strategy
     best = s.best
     leased = {lease.individual for lease in scheduler.leases.values()}
-    states = s.cell_states()
+    states = cell_states(s)
     cells = []
     budget = STATUS_DETAILS_BYTES  # however many cells, their details stay within the wire cap
     for ind, state in zip(s.cells(), states):
@@ -47,7 +61,7 @@ def farm_status(scheduler: Scheduler, now: float, farm: str, experiment: str, ev
         "evaluations": s.evaluations,
         "tournaments": s.steps,  # the strategy's steps: tournaments of the grid (see "unit")
         "unit": s.unit,
-        "pending": s.pending,
+        "pending": len(s.line.waiting),
         "in_flight": len(scheduler.leases),
         "paused": scheduler.paused,
         "drained": sorted(scheduler.drained),
@@ -67,7 +81,7 @@ def farm_status(scheduler: Scheduler, now: float, farm: str, experiment: str, ev
         "workers_from": workers_from,
         "workers_total": len(scheduler.workers),
         "best": None if best is None else {"id": best.id, "fitness": best.fitness},
-        "grid": s.fitness_grid(),
+        "grid": fitness_grid(s),
         "rows": s.rows,
         "cols": s.cols,
         "layout": s.layout,

@@ -39,14 +39,14 @@ def test_the_fronts_of_a_known_set_of_age_fitness_points():
 
 def test_a_generation_keeps_n_of_2n_plus_1_makes_n_children_and_a_newcomer_and_ages_them():
     s = afpo()
-    assert len(s.cells()) == 9 and s.pending == 9
+    assert len(s.cells()) == 9 and len(s.line.waiting) == 9
     steps = evaluate_all(s)
     assert [st.kind for st in steps] == ["generation"] and s.steps == 1
     survivors = steps[0].field("survivors")
     assert len(survivors) == 4 and len(set(survivors)) == 4
     children = s.cells()[4:]
     assert [c.parents[0] for c in children[:4]] == survivors and children[4].parents == ()
-    assert s.pending == 5, "a generation evaluates N + 1"
+    assert len(s.line.waiting) == 5, "a generation evaluates N + 1"
     assert all(s.age(c) == 1 for c in s.cells()[:4]), "the first generation's lineages began at 0"
     assert [s.age(c) for c in children] == [1, 1, 1, 1, 0], "children inherit their parent's age"
     evaluate_all(s)

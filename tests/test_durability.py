@@ -231,7 +231,7 @@ def test_resume_rebuilds_exactly_what_the_journal_says(finished_run, tmp_path):
     assert [c.id for c in a.grid.cells] == [c.id for c in b.grid.cells]
     assert all(x.genome == y.genome and x.fitness == y.fitness for x, y in zip(a.grid.cells, b.grid.cells))
     assert a.rng.bit_generator.state == b.rng.bit_generator.state
-    assert a.in_flight == 0 and a.pending == b.pending
+    assert len(a.line.out) == 0 and len(a.line.waiting) == len(b.line.waiting)
 
 
 def test_a_journal_with_genomes_as_float_lists_replays_the_same(finished_run):
@@ -435,7 +435,7 @@ def test_throughput_reads_wall_times_and_leaves_out_a_torn_line_and_an_old_files
         "steps,evaluations,max_fitness,mean_fitness,wall_time_s\n"
         "56,112,1.0,0.5,10.000\n112,212,2.0,0.7,20.000\n168,512,2.5,0.9,30.000\n224,6")
     store = RunStore(tmp_path)
-    assert [r.steps for r in store.progress_rows()] == [56, 112, 168]
-    assert store.throughput() == [(20.0, 10.0), (30.0, 30.0)]
+    assert [r.steps for r in store.stats.rows()] == [56, 112, 168]
+    assert store.stats.throughput() == [(20.0, 10.0), (30.0, 30.0)]
     (tmp_path / "stats.csv").write_text("tournaments,evaluations,max_fitness,mean_fitness\n56,112,1.0,0.5\n")
-    assert len(store.progress_rows()) == 1 and store.throughput() == []
+    assert len(store.stats.rows()) == 1 and store.stats.throughput() == []

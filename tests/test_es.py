@@ -32,8 +32,8 @@ def run(s, evaluations):
 
 def test_exactly_mu_plus_g_lambda_evaluations_make_g_generations():
     s = es(mu=10, lam=20)
-    assert len(s.cells()) == 30 and s.pending == 30
-    assert run(s, 30) == 1 and s.steps == 1 and s.pending == 20
+    assert len(s.cells()) == 30 and len(s.line.waiting) == 30
+    assert run(s, 30) == 1 and s.steps == 1 and len(s.line.waiting) == 20
     assert run(s, 20 * 12) == 12 and s.steps == 13 and s.evaluations == 10 + 13 * 20
 
 
@@ -60,7 +60,7 @@ def test_offspring_mix_rho_random_parents_and_plus_keeps_the_best_parents():
     everyone = sorted(list(before) + [c.id for c in children])
     parents = [c.id for c in s.cells()[:4]]
     assert all(c.fitness is not None for c in s.cells()[:4]), "parents keep their fitness: not evaluated again"
-    assert s.pending == 6 and set(parents) <= set(everyone)
+    assert len(s.line.waiting) == 6 and set(parents) <= set(everyone)
 
 
 def test_comma_selection_takes_the_next_parents_from_the_offspring_alone():

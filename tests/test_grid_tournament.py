@@ -25,7 +25,7 @@ def make(seed=0, rows=7, cols=8):
 
 def evaluate_all_pending(s, fitness=analytic_fitness):
     """Evaluates the individuals pending now (their offspring wait for the next call)."""
-    batch = [s.ask() for _ in range(s.pending)]
+    batch = [s.ask() for _ in range(len(s.line.waiting))]
     return [s.tell(ind.id, fitness(ind.genome)) for ind in batch]
 
 
@@ -40,9 +40,9 @@ def test_windows_wrap_around_the_edges():
 
 def test_initial_population_is_pending_in_cell_order():
     s = make()
-    assert s.pending == 56 and s.in_flight == 0
+    assert len(s.line.waiting) == 56 and len(s.line.out) == 0
     assert [s.ask().id for _ in range(3)] == [0, 1, 2]
-    assert s.in_flight == 3
+    assert len(s.line.out) == 3
 
 
 def test_tournament_waits_for_a_fully_evaluated_window():
@@ -82,7 +82,7 @@ def test_tournament_keeps_winners_replaces_losers_and_touches_nothing_else():
     # one child per winner
     assert {g.cells[c].parents[0] for c in (window[1], window[3])} == set(rec.field("winners"))
     # the children are pending, last in line
-    assert s.pending == 56 - 4 + 2
+    assert len(s.line.waiting) == 56 - 4 + 2
 
 
 def test_ties_are_broken_by_the_seeded_rng():
@@ -200,8 +200,8 @@ def test_state_round_trip_continues_identically():
         evaluate_all_pending(a)
     half = [a.ask() for _ in range(5)]  # some out for evaluation when the state is taken
     state = json.loads(json.dumps(a.state_dict()))  # through JSON, as a checkpoint is stored
-    b = GridTournament.from_state(a.template, a.mutator, state)
-    assert b.pending == a.pending + a.in_flight and b.in_flight == 0
+    b = GridTournament.from_state(a.template, a.breeder.mutator, state)
+    assert len(b.line.waiting) == len(a.line.waiting) + len(a.line.out) and len(b.line.out) == 0
     for s in (a, b):
         for ind in half:
             s.tell(ind.id, analytic_fitness(ind.genome))
@@ -238,7 +238,7 @@ def test_checkpoints_of_every_earlier_version_still_load(tmp_path):
         (tmp_path / CHECKPOINT).write_bytes(gzip.compress(json.dumps({"version": version, "strategy": old}).encode()))
         name, loaded, problem = RunStore(tmp_path).checkpoints()[0]
         assert problem is None, problem
-        b = GridTournament.from_state(a.template, a.mutator, loaded["strategy"])
+        b = GridTournament.from_state(a.template, a.breeder.mutator, loaded["strategy"])
         for x, y in zip(a.grid.cells, b.grid.cells):
             assert x.genome.values.tobytes() == y.genome.values.tobytes() and x.id == y.id and x.fitness == y.fitness
         assert a.best.genome.values.tobytes() == b.best.genome.values.tobytes()
@@ -282,8 +282,8 @@ def test_a_seeded_run_makes_the_same_tournaments_as_every_earlier_version(deferr
     s = fresh_strategy(replace(exp, evolution=replace(exp.evolution, seed=11)))
     noise, digest = np.random.default_rng(0), hashlib.sha256()
     for _ in range(3000):  # a few out at once, told in turn; fitness pushes genomes to their bounds
-        batch = [s.ask() for _ in range(min(3, s.pending))]
-        with s.deferring() if deferred else contextlib.nullcontext():
+        batch = [s.ask() for _ in range(min(3, len(s.line.waiting)))]
+        with s.breeder.deferring() if deferred else contextlib.nullcontext():
             told = [s.tell(ind.id, float(np.sum(ind.genome.values)) + float(noise.normal())) for ind in batch]
         for t in (t for outcome in told for t in outcome.steps):
             digest.update(repr((t.number, t.field("anchor"), tuple(t.field("winners")), tuple(t.field("losers")))).encode())
@@ -296,7 +296,7 @@ def test_a_seeded_run_makes_the_same_tournaments_as_every_earlier_version(deferr
 def test_deferred_offspring_are_made_when_the_block_ends_or_when_asked_for():
     s = make(seed=4, rows=2, cols=2)  # one window: the fourth result holds a tournament
     inds = [s.ask() for _ in range(4)]
-    with s.deferring():
+    with s.breeder.deferring():
         told = [s.tell(ind.id, float(k)) for k, ind in enumerate(inds)]
         children = [o.genome for o in told[-1].steps[0].offspring]
         assert all(np.isnan(c.values).all() for c in children)  # drawn, not yet made
@@ -304,7 +304,7 @@ def test_deferred_offspring_are_made_when_the_block_ends_or_when_asked_for():
         assert all(np.isfinite(c.values).all() for c in children)
     assert [ind["id"] for ind in state["cells"]] == [c.id for c in s.grid.cells]
     inds = [s.ask() for _ in range(2)]  # the two offspring
-    with s.deferring():
+    with s.breeder.deferring():
         for ind in inds:
             s.tell(ind.id, 10.0)
         assert s.ask() is not None  # someone is pending: its genome is made before it goes out

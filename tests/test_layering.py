@@ -60,3 +60,17 @@ def test_each_layer_imports_only_the_layers_below_it(folder):
             if other is not None and other not in ALLOWED[folder]:
                 wrong.append(f"{path.relative_to(ROOT)} imports {name} ({other})")
     assert not wrong, "\n".join(wrong)
+
+
+@pytest.mark.parametrize("folder", ["server", "worker"])
+def test_no_class_of_the_server_or_the_worker_has_more_than_20_methods(folder):
+    """Big classes are cut along their seams (the population's line and breeder, the run
+    directory's stats file, the worker's report protocol): at most 20 methods a class."""
+    big = []
+    for path in sorted((ROOT / folder).rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ClassDef):
+                n = sum(isinstance(m, (ast.FunctionDef, ast.AsyncFunctionDef)) for m in node.body)
+                if n > 20:
+                    big.append(f"{path.relative_to(ROOT)}: {node.name} has {n} methods")
+    assert not big, big

@@ -77,7 +77,7 @@ def tell(s, ind, fitness, descriptors, n=640):
 
 def test_results_are_filed_by_descriptor_and_a_better_one_replaces_the_elite():
     s = archive()
-    assert len(s.cells()) == 6 and s.pending == 6 and s.bins == [4, 4]
+    assert len(s.cells()) == 6 and len(s.line.waiting) == 6 and s.bins == [4, 4]
     a, b, c = s.ask(), s.ask(), s.ask()
     (step,) = tell(s, a, 1.0, [0.1, 0.1]).steps
     assert step.kind == "insertion" and step.field("status") == 2 and step.field("individual") == a.id

@@ -92,7 +92,7 @@ class AgeFitnessPareto(CellPopulation):
         return (-float(self.age(ind)), ind.rank_value)
 
     def after_evaluation(self, ind: Individual, outcome: TellOutcome) -> None:
-        if self._pending or self._in_flight or not all(c.evaluated for c in self._cells):
+        if self.line.busy() or not all(c.evaluated for c in self._cells):
             return
         everyone = list(self._cells)
         fronts = pareto_fronts([self.point(c) for c in everyone])
@@ -116,7 +116,7 @@ class AgeFitnessPareto(CellPopulation):
         self._cells = survivors + children
         self._cell_of = {c.id: i for i, c in enumerate(self._cells)}
         self._lineage = {c.id: self._lineage[c.id] for c in self._cells}
-        self._pending.extend(c.id for c in children)
+        self.line.join(c.id for c in children)
         offspring = tuple(Offspring(c.id, self.size + k, c.parents[0] if c.parents else None, c.genome)
                           for k, c in enumerate(children))
         outcome.steps.append(Step("generation", self.steps, tuple(range(len(self._cells))), offspring,

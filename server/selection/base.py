@@ -10,24 +10,23 @@ only `Strategy`; a new strategy is a module here and a line in `STRATEGIES`.
 
 from __future__ import annotations
 
-import bisect
 import math
-from collections import deque
-from contextlib import contextmanager
 from dataclasses import dataclass, field
-from typing import Any, ClassVar, Iterator, Protocol, Sequence
+from typing import Any, ClassVar, Protocol, Sequence
 
 import numpy as np
 
 from evofarm.common.genome import Genome, GenomeTemplate, pack_values, unpack_values
 
 from ..population import Individual, individual_from_record, individual_record
+from .breeder import Breeder
+from .line import Line
 
 
 class Mutator(Protocol):
     """Makes offspring genomes: ``draw(parents, rng)`` takes from ``rng`` what calls one per
     parent would, and returns the children and a list of what it drew; ``make(drawn)``
-    computes the children's values of what one or more draws drew (see `CellPopulation.deferring`)."""
+    computes the children's values of what one or more draws drew (see `Breeder.deferring`)."""
 
     def draw(self, parents: Sequence[Genome], rng: np.random.Generator) -> tuple[list[Genome], list[Any]]: ...
 
@@ -101,9 +100,8 @@ class Strategy(Protocol):
     rows: int  # the shape the dashboard shows `cells` in
     cols: int
     layout: ClassVar[str]  # "grid": the cells in rows x cols; "list": a population list (no neighbourhood)
-
-    @property
-    def pending(self) -> int: ...
+    line: Line  # who waits to be handed out, who is out
+    breeder: Breeder  # the mutator; ``breeder.deferring()`` puts off making children's genomes
 
     def ask(self) -> Individual | None: ...
 
@@ -115,19 +113,9 @@ class Strategy(Protocol):
 
     def tell_failed(self, ind_id: int, reason: str) -> TellOutcome: ...
 
-    def deferring(self) -> Any: ...
-
-    def make_offspring(self) -> None: ...
-
     def individual(self, ind_id: int) -> Individual: ...
 
-    def is_alive(self, ind_id: int) -> bool: ...
-
     def cells(self) -> list[Individual]: ...
-
-    def cell_states(self) -> list[str]: ...
-
-    def fitness_grid(self) -> list[list[float | None]]: ...
 
     def view_fields(self, ind: Individual) -> dict[str, Any]: ...
 
@@ -135,15 +123,17 @@ class Strategy(Protocol):
 
 
 class CellPopulation:
-    """Individuals in ``rows x cols`` cells, handed out one at a time: the pending line (first
-    the initial population, then offspring as steps make them; a lost evaluation goes first
-    again), those out for evaluation, the best so far, the checkpoint state. Subclasses say
-    what a result does (`after_evaluation`) and add their own state (`extra_state`)."""
+    """Individuals in ``rows x cols`` cells, handed out one at a time: its `line` (first the
+    initial population, then offspring as steps make them; a lost evaluation goes first again),
+    its `breeder` (the mutator), the best so far, the checkpoint state. Subclasses say what a
+    result does (`after_evaluation`) and add their own state (`extra_state`)."""
 
     unit: ClassVar[str] = "steps"
     step_kind: ClassVar[str] = "step"
     layout: ClassVar[str] = "grid"
-    options: ClassVar[tuple[str, ...]] = ()  # [evolution] settings the constructor takes as keywords
+    # [evolution] settings the constructor takes as keywords: the strategy's own (its entry in
+    # `common.settings.STRATEGY_SETTINGS`) or those every strategy has (init, spread)
+    options: ClassVar[tuple[str, ...]] = ()
 
     def __init__(self, template: GenomeTemplate, mutator: Mutator, rows: int, cols: int, rng: np.random.Generator,
                  init: str = "random", spread: float = 0.1, seeded: int | None = None,
@@ -152,7 +142,8 @@ class CellPopulation:
         controller's start genome ("start"), drawn around it ("around", a Gaussian of ``spread``
         times each range), or given (``first``, "run": another run's last population, cell by
         cell); the first ``seeded`` individuals (default: all) so."""
-        self.template, self.mutator, self.rng = template, mutator, rng
+        self.template, self.rng = template, rng
+        self.breeder = Breeder(mutator)
         self.rows, self.cols = rows, cols
         self._cells = [Individual(i, template.random(rng)) for i in range(rows * cols)]
         if init == "run":
@@ -171,51 +162,29 @@ class CellPopulation:
         self.evaluations = 0
         self.best: Individual | None = None
         self._cell_of = {ind.id: i for i, ind in enumerate(self._cells)}
-        self._pending: deque[int] = deque(ind.id for ind in self._cells)
-        self._in_flight: set[int] = set()
-        self._unmade: list[Any] = []  # the mutator's draws whose children are not made yet
-        self._deferring = 0
+        self.line = Line(ind.id for ind in self._cells)
 
     # ---- asking ----------------------------------------------------------------------------
 
-    @property
-    def pending(self) -> int:
-        """Individuals waiting to be handed out."""
-        return len(self._pending)
-
-    @property
-    def in_flight(self) -> int:
-        """Individuals handed out and not yet told."""
-        return len(self._in_flight)
-
     def ask(self) -> Individual | None:
         """Returns the next individual to evaluate, or None when all are out or done."""
-        if not self._pending:
+        if not self.line.waiting:
             return None
-        self.make_offspring()
-        ind_id = self._pending.popleft()
-        self._in_flight.add(ind_id)
-        return self.individual(ind_id)
+        self.breeder.make()
+        return self.individual(self.line.hand_out())
 
     def requeue(self, ind_id: int) -> None:
         """Puts a handed-out individual back in line before every younger one (its evaluation was
-        lost, or handed back). Individuals are made and handed out in the order of their ids, so
-        the line keeps that order: tasks handed back together go out again in the order they first
-        went out, and a run of one worker is the same whenever its tasks come back.
+        lost, or handed back): see `Line.hand_back`.
 
         Raises:
             KeyError: the individual is not out for evaluation.
         """
-        if ind_id not in self._in_flight:
-            raise KeyError(f"individual {ind_id} is not out for evaluation")
-        self._in_flight.discard(ind_id)
-        self._pending.insert(bisect.bisect_left(self._pending, ind_id), ind_id)
+        self.line.hand_back(ind_id)
 
     def requeue_all(self) -> None:
         """Every individual out for evaluation goes back to the front of the line."""
-        for ind_id in sorted(self._in_flight, reverse=True):
-            self._pending.appendleft(ind_id)
-        self._in_flight.clear()
+        self.line.hand_back_all()
 
     def individual(self, ind_id: int) -> Individual:
         """The living individual with this id.
@@ -228,35 +197,11 @@ class CellPopulation:
             raise KeyError(f"individual {ind_id} is not in the population")
         return self._cells[cell]
 
-    def is_alive(self, ind_id: int) -> bool:
-        return ind_id in self._cell_of
-
     def cells(self) -> list[Individual]:
         """The population, row-major."""
         return self._cells
 
     # ---- telling ---------------------------------------------------------------------------
-
-    @contextmanager
-    def deferring(self) -> Iterator[None]:
-        """Tells inside make their steps as always (the RNG draws included), but the
-        offspring's genome values are computed when the block ends, all in one pass of the
-        mutator (the children of a report's results: see `Mutator`); until then they are NaN.
-        An offspring is never a parent before it is evaluated, so no step inside needs them;
-        `ask` and `state_dict` make them first."""
-        self._deferring += 1
-        try:
-            yield
-        finally:
-            self._deferring -= 1
-            if not self._deferring:
-                self.make_offspring()
-
-    def make_offspring(self) -> None:
-        """Computes the genome values of offspring whose making was deferred."""
-        if self._unmade:
-            unmade, self._unmade = self._unmade, []
-            self.mutator.make(unmade)
 
     def tell(self, ind_id: int, fitness: float, details: dict[str, Any] | None = None) -> TellOutcome:
         """Records an evaluation and makes the steps it allows.
@@ -267,37 +212,29 @@ class CellPopulation:
         """
         if not isinstance(fitness, (int, float)) or not math.isfinite(fitness):
             raise ValueError(f"fitness of individual {ind_id} must be a finite number, got {fitness!r}")
-        ind = self._take(ind_id)
-        ind.fitness = float(fitness)
-        ind.details = dict(details or {})
-        outcome = TellOutcome()
-        if self.best is None or ind.fitness > self.best.rank_value:
-            self.best = ind
-            outcome.new_best = True
-        return self._evaluated(ind, outcome)
+        return self._told(ind_id, float(fitness), dict(details or {}))
 
     def tell_failed(self, ind_id: int, reason: str) -> TellOutcome:
         """Marks an individual whose evaluation failed for good: it ranks below any fitness."""
-        ind = self._take(ind_id)
-        ind.failed = True
-        ind.details = {"failed": reason}
-        return self._evaluated(ind, TellOutcome())
+        return self._told(ind_id, None, {"failed": reason})
 
-    def _take(self, ind_id: int) -> Individual:
+    def _told(self, ind_id: int, fitness: float | None, details: dict[str, Any]) -> TellOutcome:
         ind = self.individual(ind_id)
         if ind.evaluated:
             raise ValueError(f"individual {ind_id} is already evaluated")
-        # A result may arrive for an individual that was requeued meanwhile: accept it once.
-        self._in_flight.discard(ind_id)
-        if ind_id in self._pending:
-            self._pending.remove(ind_id)
-        return ind
-
-    def _evaluated(self, ind: Individual, outcome: TellOutcome) -> TellOutcome:
+        self.line.leave(ind_id)
+        outcome = TellOutcome()
+        if fitness is None:
+            ind.failed = True
+        else:
+            ind.fitness = fitness
+            if self.best is None or fitness > self.best.rank_value:
+                self.best = ind
+                outcome.new_best = True
+        ind.details = details
         self.evaluations += 1
         self.after_evaluation(ind, outcome)
-        if not self._deferring:
-            self.make_offspring()
+        self.breeder.settle()
         return outcome
 
     def after_evaluation(self, ind: Individual, outcome: TellOutcome) -> None:
@@ -313,9 +250,8 @@ class CellPopulation:
     def offspring_of(self, parents: Sequence[Individual]) -> list[Individual]:
         """One child of each parent by the strategy's mutator, in order, with the next ids, born
         at the current step (`steps`, counted up first). Their genomes are made at once, or
-        with the other children of a report's results (`deferring`): until then NaN."""
-        genomes, drawn = self.mutator.draw([p.genome for p in parents], self.rng)  # as one call a parent would
-        self._unmade += drawn
+        with the other children of a report's results (`Breeder.deferring`): until then NaN."""
+        genomes = self.breeder.draw([p.genome for p in parents], self.rng)
         children = []
         for parent, genome in zip(parents, genomes):
             children.append(Individual(self.next_id, genome, (parent.id,), self.steps))
@@ -328,7 +264,7 @@ class CellPopulation:
         del self._cell_of[self._cells[cell].id]
         self._cells[cell] = child
         self._cell_of[child.id] = cell
-        self._pending.append(child.id)
+        self.line.join((child.id,))
         return Offspring(child.id, cell, child.parents[0] if child.parents else None, child.genome)
 
     def progress_point(self, outcome: TellOutcome) -> None:
@@ -343,21 +279,10 @@ class CellPopulation:
         return ProgressRow(self.steps, self.evaluations, max(values) if values else None,
                            float(np.mean(values)) if values else None)
 
-    def fitness_grid(self) -> list[list[float | None]]:
-        """Rows of fitness (None where not evaluated or failed)."""
-        cols, cells = self.cols, self._cells
-        return [[c.fitness for c in cells[r * cols : (r + 1) * cols]] for r in range(self.rows)]
-
     def view_fields(self, ind: Individual) -> dict[str, Any]:
         """The strategy's own columns of an individual in the dashboard's list (age and Pareto
         rank, an objective): none here; the details show fitness, parents and age anyway."""
         return {}
-
-    def cell_states(self) -> list[str]:
-        """Each cell's state, row-major: "pending", "out" (handed out), "done" or "failed"."""
-        pending, out = set(self._pending), self._in_flight
-        return ["failed" if c.failed else "done" if c.fitness is not None else
-                "out" if c.id in out else "pending" if c.id in pending else "done" for c in self._cells]
 
     # ---- state (checkpoints) -----------------------------------------------------------------
 
@@ -365,7 +290,7 @@ class CellPopulation:
         """The whole population and RNG as plain JSON-able data, a snapshot that shares nothing
         with the live population; individuals out for evaluation count as pending (their leases
         die with the server that gave them)."""
-        self.make_offspring()
+        self.breeder.make()
         return {
             "rows": self.rows,
             "cols": self.cols,
@@ -374,7 +299,7 @@ class CellPopulation:
             "evaluations": self.evaluations,
             "rng": self.rng.bit_generator.state,
             "cells": [individual_record(c, compact=True) for c in self._cells],
-            "pending": sorted(self._in_flight) + list(self._pending),
+            "pending": self.line.state(),
             "best": None if self.best is None else individual_record(self.best, compact=True),
             **self.extra_state(),
         }
@@ -386,7 +311,7 @@ class CellPopulation:
     def from_state(cls, template: GenomeTemplate, mutator: Mutator, state: dict[str, Any]):
         """Rebuilds a strategy from `state_dict` output (with the same layout and mutator)."""
         self = cls.__new__(cls)
-        self.template, self.mutator = template, mutator
+        self.template, self.breeder = template, Breeder(mutator)
         self.rng = np.random.default_rng()
         self.rng.bit_generator.state = state["rng"]
         self.rows, self.cols = state["rows"], state["cols"]
@@ -396,12 +321,9 @@ class CellPopulation:
         self.evaluations = state["evaluations"]
         self.best = None if state["best"] is None else individual_from_record(template, state["best"])
         self._cell_of = {ind.id: i for i, ind in enumerate(self._cells)}
-        self._pending = deque(state["pending"])
-        self._in_flight = set()
-        self._unmade, self._deferring = [], 0
+        self.line = Line(state["pending"])
         self.restore_extra(state)
         return self
 
     def restore_extra(self, state: dict[str, Any]) -> None:
         pass
-

@@ -48,10 +48,10 @@ class EvolutionStrategy(CellPopulation):
         for k, child in enumerate(children):
             old = self._cells[self.mu + k]
             del self._cell_of[old.id]
-            self._pending.remove(old.id)
+            self.line.waiting.remove(old.id)
             self._cells[self.mu + k] = child
             self._cell_of[child.id] = self.mu + k
-            self._pending.append(child.id)
+            self.line.join((child.id,))
 
     def _offspring(self, parents: list[Individual]) -> list[Individual]:
         """lambda children of random marriages of rho parents, mutated with self-adapted steps."""
@@ -72,7 +72,7 @@ class EvolutionStrategy(CellPopulation):
         return out
 
     def after_evaluation(self, ind: Individual, outcome: TellOutcome) -> None:
-        if self._pending or self._in_flight or not all(c.evaluated for c in self._cells):
+        if self.line.busy() or not all(c.evaluated for c in self._cells):
             return
         pool = self._cells if self.selection == "plus" else self._cells[self.mu :]
         parents = sorted(pool, key=lambda c: (-c.rank_value, c.id))[: self.mu]
@@ -81,7 +81,7 @@ class EvolutionStrategy(CellPopulation):
         self._cells = parents + children
         self._cell_of = {c.id: i for i, c in enumerate(self._cells)}
         self._sigma = {c.id: self._sigma[c.id] for c in self._cells}
-        self._pending.extend(c.id for c in children)
+        self.line.join(c.id for c in children)
         offspring = tuple(Offspring(c.id, self.mu + k, c.parents[0], c.genome) for k, c in enumerate(children))
         outcome.steps.append(Step("generation", self.steps, tuple(range(len(self._cells))), offspring,
                                   (("parents", [p.id for p in parents]),)))
