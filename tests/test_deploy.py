@@ -132,6 +132,10 @@ def test_the_wheel_installed_into_a_fresh_venv_lists_every_preset_runs_an_evalua
                    timeout=300, env=env)
     listed = run("presets")
     assert listed.returncode == 0 and "toy-walk" in listed.stdout and listed.stderr == "", listed.stderr
+    bad = tmp_path / "bad-toy.toml"  # the installed plug-in's own setting, validated as the farm's are
+    bad.write_text('preset = "toy-walk"\n[toy_sines]\nperiod_s = 0.0\n')
+    refused = run("presets", str(bad))
+    assert refused.returncode == 2 and refused.stderr.count("\n") == 1 and "toy_sines.period_s" in refused.stderr
     done = run("run", "toy-walk", "--workers", "1", "--max-evaluations", "4", "--listen", endpoint(free_port()),
                "--run-dir", str(tmp_path / "toy-run"))
     assert done.returncode == 0 and "4 evaluations reached" in done.stdout, done.stderr[-2000:]
