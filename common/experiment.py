@@ -57,8 +57,9 @@ class RobotSection:
 
 @dataclass(frozen=True)
 class ControllerSection:
-    kind: str = spec("ctrnn", text(), "controller type: 'ctrnn', or 'walking-engine' (the ROBOTIS gait, see [gait]), "
-                                      "or a plug-in's (common/controller.py CONTROLLERS)")
+    kind: str = spec("ctrnn", text(), "controller type: 'ctrnn' (seed 002's), 'walking-engine' (the ROBOTIS gait), "
+                                      "'metronome-rnn' (seed 003), 'hopf-cpg' (seed 001), 'sines', 'keyframes', "
+                                      "'adaptive-cpg' (seed 000), or a plug-in's; a kind's own section below")
     inputs: tuple[str, ...] = spec(INPUTS[16], names(empty=True), "input neurons: sensor names (Table 4.2; none for an open-loop kind)")
     hidden: int = spec(5, integer(0, 64), "number of hidden neurons")
     outputs: tuple[str, ...] = spec(OUTPUTS[10], names(), "output neurons: servo names or 'cpg'")
