@@ -460,9 +460,11 @@ def load_experiment(spec_: str, catalog: Mapping[str, RobotInfo]) -> Experiment:
 
 def experiment_from_dict(raw: Mapping[str, Any], catalog: Mapping[str, RobotInfo], source: str = "") -> Experiment:
     """Validates plain data (a parsed TOML file without its ``preset`` key)."""
+    built: dict[str, Any] = {}
     robot = raw.get("robot", {})
     if isinstance(robot, dict):  # first: a robot not here (a plug-in's) explains what follows
-        _check_robot(build(RobotSection, robot, "robot", source), catalog, source)
+        built["robot"] = build(RobotSection, robot, "robot", source)
+        _check_robot(built["robot"], catalog, source)
     allowed = top_level()
     for key in raw:
         if key not in allowed:
@@ -476,8 +478,9 @@ def experiment_from_dict(raw: Mapping[str, Any], catalog: Mapping[str, RobotInfo
         if not isinstance(table, dict):
             raise ConfigError(name, table, "a [section] table", source)
         tables[name] = table
-    built: dict[str, Any] = {}
     for name, cls in SECTIONS.items():
+        if name in built:
+            continue
         if name in PLUGIN_KEYS:  # the plug-in a key names adds its own keys to the section
             key, settings_of, registry, what = PLUGIN_KEYS[name]
             built[name] = build_keyed(cls, tables[name], name, key, settings_of,
