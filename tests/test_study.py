@@ -131,6 +131,46 @@ def test_every_shipped_study_loads_with_its_experiments(path):
     assert plan.experiments
 
 
+def test_the_time_left_of_a_resumed_study_is_its_work_left_at_this_sessions_pace(tmp_path):
+    """A study resumed with two runs nearly done: they end within minutes, which says nothing of
+    how long the next two will take (3,000 tournaments each). The estimate is the tournaments left
+    over those done since the start; a line still being written is left out."""
+    import io
+
+    from evofarm.study.spec import load_study
+    from evofarm.study.supervisor import StudyRun
+
+    f = tmp_path / "s.toml"
+    f.write_text('name = "eta"\nreplicates = 4\n[stop]\ntournaments = 3000\n'
+                 '[[experiments]]\nname = "a"\npreset = "darwin-e16"\n')
+    plan = load_study(f)
+    out = io.StringIO()
+    sup = StudyRun(plan, tmp_path / "d", out)
+    sup._load()
+    farms = [p.farm for p in plan.runs()]
+    runs = tmp_path / "d" / "runs"
+
+    def progress(farm, header, *rows, torn=""):
+        (runs / farm).mkdir(parents=True, exist_ok=True)
+        lines = [header] + [f"{s},{2 * s},50.0,40.0,{s / 10}" for s in rows]
+        (runs / farm / "stats.csv").write_text("\n".join(lines) + "\n" + torn)
+
+    progress(farms[0], "steps,evaluations,max_fitness,mean_fitness,wall_time_s", 2940)
+    progress(farms[1], "tournaments,evaluations,max_fitness,mean_fitness", 2940)  # an older evofarm's file
+    sup._progress()
+    assert "min left" not in out.getvalue()  # nothing done yet in this session: no pace
+    for farm in farms[:2]:
+        sup.state[farm].update(state="finished", row={"evaluations": 6000, "tournaments": 3000})
+    progress(farms[2], "steps,evaluations,max_fitness,mean_fitness,wall_time_s", 56, 112, torn="168,33")
+    sup.started = time.monotonic() - 600.0  # 10 minutes into this session
+    sup._progress()
+    line = out.getvalue().splitlines()[-1]
+    assert "2/4 runs done" in line and "12224 evaluations" in line, line
+    # 60 + 60 + 112 tournaments in 600 s; 2,888 + 3,000 left: about 254 minutes.
+    minutes = float(line.split("~")[1].split(" min")[0])
+    assert minutes == pytest.approx((2888 + 3000) * 600 / 232 / 60, abs=1), line
+
+
 def read_rows(directory: Path) -> list[dict]:
     return list(csv.DictReader(open(directory / "runs.csv")))
 

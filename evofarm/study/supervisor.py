@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from evofarm.common.errors import EvofarmError
+from evofarm.server.run_stats import StatsFile
 
 from .results import curve, run_row
 from .spec import Study
@@ -73,8 +74,7 @@ class StudyRun:
         self.helpers: list[subprocess.Popen] = []
         self.stop_signal: int | None = None
         self.started = time.monotonic()
-        self.evaluations_at_start: int | None = None
-        self.ended_at_start = 0
+        self.at_start: dict[str, int] | None = None  # evaluations and steps when this session began
 
     # ---- state ---------------------------------------------------------------------------
 
@@ -209,34 +209,47 @@ class StudyRun:
 
     # ---- progress --------------------------------------------------------------------------
 
-    def _evaluations(self) -> int:
-        """Evaluations of every run so far: finished runs' rows, the others' progress rows."""
-        total = 0
+    def _done(self) -> dict[str, list[int]]:
+        """Each run's evaluations and steps (tournaments) so far, in the plans' order: a finished
+        run's row, the others' last progress row."""
+        done: dict[str, list[int]] = {"evaluations": [], "steps": []}
         for farm, entry in self.state.items():
             if entry["row"]:
-                total += entry["row"]["evaluations"]
+                evaluations, steps = entry["row"]["evaluations"], entry["row"]["tournaments"]
             else:
-                stats = self.dir / "runs" / farm / "stats.csv"
-                rows = list(csv.DictReader(open(stats))) if stats.is_file() else []
-                total += int(rows[-1]["evaluations"]) if rows else 0
-        return total
+                rows = StatsFile(self.dir / "runs" / farm / "stats.csv").rows()  # a line being written is left out
+                evaluations, steps = (rows[-1].evaluations, rows[-1].steps) if rows else (0, 0)
+            done["evaluations"].append(evaluations)
+            done["steps"].append(steps)
+        return done
+
+    def _seconds_left(self, done: dict[str, list[int]], elapsed: float) -> float | None:
+        """The study's time left at this session's pace, in the unit of each stop (the sooner
+        where it has both): what every unended run still has to do over what was done here."""
+        ended = [s["state"] in ("finished", "failed") for s in self.state.values()]
+        estimates = []
+        for unit, stop in (("evaluations", self.study.evaluations), ("steps", self.study.tournaments)):
+            if stop is None or elapsed <= 0:
+                continue
+            here = sum(done[unit]) - self.at_start[unit]
+            remaining = sum(max(0, stop - d) for d, e in zip(done[unit], ended) if not e)
+            if here > 0:
+                estimates.append(remaining * elapsed / here)
+        return min(estimates, default=None)
 
     def _progress(self) -> None:
-        done, total = self._count("finished", "failed"), len(self.state)
-        evaluations = self._evaluations()
-        if self.evaluations_at_start is None:
-            self.evaluations_at_start = evaluations
+        done_runs, total = self._count("finished", "failed"), len(self.state)
+        done = self._done()
+        if self.at_start is None:
+            self.at_start = {unit: sum(v) for unit, v in done.items()}
         elapsed = time.monotonic() - self.started
-        rate = (evaluations - self.evaluations_at_start) / elapsed if elapsed > 0 else 0.0
-        left, ended_here = "", done - self.ended_at_start
-        if self.study.evaluations and rate > 0:
-            remaining = self.study.evaluations * total - evaluations
-            left = f", ~{max(0.0, remaining / rate) / 60:.0f} min left at {rate:.1f} evaluations/s"
-        elif ended_here > 0:  # a stop in tournaments: the runs' own pace
-            left = f", ~{elapsed / ended_here * (total - done) / 60:.0f} min left at {rate:.1f} evaluations/s"
+        evaluations = sum(done["evaluations"])
+        rate = (evaluations - self.at_start["evaluations"]) / elapsed if elapsed > 0 else 0.0
+        seconds = self._seconds_left(done, elapsed)
+        left = "" if seconds is None else f", ~{seconds / 60:.0f} min left at {rate:.1f} evaluations/s"
         width = 20
-        bar = "#" * round(width * done / total) + "-" * (width - round(width * done / total))
-        self._say(f"study {self.study.name} [{bar}] {done}/{total} runs done, {len(self.procs)} running, "
+        bar = "#" * round(width * done_runs / total) + "-" * (width - round(width * done_runs / total))
+        self._say(f"study {self.study.name} [{bar}] {done_runs}/{total} runs done, {len(self.procs)} running, "
                   f"{evaluations} evaluations{left}")
 
     # ---- results ---------------------------------------------------------------------------
@@ -296,7 +309,6 @@ class StudyRun:
             self._say(f"study {self.study.name}: all {len(self.state)} runs ended "
                       f"({self._count('failed')} failed); results in {self.dir}")
             return ExitStatus.SUCCESS if not self._count("failed") else ExitStatus.ERROR
-        self.ended_at_start = self._count("finished", "failed")
         self._say(f"study {self.study.name}: {len(self.state)} runs ({self._count('finished')} finished, "
                   f"{len(waiting)} to go), {self.concurrent} at once, in {self.dir}")
 
