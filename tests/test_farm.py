@@ -628,9 +628,14 @@ def test_a_fleet_serves_on_within_seconds_of_a_farms_death_and_past_a_farm_that_
         alone = rate(4.0)
         token = probe.session.liveliness().declare_token("evofarm/fake/server")
         task = probe.session.declare_queryable("evofarm/fake/task", hung.append)
-        time.sleep(10.0)  # it is asked once (8 s lost), then not for 30 s
+        # It is asked once (8 s lost, from whenever the worker's turn reached it: late on a busy
+        # machine), then not for 30 s: the rate is measured from its giving up on the fake.
+        fleet.wait_for("farm fake answered no task query", timeout=30)
+        time.sleep(1.0)
+        # Asked once in all, and the live farm served at its rate alone: before, at 9 % of it; here
+        # a rate swings by half over seconds with the genomes drawn and the machine's load.
         with_fake = rate(8.0)
-        assert with_fake >= 0.7 * alone, (alone, with_fake)
+        assert len(hung) == 1 and with_fake >= 0.4 * alone, (len(hung), alone, with_fake)
         task.undeclare()
         token.undeclare()
     finally:
