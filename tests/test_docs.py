@@ -36,3 +36,21 @@ def test_the_field_reference_is_what_the_settings_declare():
 
     assert (ROOT / "docs" / "experiment-fields.md").read_text() == field_reference(), \
         "docs/experiment-fields.md is stale: run `make docs`"
+
+
+def test_the_hidden_layer_table_is_what_its_runs_give():
+    """docs/neural-walkers.md's hidden-layer table and tests are what
+    docs/neural-walkers-hidden-table.py prints from the runs' rows: a row added to the jsonl and
+    not carried into the page fails here."""
+    import contextlib
+    import io
+    import runpy
+
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        runpy.run_path(str(ROOT / "docs" / "neural-walkers-hidden-table.py"), run_name="__main__")
+    page = (ROOT / "docs" / "neural-walkers.md").read_text()
+    printed = [line for line in out.getvalue().splitlines() if line.strip()]
+    assert len(printed) >= 10
+    stale = [line for line in printed if line not in page]
+    assert not stale, f"docs/neural-walkers.md lacks what the script prints now: {stale}"

@@ -1,0 +1,97 @@
+"""Prints docs/neural-walkers.md's table of the hidden-layer contrast on darwin-e16-far and its tests.
+
+Rows: the runs of neural-walkers-hidden-runs.jsonl (each a finished run's row of `evofarm study
+studies/neural-walkers-hidden-far.toml`), and the first 12 runs (seeds 1 and 2 of every layer,
+seed 3 of H0 and H2), whose run directories were lost with a machine reset: their values are the
+ones the table written when they finished determines (every 2- and 3-run group's median, minimum
+and maximum), two distances known only to be at most 2.94 m. A median or a p-value that depends on
+those two is printed as the range they allow. H5, the preset itself, walked in seeds 1-6 of the
+ten-seed study (6 of 6); it enters the walker counts only.
+
+    .venv/bin/python docs/neural-walkers-hidden-table.py
+"""
+
+import json
+from itertools import product
+from pathlib import Path
+
+import numpy as np
+from scipy.stats import binomtest, fisher_exact, mannwhitneyu
+
+LAYERS = ["H0", "H2", "H3", "H4", "H10"]
+SMALL, LARGE = ["H0", "H2", "H3"], ["H4", "H10"]
+H5_WALKS, H5_RUNS = 6, 6
+LOW_MAX = 2.94  # the two lost distances lie in [0, LOW_MAX]
+# layer: (runs, walkers, walkers' first-walker tournaments, distances; None = a lost one)
+FIRST_12 = {
+    "H0": (3, 3, [45, 67, 148], [None, 2.94, 4.27]),
+    "H2": (3, 3, [17, 64, 276], [None, 3.56, 4.26]),
+    "H3": (2, 2, [47, 144], [2.10, 3.68]),
+    "H4": (2, 2, [10, 378], [1.51, 2.49]),
+    "H10": (2, 1, [248], [3.88, 0.19]),
+}
+
+
+def load() -> dict[str, dict]:
+    rows = [json.loads(line) for line in (Path(__file__).parent / "neural-walkers-hidden-runs.jsonl").read_text().splitlines()]
+    layers = {}
+    for h in LAYERS:
+        runs, walks, first, dist = FIRST_12[h]
+        mine = [r for r in rows if r["experiment"] == h]
+        layers[h] = {"runs": runs + len(mine), "walks": walks + sum(bool(r["walks"]) for r in mine),
+                     "first": first + [r["walks_first_tournament"] for r in mine if r["walks"]],
+                     "dist": dist + [r["distance_m"] for r in mine]}
+    return layers
+
+
+def fillings(values: list, points: int = 2):
+    """The values with each lost one set to each of `points` values in [0, LOW_MAX]."""
+    lost = [i for i, v in enumerate(values) if v is None]
+    for fill in product(np.linspace(0.0, LOW_MAX, points), repeat=len(lost)):
+        out = list(values)
+        for i, v in zip(lost, fill):
+            out[i] = float(v)
+        yield out
+
+
+def span(numbers: list[float], digits: int) -> str:
+    lo, hi = min(numbers), max(numbers)
+    return f"{lo:.{digits}f}" if round(lo, digits) == round(hi, digits) else f"{lo:.{digits}f}-{hi:.{digits}f}"
+
+
+def row(name: str, group: list[dict]) -> str:
+    runs, walks = sum(g["runs"] for g in group), sum(g["walks"] for g in group)
+    first = sorted(sum((g["first"] for g in group), []))
+    dist = sum((g["dist"] for g in group), [])
+    ci = binomtest(walks, runs).proportion_ci(method="wilson")
+    median = span([float(np.median(d)) for d in fillings(dist)], 2)
+    top = max(d for d in dist if d is not None)
+    return (f"| {name} | {runs} | {walks}/{runs} [{ci.low:.2f}, {ci.high:.2f}] | {median} / {top:.2f} | "
+            f"{np.median(first):.0f} [{first[0]}, {first[-1]}] |")
+
+
+def main() -> None:
+    layers = load()
+    small, large = [layers[h] for h in SMALL], [layers[h] for h in LARGE]
+    print("| hidden neurons | runs | walks [95 % Wilson] | distance median / max (m) | first walker: tournament median [min, max] |")
+    print("|---|---|---|---|---|")
+    for h in LAYERS:
+        print(row(h, [layers[h]]))
+    print(row("**H <= 3**", small))
+    print(row("**H >= 4** (H4, H10)", large))
+    kl5, nl5 = sum(g["walks"] for g in large) + H5_WALKS, sum(g["runs"] for g in large) + H5_RUNS
+    ci = binomtest(kl5, nl5).proportion_ci(method="wilson")
+    print(f"| **H >= 4** with H5's {H5_WALKS}/{H5_RUNS} | {nl5} | {kl5}/{nl5} [{ci.low:.2f}, {ci.high:.2f}] | | |")
+    ks, ns = sum(g["walks"] for g in small), sum(g["runs"] for g in small)
+    kl, nl = sum(g["walks"] for g in large), sum(g["runs"] for g in large)
+    print(f"\n- Fisher's test on walkers, H <= 3 against H4 and H10: p = {fisher_exact([[ks, ns - ks], [kl, nl - kl]]).pvalue:.2g}; "
+          f"with H5: p = {fisher_exact([[ks, ns - ks], [kl5, nl5 - kl5]]).pvalue:.2g}")
+    first_s, first_l = sum((g["first"] for g in small), []), sum((g["first"] for g in large), [])
+    print(f"- Mann-Whitney on the first walker's tournament, H <= 3 against H4 and H10: p = {mannwhitneyu(first_s, first_l).pvalue:.2g}")
+    dist_l = sum((g["dist"] for g in large), [])
+    ps = [mannwhitneyu(d, dist_l).pvalue for d in fillings(sum((g["dist"] for g in small), []), points=8)]
+    print(f"- Mann-Whitney on distance, H <= 3 against H4 and H10: p = {span(ps, 2)}")
+
+
+if __name__ == "__main__":
+    main()
