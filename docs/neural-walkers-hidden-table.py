@@ -44,10 +44,13 @@ def load() -> dict[str, dict]:
     return layers
 
 
-def fillings(values: list, points: int = 2):
-    """The values with each lost one set to each of `points` values in [0, LOW_MAX]."""
+def fillings(values: list, others: list[float] = ()):
+    """The values with each lost one set to each end of [0, LOW_MAX] and to just either side of
+    each of `others` within it: every order of them among the rest, so every median and rank."""
     lost = [i for i, v in enumerate(values) if v is None]
-    for fill in product(np.linspace(0.0, LOW_MAX, points), repeat=len(lost)):
+    known = [v for v in [*values, *others] if v is not None and v <= LOW_MAX]
+    candidates = sorted({0.0, LOW_MAX, *(v + e for v in known for e in (-1e-6, 1e-6))})
+    for fill in product([c for c in candidates if 0.0 <= c <= LOW_MAX], repeat=len(lost)):
         out = list(values)
         for i, v in zip(lost, fill):
             out[i] = float(v)
@@ -89,7 +92,7 @@ def main() -> None:
     first_s, first_l = sum((g["first"] for g in small), []), sum((g["first"] for g in large), [])
     print(f"- Mann-Whitney on the first walker's tournament, H <= 3 against H4 and H10: p = {mannwhitneyu(first_s, first_l).pvalue:.2g}")
     dist_l = sum((g["dist"] for g in large), [])
-    ps = [mannwhitneyu(d, dist_l).pvalue for d in fillings(sum((g["dist"] for g in small), []), points=8)]
+    ps = [mannwhitneyu(d, dist_l).pvalue for d in fillings(sum((g["dist"] for g in small), []), dist_l)]
     print(f"- Mann-Whitney on distance, H <= 3 against H4 and H10: p = {span(ps, 2)}")
 
 
