@@ -16,7 +16,9 @@ from itertools import product
 from pathlib import Path
 
 import numpy as np
-from scipy.stats import binomtest, fisher_exact, mannwhitneyu
+from scipy.stats import fisher_exact, mannwhitneyu
+
+from evofarm.study.stats import wilson
 
 LAYERS = ["H0", "H2", "H3", "H4", "H10"]
 SMALL, LARGE = ["H0", "H2", "H3"], ["H4", "H10"]
@@ -62,39 +64,43 @@ def span(numbers: list[float], digits: int) -> str:
     return f"{lo:.{digits}f}" if round(lo, digits) == round(hi, digits) else f"{lo:.{digits}f}-{hi:.{digits}f}"
 
 
-def row(name: str, group: list[dict]) -> str:
-    runs, walks = sum(g["runs"] for g in group), sum(g["walks"] for g in group)
-    first = sorted(sum((g["first"] for g in group), []))
-    dist = sum((g["dist"] for g in group), [])
-    ci = binomtest(walks, runs).proportion_ci(method="wilson")
-    median = span([float(np.median(d)) for d in fillings(dist)], 2)
-    top = max(d for d in dist if d is not None)
-    return (f"| {name} | {runs} | {walks}/{runs} [{ci.low:.2f}, {ci.high:.2f}] | {median} / {top:.2f} | "
-            f"{np.median(first):.0f} [{first[0]}, {first[-1]}] |")
+def pool(group: list[dict]) -> dict:
+    """Layers' runs as one: counts added, values joined."""
+    return {"runs": sum(g["runs"] for g in group), "walks": sum(g["walks"] for g in group),
+            "first": sorted(sum((g["first"] for g in group), [])), "dist": sum((g["dist"] for g in group), [])}
+
+
+def counted(name: str, walks: int, runs: int) -> str:
+    low, high = wilson(walks, runs)
+    return f"| {name} | {runs} | {walks}/{runs} [{low:.2f}, {high:.2f}] |"
+
+
+def row(name: str, g: dict) -> str:
+    median = span([float(np.median(d)) for d in fillings(g["dist"])], 2)
+    top = max(d for d in g["dist"] if d is not None)
+    return (f"{counted(name, g['walks'], g['runs'])} {median} / {top:.2f} | "
+            f"{np.median(g['first']):.0f} [{g['first'][0]}, {g['first'][-1]}] |")
 
 
 def main() -> None:
     layers = load()
-    small, large = [layers[h] for h in SMALL], [layers[h] for h in LARGE]
+    small, large = pool([layers[h] for h in SMALL]), pool([layers[h] for h in LARGE])
     print("| hidden neurons | runs | walks [95 % Wilson] | distance median / max (m) | first walker: tournament median [min, max] |")
     print("|---|---|---|---|---|")
     for h in LAYERS:
-        print(row(h, [layers[h]]))
+        print(row(h, pool([layers[h]])))
     print(row("**H <= 3**", small))
     print(row("**H >= 4** (H4, H10)", large))
-    kl5, nl5 = sum(g["walks"] for g in large) + H5_WALKS, sum(g["runs"] for g in large) + H5_RUNS
-    ci = binomtest(kl5, nl5).proportion_ci(method="wilson")
-    print(f"| **H >= 4** with H5's {H5_WALKS}/{H5_RUNS} | {nl5} | {kl5}/{nl5} [{ci.low:.2f}, {ci.high:.2f}] | | |")
-    ks, ns = sum(g["walks"] for g in small), sum(g["runs"] for g in small)
-    kl, nl = sum(g["walks"] for g in large), sum(g["runs"] for g in large)
+    kl5, nl5 = large["walks"] + H5_WALKS, large["runs"] + H5_RUNS
+    label = f"**H >= 4** with H5's {H5_WALKS}/{H5_RUNS}"
+    print(f"{counted(label, kl5, nl5)} | |")
+    ks, ns, kl, nl = small["walks"], small["runs"], large["walks"], large["runs"]
     print(f"\n- Fisher's test on walkers, H <= 3 against H4 and H10: p = {fisher_exact([[ks, ns - ks], [kl, nl - kl]]).pvalue:.2g}; "
           f"with H5: p = {fisher_exact([[ks, ns - ks], [kl5, nl5 - kl5]]).pvalue:.2g}")
-    first_s, first_l = sum((g["first"] for g in small), []), sum((g["first"] for g in large), [])
-    print(f"- Mann-Whitney on the first walker's tournament, H <= 3 against H4 and H10: p = {mannwhitneyu(first_s, first_l).pvalue:.2g}")
-    dist_l = sum((g["dist"] for g in large), [])
-    ps = [mannwhitneyu(d, dist_l).pvalue for d in fillings(sum((g["dist"] for g in small), []), dist_l)]
+    print(f"- Mann-Whitney on the first walker's tournament, H <= 3 against H4 and H10: p = "
+          f"{mannwhitneyu(small['first'], large['first']).pvalue:.2g}")
+    ps = [mannwhitneyu(d, large["dist"]).pvalue for d in fillings(small["dist"], large["dist"])]
     print(f"- Mann-Whitney on distance, H <= 3 against H4 and H10: p = {span(ps, 2)}")
-
 
 if __name__ == "__main__":
     main()
