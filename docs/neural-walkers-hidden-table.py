@@ -64,6 +64,12 @@ def span(numbers: list[float], digits: int) -> str:
     return f"{lo:.{digits}f}" if round(lo, digits) == round(hi, digits) else f"{lo:.{digits}f}-{hi:.{digits}f}"
 
 
+def p_span(ps: list[float]) -> str:
+    """p-values to two significant digits, so that a small one does not print as 0.00."""
+    lo, hi = f"{min(ps):.2g}", f"{max(ps):.2g}"
+    return lo if lo == hi else f"{lo}-{hi}"
+
+
 def pool(group: list[dict]) -> dict:
     """Layers' runs as one: counts added, values joined."""
     return {"runs": sum(g["runs"] for g in group), "walks": sum(g["walks"] for g in group),
@@ -100,7 +106,7 @@ def main() -> None:
     print(f"- Mann-Whitney on the first walker's tournament, H <= 3 against H4 and H10: p = "
           f"{mannwhitneyu(small['first'], large['first']).pvalue:.2g}")
     ps = [mannwhitneyu(d, large["dist"]).pvalue for d in fillings(small["dist"], large["dist"])]
-    print(f"- Mann-Whitney on distance, H <= 3 against H4 and H10: p = {span(ps, 2)}")
+    print(f"- Mann-Whitney on distance, H <= 3 against H4 and H10: p = {p_span(ps)}")
 
 if __name__ == "__main__":
     main()
