@@ -14,7 +14,7 @@ from .farm_helpers import EVOFARM
 
 WALKERS = Path(__file__).resolve().parents[1] / "docs" / "walkers"
 # The distance each walker covers in the docs (m), rounded down.
-DISTANCE_M = {"far-s3": 4.49, "far-s6": 6.67, "h0-s2": 4.26, "h3-s3": 5.40, "upright-far-s1": 2.91}
+DISTANCE_M = {"far-s3": 4.49, "far-s6": 6.67, "h0-s2": 4.26, "h2-s6": 5.11, "h3-s3": 5.40, "upright-far-s1": 2.91}
 
 
 @pytest.mark.sim
