@@ -59,14 +59,9 @@ def fillings(values: list, others: list[float] = ()):
         yield out
 
 
-def span(numbers: list[float], digits: int) -> str:
-    lo, hi = min(numbers), max(numbers)
-    return f"{lo:.{digits}f}" if round(lo, digits) == round(hi, digits) else f"{lo:.{digits}f}-{hi:.{digits}f}"
-
-
-def p_span(ps: list[float]) -> str:
-    """p-values to two significant digits, so that a small one does not print as 0.00."""
-    lo, hi = f"{min(ps):.2g}", f"{max(ps):.2g}"
+def span(numbers: list[float], spec: str) -> str:
+    """The range of the numbers in the format spec, one number when both ends print alike."""
+    lo, hi = f"{min(numbers):{spec}}", f"{max(numbers):{spec}}"
     return lo if lo == hi else f"{lo}-{hi}"
 
 
@@ -82,7 +77,7 @@ def counted(name: str, walks: int, runs: int) -> str:
 
 
 def row(name: str, g: dict) -> str:
-    median = span([float(np.median(d)) for d in fillings(g["dist"])], 2)
+    median = span([float(np.median(d)) for d in fillings(g["dist"])], ".2f")
     top = max(d for d in g["dist"] if d is not None)
     return (f"{counted(name, g['walks'], g['runs'])} {median} / {top:.2f} | "
             f"{np.median(g['first']):.0f} [{g['first'][0]}, {g['first'][-1]}] |")
@@ -106,7 +101,7 @@ def main() -> None:
     print(f"- Mann-Whitney on the first walker's tournament, H <= 3 against H4 and H10: p = "
           f"{mannwhitneyu(small['first'], large['first']).pvalue:.2g}")
     ps = [mannwhitneyu(d, large["dist"]).pvalue for d in fillings(small["dist"], large["dist"])]
-    print(f"- Mann-Whitney on distance, H <= 3 against H4 and H10: p = {p_span(ps)}")
+    print(f"- Mann-Whitney on distance, H <= 3 against H4 and H10: p = {span(ps, '.2g')}")
 
 if __name__ == "__main__":
     main()
