@@ -103,5 +103,6 @@ def main() -> None:
     ps = [mannwhitneyu(d, large["dist"]).pvalue for d in fillings(small["dist"], large["dist"])]
     print(f"- Mann-Whitney on distance, H <= 3 against H4 and H10: p = {span(ps, '.2g')}")
 
+
 if __name__ == "__main__":
     main()
